@@ -26,7 +26,7 @@ import threading
 import time
 from pathlib import Path
 
-from selfmotion.experiments.spec import ExperimentSpec, parse_experiment
+from selfmotion.experiment_file import ExperimentSpec, parse_experiment
 from selfmotion.runtime import RunOutcome, RuntimeOptions, StartedSystem, run_processes
 
 THETA0 = [0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3]

@@ -20,7 +20,7 @@ import pytest
 
 import selfmotion
 from selfmotion import cli, experiments, runtime
-from selfmotion.experiments.spec import ExperimentSpec, builtin_path
+from selfmotion.experiment_file import ExperimentSpec, builtin_path
 from selfmotion.lockstep import run_lockstep
 
 

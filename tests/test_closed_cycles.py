@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 
 import selfmotion as sm
+from selfmotion.control.codes import StatusCode
 from selfmotion.lockstep import GoalEvent, LockstepResult, run_lockstep
-from selfmotion.recording import STATUS_CODES
 
 THETA0 = np.array([0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3])
 HOLD_S = 4.0
@@ -86,7 +86,7 @@ def goals_reached_before_each_change(result: LockstepResult, segments: int) -> b
     t, status = result.samples["time"], result.samples["status"]
     for j in range(1, segments + 1):
         last = int(np.flatnonzero(t < j * HOLD_S - 1e-9)[-1]) if j < segments else len(t) - 1
-        if status[last] != STATUS_CODES["reached"]:
+        if status[last] != StatusCode.REACHED:
             return False
     return True
 

@@ -34,9 +34,9 @@ from scipy.spatial.transform import Rotation
 
 import selfmotion as sm
 from selfmotion.arm import SimulatedArm
+from selfmotion.control.codes import ModeCode, StatusCode
 from selfmotion.control.controller import _resolve_with_limits
 from selfmotion.lockstep import GoalEvent, LockstepResult, run_lockstep
-from selfmotion.recording import MODE_CODES, STATUS_CODES
 
 K1207_THETA0 = np.array([0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3])
 #: The Panda's "ready" pose (franka_ros), well inside its limits.
@@ -672,7 +672,7 @@ def test_goal_time_falls_steadily_on_the_way_to_a_reachable_goal(name: str) -> N
         worst = max(worst, goal_time_climb(times))
     for result in lockstep_runs(name):
         status, times = result.samples["status"], result.samples["goal_time"]
-        first = int(np.argmax(status == STATUS_CODES["reached"]))
+        first = int(np.argmax(status == StatusCode.REACHED))
         assert times[first] < min(times[0], 0.1)
         worst = max(worst, goal_time_climb(times[: first + 1]))
     print(
@@ -753,7 +753,7 @@ def test_goal_outside_the_workspace_ends_unreachable_at_rest_near_the_closest_po
     assert np.all(np.isfinite(result.theta)) and robot.within_position_limits(result.theta)
     samples = result.samples
     assert np.all(np.isfinite(samples.data[:, 1:]))
-    assert samples["mode"][-1] == MODE_CODES["stop"]
+    assert samples["mode"][-1] == ModeCode.STOP
     assert np.max(np.abs(samples.vector("theta_dot_meas")[-1])) < 1e-6
     phi_end = merit(robot, T_goal, result.theta)
     lim = robot.position_limits
@@ -848,7 +848,7 @@ def test_a_new_goal_after_an_unreachable_one_is_reached() -> None:
     result = run_lockstep(robot, K1207_THETA0, schedule, 12.0)
     samples = result.samples
     before = samples.at(7.95)
-    assert before["status"] == STATUS_CODES["unreachable"]
+    assert before["status"] == StatusCode.UNREACHABLE
     assert result.info.status == "reached"
     trans, angle = oracle_pose_errors(home.pose, robot.fk(result.theta))
     assert trans < 1e-4 and angle < 1e-4

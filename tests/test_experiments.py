@@ -32,9 +32,10 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import selfmotion as sm
+from selfmotion import experiment_file as spec
 from selfmotion import experiments
 from selfmotion.errors import ExperimentError
-from selfmotion.experiments import figures, paper, spec, tables
+from selfmotion.experiments import figures, paper, tables
 from selfmotion.lie import log_se3
 from selfmotion.lockstep import LockstepResult, run_lockstep
 from selfmotion.recording import Samples

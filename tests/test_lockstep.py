@@ -20,8 +20,9 @@ from scipy.spatial.transform import Rotation
 
 import selfmotion as sm
 from selfmotion.arm import ArmOptions
+from selfmotion.control.codes import ModeCode, StatusCode
 from selfmotion.lockstep import GoalEvent, LockstepResult, goal_at, run_lockstep
-from selfmotion.recording import MODE_CODES, STATUS_CODES, sample_columns
+from selfmotion.recording import sample_columns
 
 THETA0 = np.array([0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3])
 ROBOT = sm.models.rrc_k1207()
@@ -120,8 +121,8 @@ def test_recorded_columns_are_what_the_paper_recorded() -> None:
         np.testing.assert_allclose(samples.vector("goal_x")[row], goal.x, atol=1e-12)
         np.testing.assert_array_equal(samples.vector("goal_p")[row], goal.p)
     assert np.ptp(samples.vector("p")) > 0.4  # p moved: 0 → 0.3 → −0.2
-    assert set(np.unique(samples["mode"])) <= {MODE_CODES["velocity"], MODE_CODES["position"]}
-    assert samples["status"][-1] == STATUS_CODES["reached"]
+    assert set(np.unique(samples["mode"])) <= {ModeCode.VELOCITY, ModeCode.POSITION}
+    assert samples["status"][-1] == StatusCode.REACHED
     speed = ROBOT.speed_limits * (1 + 1e-12)
     assert np.all(np.abs(samples.vector("theta_dot_cmd")) <= speed)
 
@@ -147,13 +148,13 @@ def test_goal_schedule_switches_goals_at_their_times() -> None:
     result = run_lockstep(ROBOT, THETA0, late, 1.0, record_rate_hz=None)
     s = result.samples
     before = s["time"] < 0.5 - 1e-9
-    assert np.all(s["mode"][before] == MODE_CODES["stop"])
-    assert np.all(s["status"][before] == STATUS_CODES["idle"])
+    assert np.all(s["mode"][before] == ModeCode.STOP)
+    assert np.all(s["status"][before] == StatusCode.IDLE)
     assert np.all(np.isnan(s.vector("goal_x")[before])) and np.all(
         np.isnan(s.vector("goal_p")[before])
     )
     np.testing.assert_array_equal(s.vector("theta")[before], np.tile(THETA0, (before.sum(), 1)))
-    assert s["mode"][~before][0] != MODE_CODES["stop"]
+    assert s["mode"][~before][0] != ModeCode.STOP
 
 
 def test_goal_at_picks_the_latest_goal_at_or_before_the_time() -> None:

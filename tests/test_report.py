@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from selfmotion import experiments
+from selfmotion import experiment_file, experiments
 from selfmotion.baselines import ElbowReference, elbow_angle
 from selfmotion.experiments import paper, report
 
@@ -137,6 +137,6 @@ def test_report_skips_runs_of_a_user_copy_that_keeps_a_builtin_name(tmp_path: Pa
     """A run of a user's copy of experiment1.toml (same name, not the packaged file) is not
     taken for the paper's experiment 1 by find_runs."""
     copy = tmp_path / "experiment1.toml"
-    copy.write_text(experiments.spec.builtin_path("experiment1").read_text())
+    copy.write_text(experiment_file.builtin_path("experiment1").read_text())
     experiments.run(copy, tmp_path / "runs" / "mine", quick=True, figures=False)
     assert report.find_runs(tmp_path / "runs") == {}

@@ -25,9 +25,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from selfmotion.control.codes import ModeCode, StatusCode
 from selfmotion.errors import InvalidInputError, OptionsError
-from selfmotion.experiments.spec import ExperimentSpec, load_experiment
-from selfmotion.recording import MODE_CODES, STATUS_CODES, Samples, sample_columns
+from selfmotion.experiment_file import ExperimentSpec, load_experiment
+from selfmotion.recording import Samples, sample_columns
 from selfmotion.runtime import (
     EXIT_MODULE_FAILED,
     RunOutcome,
@@ -138,7 +139,7 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
         theta = samples.vector("theta")[row]
         x = samples.vector("x")[row]
         goal_x = robot.task.coordinates(event.goal.target_pose(robot))
-        assert samples["status"][row] == STATUS_CODES["reached"]
+        assert samples["status"][row] == StatusCode.REACHED
         np.testing.assert_allclose(x, robot.task.coordinates(robot.fk(theta)), atol=1e-9)
         np.testing.assert_allclose(samples.vector("goal_x")[row], goal_x, atol=1e-12)
         np.testing.assert_allclose(x, goal_x, atol=1e-3)
@@ -196,7 +197,7 @@ def test_fast_controller_runs_the_system_at_1_khz_to_the_reference_results(tmp_p
         row = int(np.flatnonzero(samples["time"] < end - 1e-9)[-1])
         theta = samples.vector("theta")[row]
         x = samples.vector("x")[row]
-        assert samples["status"][row] == STATUS_CODES["reached"]
+        assert samples["status"][row] == StatusCode.REACHED
         np.testing.assert_allclose(x, robot.task.coordinates(robot.fk(theta)), atol=1e-9)
         goal_x = robot.task.coordinates(event.goal.target_pose(robot))
         np.testing.assert_allclose(x, goal_x, atol=1e-3)
@@ -241,9 +242,7 @@ def test_killing_the_controller_makes_the_relay_stop_the_arm(tmp_path: Path) -> 
     assert rates[before_kill].max() > 0.05  # the arm was moving when the controller died
 
     stopped = (
-        (joints["received_stale"] == 1)
-        & (joints["received_mode"] == MODE_CODES["stop"])
-        & (t >= t_kill)
+        (joints["received_stale"] == 1) & (joints["received_mode"] == ModeCode.STOP) & (t >= t_kill)
     )
     first = int(np.flatnonzero(stopped)[0])
     sent_s = joints["received_time"][first]
@@ -269,7 +268,7 @@ def test_killing_the_controller_makes_the_relay_stop_the_arm(tmp_path: Path) -> 
 
 SIGNAL_SCRIPT = """
 import json, sys
-from selfmotion.experiments.spec import load_experiment
+from selfmotion.experiment_file import load_experiment
 from selfmotion.runtime import run_processes
 
 

@@ -24,18 +24,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from numbers import Integral, Real
 
 import numpy as np
 
-from ._validate import FloatArray
+from ._validate import FloatArray, check_integer, check_number, is_number
 from .control.records import JointCommand
 from .errors import InvalidInputError, JointLimitError, OptionsError
 from .kinematics import Chain
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, Real) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -63,15 +58,9 @@ class ArmOptions:
             "velocity_time_constant_s",
             "position_gain_per_s",
         ):
-            v = getattr(self, name)
-            if not (_is_number(v) and math.isfinite(v) and v > 0):
-                raise OptionsError(f"{name} must be finite and > 0, got {v!r}")
-        noise = self.noise_std_rad
-        if not (_is_number(noise) and math.isfinite(noise) and noise >= 0):
-            raise OptionsError(f"noise_std_rad must be finite and >= 0, got {noise!r}")
-        seed = self.seed
-        if not (isinstance(seed, Integral) and not isinstance(seed, bool) and seed >= 0):
-            raise OptionsError(f"seed must be an integer >= 0, got {seed!r}")
+            check_number(getattr(self, name), name, low=0.0, low_open=True)
+        check_number(self.noise_std_rad, "noise_std_rad", low=0.0)
+        check_integer(self.seed, "seed", low=0)
         if self.servo_rate_hz < self.host_rate_hz:
             raise OptionsError("servo_rate_hz must not be below host_rate_hz")
 
@@ -150,7 +139,7 @@ class SimulatedArm:
     def advance(self, until_s: float) -> None:
         """Run host and servo loops up to simulated time ``until_s`` [s] (the last servo tick
         at or before it); a host tick falls on the first servo tick at or after its time."""
-        if not (_is_number(until_s) and math.isfinite(until_s)):
+        if not (is_number(until_s) and math.isfinite(until_s)):
             raise InvalidInputError(f"advance: expected a finite time [s], got {until_s!r}")
         if until_s < self._time - 1e-12:
             raise InvalidInputError(f"advance: time goes backwards ({until_s} < {self._time})")

@@ -49,9 +49,7 @@ def _parser() -> argparse.ArgumentParser:
     _output_flags(exp)
 
     run = sub.add_parser("run", help="run an experiment file (TOML)")
-    run.add_argument(
-        "file", type=Path, help="experiment file (schema: selfmotion.experiments.spec)"
-    )
+    run.add_argument("file", type=Path, help="experiment file (schema: selfmotion.experiment_file)")
     run.add_argument("--out", required=True, type=Path, help="run folder")
     run.add_argument(
         "--processes", action="store_true", help="run the multi-process system, not lock-step"
@@ -113,11 +111,11 @@ def final_status(result: RunResult) -> tuple[str, str]:
     if result.lockstep is not None:
         info = result.lockstep.info
         return str(info.status), str(info.detail) or "no detail"
-    from .recording import STATUS_CODES
+    from .control.codes import StatusCode
 
-    names = {code: name for name, code in STATUS_CODES.items()}
     code = round(float(result.samples["status"][-1]))
-    return names.get(code, f"code {code}"), "last recorded sample"
+    name = StatusCode(code).label if code in set(StatusCode) else f"code {code}"
+    return name, "last recorded sample"
 
 
 def _print_run(result: RunResult) -> None:

@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import FloatArray
+from ._validate import FloatArray, check_number
 from .errors import OptionsError
 from .kinematics import Chain
 from .nullspace import RANK_RTOL, NullSpace, _null_space
@@ -75,12 +75,10 @@ class TrackerOptions:
     rank_rtol: float = RANK_RTOL
 
     def __post_init__(self) -> None:
-        if not (0.0 < self.reanchor_threshold < 1.0):
-            raise OptionsError(
-                f"reanchor_threshold must be in (0, 1), got {self.reanchor_threshold}"
+        for name in ("reanchor_threshold", "rank_rtol"):
+            check_number(
+                getattr(self, name), name, low=0.0, high=1.0, low_open=True, high_open=True
             )
-        if not (0.0 < self.rank_rtol < 1.0):
-            raise OptionsError(f"rank_rtol must be in (0, 1), got {self.rank_rtol}")
 
 
 def align_null_basis(V: FloatArray, C: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -11,11 +11,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from numbers import Real
 
 import numpy as np
 
-from ._validate import FloatArray
+from ._validate import FloatArray, is_number
 from .arm import ArmOptions, SimulatedArm
 from .control import ArmGoal, Controller, ControllerOptions, ControllerState, StepInfo
 from .errors import InvalidInputError
@@ -31,14 +30,10 @@ class GoalEvent:
     goal: ArmGoal
 
     def __post_init__(self) -> None:
-        if not (_is_number(self.time_s) and math.isfinite(self.time_s)):
+        if not (is_number(self.time_s) and math.isfinite(self.time_s)):
             raise InvalidInputError(f"time_s: expected a finite time [s], got {self.time_s!r}")
         if not isinstance(self.goal, ArmGoal):
             raise InvalidInputError(f"goal: expected an ArmGoal, got {type(self.goal).__name__}")
-
-
-def _is_number(value: object) -> bool:
-    return isinstance(value, Real) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,16 +73,16 @@ def run_lockstep(
     rate); ``record_rate_hz=None`` records every step.  Samples hold the measured θ the step
     used, the step's diagnostics and the goal in force (NaN before the first goal).
     """
-    if not (_is_number(duration_s) and math.isfinite(duration_s) and duration_s > 0):
+    if not (is_number(duration_s) and math.isfinite(duration_s) and duration_s > 0):
         raise InvalidInputError(f"duration_s must be > 0, got {duration_s}")
     if not (
-        _is_number(controller_rate_hz)
+        is_number(controller_rate_hz)
         and math.isfinite(controller_rate_hz)
         and controller_rate_hz > 0
     ):
         raise InvalidInputError(f"controller_rate_hz must be > 0, got {controller_rate_hz}")
     if record_rate_hz is not None and not (
-        _is_number(record_rate_hz) and math.isfinite(record_rate_hz) and record_rate_hz > 0
+        is_number(record_rate_hz) and math.isfinite(record_rate_hz) and record_rate_hz > 0
     ):
         raise InvalidInputError(f"record_rate_hz must be > 0 or None, got {record_rate_hz}")
     times = [e.time_s for e in schedule]

@@ -16,17 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ._validate import FloatArray
+from .control.codes import ModeCode, StatusCode
 from .errors import InvalidInputError
-
-STATUS_CODES = {
-    "idle": 0,
-    "moving": 1,
-    "reached": 2,
-    "joint_limit": 3,
-    "singular": 4,
-    "unreachable": 5,
-}
-MODE_CODES = {"stop": 0, "velocity": 1, "position": 2}
 
 _GROUPS = (
     ("theta", "n"),
@@ -132,5 +123,5 @@ def sample_row(
     for vec in (theta, x, goal_x, p, q, goal_p, theta_dot_cmd, theta_dot_meas):
         row += [float(v) for v in vec]
     row += [cos_mu, mu, epsilon, float(rank), float(anchors), goal_time, scale]
-    row += [float(MODE_CODES[mode]), float(STATUS_CODES[status])]
+    row += [float(ModeCode.of(mode)), float(StatusCode.of(status))]
     return row

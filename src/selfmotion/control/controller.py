@@ -56,22 +56,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from numbers import Real
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
-from .._validate import FloatArray
+from .._validate import FloatArray, check_integer, check_number, is_number
 from ..coordinates import SelfMotionTracker, TrackerOptions
 from ..errors import InvalidGoalError, InvalidInputError, OptionsError
 from ..kinematics import Chain
 from ..nullspace import NullSpace, _null_space
+from .codes import StatusName
 from .records import ArmGoal, CommandMode, JointCommand
 
 #: Halvings of a step that would not lower the goal error Φ before the step is dropped.
 _MAX_HALVINGS = 10
 
-Status = Literal["idle", "moving", "reached", "joint_limit", "singular", "unreachable"]
+Status = StatusName
 
 
 @dataclass(frozen=True)
@@ -108,19 +108,13 @@ class ControllerOptions:
     def __post_init__(self) -> None:
         positive = ("gain", "position_tolerance", "orientation_tolerance", "p_tolerance")
         for name in positive:
-            value = getattr(self, name)
-            if not (_is_number(value) and math.isfinite(value) and value > 0.0):
-                raise OptionsError(f"{name} must be a finite number > 0, got {value!r}")
+            check_number(getattr(self, name), name, low=0.0, low_open=True)
         for name in ("self_motion_gain", "position_mode_time", "limit_margin", "command_hold_s"):
-            value = getattr(self, name)
-            if not (_is_number(value) and math.isfinite(value) and value >= 0.0):
-                raise OptionsError(f"{name} must be a finite number >= 0, got {value!r}")
-        value = self.singular_threshold
-        if not (_is_number(value) and 0.0 <= value < 1.0):
-            raise OptionsError(f"singular_threshold must be a number in [0, 1), got {value!r}")
-        steps = self.stall_steps
-        if not (isinstance(steps, int | np.integer) and not isinstance(steps, bool) and steps >= 1):
-            raise OptionsError(f"stall_steps must be an integer >= 1, got {self.stall_steps!r}")
+            check_number(getattr(self, name), name, low=0.0)
+        check_number(
+            self.singular_threshold, "singular_threshold", low=0.0, high=1.0, high_open=True
+        )
+        check_integer(self.stall_steps, "stall_steps", low=1)
         if not isinstance(self.tracker, TrackerOptions):
             raise OptionsError(f"tracker must be TrackerOptions, got {type(self.tracker).__name__}")
 
@@ -183,11 +177,6 @@ class StepInfo:
     detail: str
     limited_joints: tuple[int, ...]
     step_fraction: float = 1.0
-
-
-def _is_number(value: object) -> bool:
-    """A real number (Python or NumPy), not a bool."""
-    return isinstance(value, Real) and not isinstance(value, bool | np.bool_)
 
 
 def _resolved_rate_matrix(ns: NullSpace, threshold: float) -> tuple[FloatArray, int]:
@@ -327,7 +316,7 @@ class Controller:
         ``goal=None`` commands a stop.  Bad goals raise :class:`InvalidGoalError`; an
         unreachable goal does not raise: the status says so.
         """
-        if not (_is_number(dt) and math.isfinite(dt) and dt > 0.0):
+        if not (is_number(dt) and math.isfinite(dt) and dt > 0.0):
             raise InvalidInputError(f"dt must be a finite period > 0 [s], got {dt!r}")
         robot = self.robot
         th = robot.check_joints(theta)

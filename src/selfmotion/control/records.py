@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -12,8 +12,9 @@ from .._validate import FloatArray, as_finite_array
 from ..errors import InvalidGoalError, InvalidInputError
 from ..kinematics import Chain
 from ..lie import check_pose, x_to_pose
+from .codes import ModeName
 
-CommandMode = Literal["velocity", "position", "stop"]
+CommandMode = ModeName
 
 #: Largest out-of-plane rotation component accepted in a goal pose for a planar task.
 PLANAR_TOLERANCE = 1e-9

@@ -5,11 +5,17 @@
 paper's printed tables (:mod:`~selfmotion.experiments.report`).
 """
 
+from ..experiment_file import (
+    BUILTIN,
+    ExperimentSpec,
+    base_rotation,
+    load_experiment,
+    parse_experiment,
+)
 from .paper import TABLES as PAPER_TABLES
 from .paper import PaperTable
 from .report import Report, build_report, write_report
 from .run import RunResult, run, run_multiprocess
-from .spec import BUILTIN, ExperimentSpec, base_rotation, load_experiment, parse_experiment
 from .tables import RunTable, build_tables
 
 __all__ = [

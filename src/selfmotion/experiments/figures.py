@@ -32,10 +32,10 @@ import numpy as np
 from .._validate import FloatArray
 from ..baselines import SingularConfigurationError, elbow_angle
 from ..errors import ExperimentError
+from ..experiment_file import ExperimentSpec, builtin_number
 from ..kinematics import Chain
 from ..recording import Samples
 from .paper import EXPERIMENT_FIGURES, column_unit, tables_of
-from .spec import ExperimentSpec, builtin_number
 from .tables import elbow_reference
 
 _ORDINAL = {1: "first", 2: "second", 3: "third", 4: "fourth", 5: "fifth"}

@@ -32,10 +32,10 @@ from .. import baselines as bl
 from ..control import ArmGoal
 from ..coordinates import SelfMotionTracker
 from ..errors import ExperimentError, SelfMotionError
+from ..experiment_file import ExperimentSpec, load_experiment
 from ..recording import Samples
 from .paper import FACTS, PaperTable, experiment_number, tables_of
 from .run import RUN_FILE, SAMPLES_FILE
-from .spec import ExperimentSpec, load_experiment
 from .tables import RunTable
 
 

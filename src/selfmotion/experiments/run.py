@@ -39,10 +39,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import ExperimentError
+from ..experiment_file import ExperimentSpec, builtin_number, load_experiment
 from ..lockstep import LockstepResult, run_lockstep
 from ..recording import Samples
 from .figures import write_arm_animation, write_figures
-from .spec import ExperimentSpec, builtin_number, load_experiment
 from .tables import RunTable, build_tables, write_tables
 
 SAMPLES_FILE = "samples.csv"

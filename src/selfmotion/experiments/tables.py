@@ -7,7 +7,7 @@ the settled state of the previous goal (the lock-step runner records the measure
 step's command acts).  A run that goes on past the last printed time gets one more row at its
 end, marked as not in the paper.  For other experiment files the rows are the moments just
 before each goal change and the end of the run.  Only the packaged experiment files are the
-paper's (:func:`~selfmotion.experiments.spec.builtin_number`); a copy keeping the name is custom.
+paper's (:func:`~selfmotion.experiment_file.builtin_number`); a copy keeping the name is custom.
 A row whose time is after the recording ended (later than the last sample plus one recording
 period 1/record_hz) is NaN (printed "—"), never the last sample's values.
 
@@ -34,10 +34,10 @@ import numpy as np
 from .._validate import FloatArray
 from ..baselines import ElbowReference, SingularConfigurationError, elbow_angle
 from ..errors import ExperimentError, SelfMotionError
+from ..experiment_file import ExperimentSpec, builtin_number
 from ..kinematics import Chain
 from ..recording import Samples
 from .paper import COLUMN_HEADINGS, TABLES, column_unit, tables_of
-from .spec import ExperimentSpec, builtin_number
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,6 @@ from .batched import (
     self_motion_samples,
 )
 from .controller import (
-    FAST_PATH_MIN_RATIO,
     MODE_NAMES,
     PATH_LIMITS,
     PATH_QR,
@@ -26,6 +25,7 @@ from .controller import (
     FastController,
     StepArrays,
 )
+from .model import FAST_PATH_MIN_RATIO
 
 __all__ = [
     "FAST_PATH_MIN_RATIO",

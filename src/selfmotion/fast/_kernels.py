@@ -62,11 +62,15 @@ BAD_THETA = 12
 BAD_DT = 13
 
 # ---------------------------------------------------------------------------- status / mode codes
-MODE_VELOCITY, MODE_POSITION, MODE_STOP = 0, 1, 2
-# fmt: off
-(STATUS_IDLE, STATUS_MOVING, STATUS_REACHED, STATUS_JOINT_LIMIT, STATUS_SINGULAR,
- STATUS_UNREACHABLE) = range(6)
-# fmt: on
+# Literal copies of selfmotion.control.codes (numba caches compiled code by value);
+# tests/test_codes.py checks them against ModeCode and StatusCode.
+MODE_STOP, MODE_VELOCITY, MODE_POSITION = 0, 1, 2
+STATUS_IDLE = 0
+STATUS_MOVING = 1
+STATUS_REACHED = 2
+STATUS_JOINT_LIMIT = 3
+STATUS_SINGULAR = 4
+STATUS_UNREACHABLE = 5
 TASK_SPATIAL, TASK_PLANAR, TASK_POINT = 0, 1, 2
 
 # ---------------------------------------------------------------------------- model header

@@ -33,7 +33,7 @@ from ..errors import InvalidInputError
 from ..kinematics import Chain
 from ..nullspace import RANK_RTOL, BatchedNullSpace, _null_space
 from ._numba import load_kernels, warm_up
-from .controller import FAST_PATH_MIN_RATIO, _build_model
+from .model import FAST_PATH_MIN_RATIO, build_model
 
 _models: weakref.WeakKeyDictionary[Chain, FloatArray] = weakref.WeakKeyDictionary()
 
@@ -82,7 +82,7 @@ class SelfMotionSamples:
 def _model(robot: Chain) -> FloatArray:
     model = _models.get(robot)
     if model is None:
-        model, _ = _build_model(robot, ControllerOptions(), load_kernels())
+        model, _ = build_model(robot, ControllerOptions(), load_kernels())
         _models[robot] = model
     return model
 
@@ -217,7 +217,7 @@ def _exercise_batched() -> None:
 
     kernels = load_kernels()
     robot = models.panda()
-    model, _ = _build_model(robot, ControllerOptions(), kernels)
+    model, _ = build_model(robot, ControllerOptions(), kernels)
     th = robot.random_configurations(4, np.random.default_rng(0))
     n, m = robot.n, robot.m
     k0 = n - m

@@ -57,95 +57,23 @@ from ..control import (
     StepInfo,
 )
 from ..control import controller as reference
+from ..control.codes import ModeCode, StatusCode
 from ..control.records import CommandMode
 from ..coordinates import SelfMotionTracker, align_null_basis
 from ..errors import InvalidGoalError, InvalidInputError
 from ..kinematics import Chain
-from ..lie import _NEAR_PI, _SMALL_ANGLE
 from ..nullspace import NullSpace, _null_space
 from ._numba import load_kernels, warm_up
+from .model import build_model
 
-#: Status names by code (``step_arrays`` returns the code).
-STATUS_NAMES: tuple[reference.Status, ...] = (
-    "idle",
-    "moving",
-    "reached",
-    "joint_limit",
-    "singular",
-    "unreachable",
-)
-#: Command modes by code.
-MODE_NAMES: tuple[CommandMode, ...] = ("velocity", "position", "stop")
-#: Smallest σ_min / σ_max the fast path runs at (module docstring, "Switch rule").
-FAST_PATH_MIN_RATIO = 1e-4
+#: Status names by code (``step_arrays`` returns a :class:`~selfmotion.control.codes.StatusCode`).
+STATUS_NAMES: tuple[reference.Status, ...] = tuple(code.label for code in StatusCode)
+#: Command modes by code (:class:`~selfmotion.control.codes.ModeCode`).
+MODE_NAMES: tuple[CommandMode, ...] = tuple(code.label for code in ModeCode)
 #: How a step ran (:attr:`StepArrays.path` is a sum of these): the QR of Jᵀ only; with
 #: LAPACK's SVD of J (the damped band, σ_min < singular_threshold σ_max); with the reference's
 #: joint-limit re-solve; the reference step itself (J near rank deficient).
 PATH_QR, PATH_SVD, PATH_LIMITS, PATH_REFERENCE = 0, 1, 2, 4
-
-_TASK_CODES = {"spatial": 0, "planar": 1, "point": 2}
-
-
-def _build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[FloatArray, Any]:
-    """The flat model buffer (chain, limits, task, options, layout) and its layout."""
-    n, m = robot.n, robot.m
-    k0 = max(n - m, 0)
-    layout = k.build_layout(n, m, k0)
-    model = np.zeros(layout.model_size)
-    k.write_layout(model, layout)
-    task = robot.task
-    comps = list(task.components) + [0] * (3 - len(task.components))
-    header = {
-        k.H_N: n,
-        k.H_M: m,
-        k.H_K0: k0,
-        k.H_KIND: _TASK_CODES[task.kind],
-        k.H_NCOMP: len(task.components),
-        k.H_COMP0: comps[0],
-        k.H_COMP0 + 1: comps[1],
-        k.H_COMP0 + 2: comps[2],
-        k.H_GAIN: options.gain,
-        k.H_SMG: options.self_motion_gain,
-        k.H_PMT: options.position_mode_time,
-        k.H_PTOL: options.position_tolerance,
-        k.H_OTOL: options.orientation_tolerance,
-        k.H_PPTOL: options.p_tolerance,
-        k.H_STALL: options.stall_steps,
-        k.H_REANCHOR: options.tracker.reanchor_threshold,
-        k.H_TRACK_RTOL: options.tracker.rank_rtol,
-        k.H_CTRL_RTOL: options.tracker.rank_rtol,
-        k.H_SING: options.singular_threshold,
-        k.H_HALVINGS: reference._MAX_HALVINGS,
-        k.H_FAST_RATIO: FAST_PATH_MIN_RATIO,
-        k.H_SMALL_ANGLE: _SMALL_ANGLE,
-        k.H_NEAR_PI: _NEAR_PI,
-    }
-    for index, value in header.items():
-        model[index] = value
-    limits = robot.position_limits
-    arrays: dict[int, Any] = {
-        k.H_ORIGINS: robot._origins,
-        k.H_TOOL: robot.tool,
-        k.H_AXES: robot._axes,
-        k.H_OFFSETS: robot._offsets,
-        k.H_REVOLUTE: robot._revolute.astype(np.float64),
-        k.H_SPEED: robot.speed_limits,
-        k.H_LOWER: limits[:, 0] + options.limit_margin,
-        k.H_UPPER: limits[:, 1] - options.limit_margin,
-        k.H_AXIS_KIND: [_axis_kind(axis) for axis in robot._axes],
-    }
-    for key, values in arrays.items():
-        offset, size = layout.slots[key]
-        model[offset : offset + size] = np.ravel(values)
-    return model, layout
-
-
-def _axis_kind(axis: FloatArray) -> int:
-    """0, 1, 2 for an axis exactly +x, +y, +z; 3 for any other (the kernels' fk shortcut)."""
-    for index in range(3):
-        if np.array_equal(axis, np.eye(3)[index]):
-            return index
-    return 3
 
 
 class StepArrays:
@@ -367,8 +295,7 @@ class FastController:
         self.options = self.reference.options
         warm_up()
         self._k = load_kernels()
-        _check_codes(self._k)
-        self._model, self._layout = _build_model(robot, self.options, self._k)
+        self._model, self._layout = build_model(robot, self.options, self._k)
         self._kernel = self._k.step_kernel
         # The kernel's dt is only its velocity-mode look-ahead: pass max(dt, command_hold_s)
         # as the reference does (a non-positive or NaN dt still reaches its BAD_DT check).
@@ -812,19 +739,6 @@ class FastController:
         )
 
 
-def _check_codes(k: Any) -> None:
-    """The kernels' status, mode and path codes are this module's."""
-    codes = (
-        k.STATUS_IDLE, k.STATUS_MOVING, k.STATUS_REACHED, k.STATUS_JOINT_LIMIT,
-        k.STATUS_SINGULAR, k.STATUS_UNREACHABLE,
-    )  # fmt: skip
-    assert codes == tuple(range(len(STATUS_NAMES)))
-    assert (k.MODE_VELOCITY, k.MODE_POSITION, k.MODE_STOP) == (0, 1, 2)
-    assert (k.PATH_QR, k.PATH_SVD, k.PATH_LIMITS, k.PATH_REFERENCE) == (
-        PATH_QR, PATH_SVD, PATH_LIMITS, PATH_REFERENCE,
-    )  # fmt: skip
-
-
 def _exercise_step() -> None:
     """One fast step on a built-in arm (for :func:`warm_up`)."""
     from .. import models
@@ -834,7 +748,7 @@ def _exercise_step() -> None:
     k = load_kernels()
     # singular_threshold 0.99 sends the step through the damped (LAPACK SVD) branch too.
     for threshold in (0.0, 0.99):
-        model, layout = _build_model(robot, ControllerOptions(singular_threshold=threshold), k)
+        model, layout = build_model(robot, ControllerOptions(singular_threshold=threshold), k)
         buffer = np.zeros(layout.buffer_size)
         goal = buffer[layout.state_size : layout.state_size + layout.goal_size]
         goal[layout.slots[k.G_ACTIVE][0]] = 1.0

@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InvalidInputError
-from ..experiments.spec import ExperimentSpec
+from ..experiment_file import ExperimentSpec
 from .layout import (
     CONTROL,
     LAUNCHER,

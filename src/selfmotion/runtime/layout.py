@@ -17,7 +17,7 @@ checked when a process attaches (:mod:`selfmotion.runtime.seqlock`), so two prog
 different layouts refuse to talk instead of misreading each other's bytes.
 
 Units: times [s] on the run's experiment clock (``time.monotonic() − t0``), angles [rad],
-joint rates [rad/s]; codes of modes and statuses are those of :mod:`selfmotion.recording`.
+joint rates [rad/s]; codes of modes and statuses are :mod:`selfmotion.control.codes`.
 """
 
 from __future__ import annotations

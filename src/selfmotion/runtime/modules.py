@@ -33,9 +33,9 @@ from numpy.typing import NDArray
 
 from ..arm import SimulatedArm
 from ..control import ArmGoal, Controller, ControllerState, JointCommand, StepInfo
-from ..control.records import CommandMode
+from ..control.codes import ModeCode, StatusCode
 from ..errors import JointLimitError, RuntimeSystemError
-from ..recording import MODE_CODES, STATUS_CODES, sample_columns, sample_row
+from ..recording import sample_columns, sample_row
 from .layout import (
     ARM,
     COMMAND,
@@ -56,8 +56,6 @@ from .seqlock import RecordReader, SeqlockRecord
 if TYPE_CHECKING:
     from ..fast import FastController
 
-MODE_NAMES: dict[int, CommandMode] = {0: "stop", 1: "velocity", 2: "position"}
-STATUS_NAMES = {code: name for name, code in STATUS_CODES.items()}
 
 #: File names the recorder writes in the output folder.
 SAMPLES_FILE = "samples.csv"
@@ -69,7 +67,8 @@ def joint_columns(n: int) -> list[str]:
     θ_1..θ_n [rad], θ̇_1..θ̇_n [rad/s]), the host command it holds (``received_count``, ``_mode``,
     ``_time`` the relay wrote it, ``_source_time`` of the controller command behind it,
     ``_stale``), the mode it executes (``active_mode``), and the newest controller command
-    (``command_count``, ``command_time``, ``command_mode``).  Modes use ``MODE_CODES``."""
+    (``command_count``, ``command_time``, ``command_mode``).  Modes are
+    :class:`~selfmotion.control.codes.ModeCode` values."""
     return (
         ["time", "arm_time"]
         + [f"theta_{i + 1}" for i in range(n)]
@@ -86,7 +85,7 @@ def joint_columns(n: int) -> list[str]:
 
 
 def _write_command(record: SeqlockRecord, buf: NDArray[np.void], command: JointCommand) -> None:
-    buf["mode"] = MODE_CODES[command.mode]
+    buf["mode"] = ModeCode.of(command.mode)
     buf["values"] = command.values
     record.write(buf)
 
@@ -119,7 +118,7 @@ class ArmModule(ModuleBody):
         self._publish(clock())
 
     def _receive(self, hc: NDArray[np.void]) -> None:
-        command = JointCommand(MODE_NAMES[int(hc["mode"])], np.array(hc["values"]))
+        command = JointCommand(ModeCode(int(hc["mode"])).label, np.array(hc["values"]))
         try:
             self.arm.send(command)
         except JointLimitError:
@@ -142,7 +141,7 @@ class ArmModule(ModuleBody):
         buf["wall_s"] = wall_s
         buf["theta"] = reading.theta
         buf["theta_dot"] = reading.theta_dot
-        buf["active_mode"] = MODE_CODES[self.arm.active_command.mode]
+        buf["active_mode"] = ModeCode.of(self.arm.active_command.mode)
         self.joints.write(buf)
 
     def extras(self, state: NDArray[np.void]) -> None:
@@ -265,7 +264,7 @@ class ControllerModule(ModuleBody):
         self._goal: ArmGoal | None = None
         self._goal_index = -1
         self._state: ControllerState | None = None
-        self.status = STATUS_CODES["idle"]
+        self.status = StatusCode.IDLE
 
     @property
     def rate_hz(self) -> float:
@@ -329,9 +328,9 @@ class ControllerModule(ModuleBody):
         s["anchors"] = info.anchors
         s["goal_time"] = info.goal_time
         s["scale"] = info.scale
-        s["mode"] = MODE_CODES[info.mode]
-        s["status"] = STATUS_CODES[info.status]
-        self.status = STATUS_CODES[info.status]
+        s["mode"] = ModeCode.of(info.mode)
+        s["status"] = StatusCode.of(info.status)
+        self.status = StatusCode.of(info.status)
         self.state_record.write(s)
 
     def extras(self, state: NDArray[np.void]) -> None:
@@ -446,8 +445,8 @@ class RecorderModule(ModuleBody):
                     int(s["anchors"]),
                     float(s["goal_time"]),
                     float(s["scale"]),
-                    MODE_NAMES[int(s["mode"])],
-                    STATUS_NAMES[int(s["status"])],
+                    ModeCode(int(s["mode"])).label,
+                    StatusCode(int(s["status"])).label,
                 )
             )
             self._samples_fh.flush()

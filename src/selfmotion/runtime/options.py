@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
 
+from .._validate import check_bool, check_integer, check_number
 from ..errors import OptionsError
-from ..experiments.spec import ExperimentSpec
+from ..experiment_file import ExperimentSpec
 
 
 @dataclass(frozen=True)
@@ -62,22 +62,13 @@ class RuntimeOptions:
             "startup_timeout_s",
             "stop_timeout_s",
         ):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise OptionsError(f"{name} must be a finite number > 0, got {value!r}")
+            check_number(getattr(self, name), name, low=0.0, low_open=True)
         for name in ("start_lead_s", "failure_grace_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
-                raise OptionsError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not (isinstance(self.stale_periods, int) and self.stale_periods >= 1):
-            raise OptionsError(f"stale_periods must be an integer >= 1, got {self.stale_periods!r}")
-        prio = self.realtime_priority
-        if prio is not None and not (isinstance(prio, int) and 1 <= prio <= 99):
-            raise OptionsError(
-                f"realtime_priority must be None or an integer in 1..99, got {prio!r}"
-            )
-        if not isinstance(self.fast_controller, bool):
-            raise OptionsError(f"fast_controller must be a bool, got {self.fast_controller!r}")
+            check_number(getattr(self, name), name, low=0.0)
+        check_integer(self.stale_periods, "stale_periods", low=1)
+        if self.realtime_priority is not None:
+            check_integer(self.realtime_priority, "realtime_priority (None or)", low=1, high=99)
+        check_bool(self.fast_controller, "fast_controller")
         if self.start_method not in ("spawn", "forkserver"):
             raise OptionsError(
                 f"start_method must be 'spawn' or 'forkserver', got {self.start_method!r}"

@@ -44,14 +44,14 @@ from typing import Any
 
 import numpy as np
 
-from .. import models
-from .._validate import FloatArray, as_finite_array
-from ..arm import ArmOptions
-from ..control import ArmGoal, ControllerOptions
-from ..coordinates import TrackerOptions
-from ..errors import ExperimentError, SelfMotionError
-from ..kinematics import Chain
-from ..lockstep import GoalEvent
+from . import models
+from ._validate import FloatArray, as_finite_array
+from .arm import ArmOptions
+from .control import ArmGoal, ControllerOptions
+from .coordinates import TrackerOptions
+from .errors import ExperimentError, SelfMotionError
+from .kinematics import Chain
+from .lockstep import GoalEvent
 
 #: Names of the experiment files shipped with the package.
 BUILTIN = ("experiment1", "experiment2", "experiment3", "experiment4", "experiment5")
@@ -98,7 +98,7 @@ def builtin_path(name: str) -> Path:
     """The path of a shipped experiment file (``experiment1`` … ``experiment5``)."""
     if name not in BUILTIN:
         raise ExperimentError(f"unknown built-in experiment {name!r}; known: {', '.join(BUILTIN)}")
-    return Path(str(resources.files("selfmotion.experiments") / "data" / f"{name}.toml"))
+    return Path(str(resources.files("selfmotion") / "experiments" / "data" / f"{name}.toml"))
 
 
 def builtin_number(spec: ExperimentSpec) -> int | None:

@@ -1,0 +1,80 @@
+"""The fast path's flat model buffer: a chain, its limits, its task and the controller's
+options packed for the kernels (:func:`build_model`), with the switch threshold they share."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._validate import FloatArray
+from ..control import ControllerOptions
+from ..control import controller as reference
+from ..kinematics import Chain
+from ..lie import _NEAR_PI, _SMALL_ANGLE
+
+#: Smallest σ_min / σ_max the fast path runs at (module docstring, "Switch rule").
+FAST_PATH_MIN_RATIO = 1e-4
+_TASK_CODES = {"spatial": 0, "planar": 1, "point": 2}
+
+
+def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[FloatArray, Any]:
+    """The flat model buffer (chain, limits, task, options, layout) and its layout."""
+    n, m = robot.n, robot.m
+    k0 = max(n - m, 0)
+    layout = k.build_layout(n, m, k0)
+    model = np.zeros(layout.model_size)
+    k.write_layout(model, layout)
+    task = robot.task
+    comps = list(task.components) + [0] * (3 - len(task.components))
+    header = {
+        k.H_N: n,
+        k.H_M: m,
+        k.H_K0: k0,
+        k.H_KIND: _TASK_CODES[task.kind],
+        k.H_NCOMP: len(task.components),
+        k.H_COMP0: comps[0],
+        k.H_COMP0 + 1: comps[1],
+        k.H_COMP0 + 2: comps[2],
+        k.H_GAIN: options.gain,
+        k.H_SMG: options.self_motion_gain,
+        k.H_PMT: options.position_mode_time,
+        k.H_PTOL: options.position_tolerance,
+        k.H_OTOL: options.orientation_tolerance,
+        k.H_PPTOL: options.p_tolerance,
+        k.H_STALL: options.stall_steps,
+        k.H_REANCHOR: options.tracker.reanchor_threshold,
+        k.H_TRACK_RTOL: options.tracker.rank_rtol,
+        k.H_CTRL_RTOL: options.tracker.rank_rtol,
+        k.H_SING: options.singular_threshold,
+        k.H_HALVINGS: reference._MAX_HALVINGS,
+        k.H_FAST_RATIO: FAST_PATH_MIN_RATIO,
+        k.H_SMALL_ANGLE: _SMALL_ANGLE,
+        k.H_NEAR_PI: _NEAR_PI,
+    }
+    for index, value in header.items():
+        model[index] = value
+    limits = robot.position_limits
+    arrays: dict[int, Any] = {
+        k.H_ORIGINS: robot._origins,
+        k.H_TOOL: robot.tool,
+        k.H_AXES: robot._axes,
+        k.H_OFFSETS: robot._offsets,
+        k.H_REVOLUTE: robot._revolute.astype(np.float64),
+        k.H_SPEED: robot.speed_limits,
+        k.H_LOWER: limits[:, 0] + options.limit_margin,
+        k.H_UPPER: limits[:, 1] - options.limit_margin,
+        k.H_AXIS_KIND: [axis_kind(axis) for axis in robot._axes],
+    }
+    for key, values in arrays.items():
+        offset, size = layout.slots[key]
+        model[offset : offset + size] = np.ravel(values)
+    return model, layout
+
+
+def axis_kind(axis: FloatArray) -> int:
+    """0, 1, 2 for an axis exactly +x, +y, +z; 3 for any other (the kernels' fk shortcut)."""
+    for index in range(3):
+        if np.array_equal(axis, np.eye(3)[index]):
+            return index
+    return 3
