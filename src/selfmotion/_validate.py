@@ -16,6 +16,24 @@ from .errors import InvalidInputError, OptionsError, SelfMotionError
 FloatArray = NDArray[np.float64]
 
 
+#: Deepest nesting :func:`as_finite_array` accepts (a joint batch is 2, a batch of poses 3).
+_MAX_NDIM = 32
+_KIND_NAMES = {
+    "b": "booleans",
+    "c": "complex numbers",
+    "U": "strings",
+    "S": "bytes",
+    "M": "dates (datetime64)",
+    "m": "durations (timedelta64)",
+    "V": "a structured array",
+}
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
 def as_finite_array(
     value: Any,
     name: str,
@@ -24,13 +42,28 @@ def as_finite_array(
 ) -> FloatArray:
     """Return ``value`` as a float64 array, checking it is finite and (optionally) its shape.
 
-    ``shape`` entries that are ``None`` accept any size on that axis.  Problems raise
-    ``error`` (a goal's fields raise InvalidGoalError, an experiment file's ExperimentError).
+    Only real numbers are accepted: integer and floating arrays (or nested lists of Python
+    numbers).  Strings (even numeric ones), booleans, complex numbers (whose imaginary part
+    a float conversion would drop), dates and times, None and ragged nestings are refused, as
+    are nestings deeper than 32.  ``shape`` entries that are ``None`` accept any size on that
+    axis.  Problems raise ``error`` (a goal's fields raise InvalidGoalError, an experiment
+    file's ExperimentError).
     """
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise error(f"{name}: expected numbers (a numeric array), got {value!r}") from exc
+        raw = np.asarray(value)
+    except (TypeError, ValueError, RecursionError) as exc:
+        raise error(f"{name}: expected numbers (a numeric array), got {_short(value)}") from exc
+    kind = raw.dtype.kind
+    if kind == "O":
+        flat = raw.ravel()
+        if not all(is_number(v) for v in flat) or raw.ndim > _MAX_NDIM:
+            raise error(f"{name}: expected numbers (a real numeric array), got {_short(value)}")
+    elif kind not in "iuf" or raw.ndim > _MAX_NDIM:
+        what = _KIND_NAMES.get(kind, f"dtype {raw.dtype}")
+        if raw.ndim > _MAX_NDIM:
+            what = f"{raw.ndim} nested levels"
+        raise error(f"{name}: expected numbers (a real numeric array), got {what}: {_short(value)}")
+    arr = np.asarray(raw, dtype=np.float64)
     if shape is not None:
         ok = arr.ndim == len(shape) and all(
             want is None or want == got for want, got in zip(shape, arr.shape, strict=False)
