@@ -1,0 +1,388 @@
+"""A physics arm behind the host interface of :class:`~selfmotion.arm.SimulatedArm`: MuJoCo.
+
+:class:`MujocoArm` has the simulated arm's interface — :meth:`~MujocoArm.send` a
+:class:`~selfmotion.JointCommand`, :meth:`~MujocoArm.advance` time, :meth:`~MujocoArm.read` the
+joints — and its host structure: a host loop at ``ArmOptions.host_rate_hz`` (28 Hz, the
+paper's 36 ms loop, Sec. 3) latches the latest command; the joint servos run at every physics
+step, ``ArmOptions.servo_rate_hz`` (≥ 500 Hz).  What differs is the plant: rigid-body dynamics
+with gravity, joint damping and rotor armature, driven by joint torques within stated limits.
+
+**The model** (:func:`build_mjcf`).  One MuJoCo body per joint, nested as the chain's A matrices
+(Eq. 54): body i sits at L_i · M_i(offset_i) in its parent and carries a hinge (revolute) or
+slide (prismatic) joint about a_i, so MuJoCo's qpos is θ and body i's world pose is U_i(θ)
+(Eqs. 56–57); a site at the tool marks the hand.  The inertia of each link comes from a capsule
+along the segment to the next joint origin (to the tool for the last link), radius
+``link_radius_m``, mass ``link_density_kg_m`` × length (at least ``min_link_mass_kg``), through
+MuJoCo's ``inertiafromgeom`` — documented estimates, not the vendors' data (the chains here
+carry no inertial data; URDF inertias are not used yet).  Contacts are off (the arm alone).
+
+**The servos** behave like an industrial host interface's joint loops.  From the latched
+command a target velocity θ̇* is formed exactly as in :class:`~selfmotion.arm.SimulatedArm`
+(velocity command; position command → clip(k_p (θ_cmd − θ), ±θ̇_max); stop → 0; saturated at
+the speed limits and counted), and the joint torque is
+
+    τ = c(θ, θ̇) + D θ̇* + M(θ) (θ̇* − θ̇) / τ_v
+
+— gravity and Coriolis compensation c (MuJoCo's ``qfrc_bias``), the joints' viscous friction D
+fed forward (as controllers with identified friction do), and a velocity loop with the time
+constant τ_v = ``velocity_time_constant_s`` through the joint-space inertia M (so an
+unsaturated joint follows θ̇* with the kinematic arm's first-order response).  τ is limited to
+the stated torque limits (:func:`torque_limits`); every physics step in which a joint's torque
+had to be limited is counted in ``torque_saturations`` — nothing is clipped silently.
+
+**Limits.**  A position command beyond a position limit raises :class:`JointLimitError` when
+it is sent, as on the simulated arm; the model's joint ranges are enforced by MuJoCo's limit
+constraint and ``limit_stops`` counts the physics steps in which a joint was at or past one.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from ._validate import FloatArray, as_finite_array, check_number, is_number
+from .arm import ArmOptions, ArmReading
+from .control.records import JointCommand
+from .errors import InvalidInputError, JointLimitError, ModelError, SelfMotionError
+from .kinematics import Chain
+
+#: The pip extra that installs MuJoCo.
+EXTRA = "mujoco"
+
+#: Published peak joint torques [N·m] of the built-in models, by chain name.  Sources:
+#: Franka Emika Panda datasheet (FCI "robot and interface specifications": 87 N·m joints 1–4,
+#: 12 N·m joints 5–7); KUKA LBR iiwa 14 R820 specification (320, 320, 176, 176, 110, 40,
+#: 40 N·m); Kinova Gen3 7-DoF user guide (large actuators 39 N·m, small 9 N·m).  Chains not
+#: listed get :func:`torque_limits`' estimate.
+PUBLISHED_TORQUE_LIMITS_NM: dict[str, tuple[float, ...]] = {
+    "panda": (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0),
+    "iiwa14": (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0),
+    "gen3": (39.0, 39.0, 39.0, 39.0, 9.0, 9.0, 9.0),
+}
+
+
+class MujocoUnavailableError(SelfMotionError, ImportError):
+    """MuJoCo, which :class:`MujocoArm` needs, is not installed (the ``mujoco`` extra)."""
+
+
+def _mujoco() -> ModuleType:
+    try:
+        return importlib.import_module("mujoco")
+    except ImportError as exc:
+        raise MujocoUnavailableError(
+            f"MujocoArm needs MuJoCo, which is not installed: pip install 'selfmotion[{EXTRA}]'"
+        ) from exc
+
+
+@dataclass(frozen=True)
+class PhysicsOptions:
+    """The physical parameters of :class:`MujocoArm`'s model (units in the names; module
+    docstring for how each is used; every default is a documented estimate).
+
+    link_radius_m: capsule radius of every link (0.045 m, a mid-size arm's link).
+    link_density_kg_m: mass per metre of link (8 kg/m: a 1 m-reach 7-joint arm of ~8–15 kg).
+    min_link_mass_kg: the least mass of a link, also the mass of a link of zero length (0.6 kg).
+    damping_nms_rad: viscous joint damping (0.5 N·m·s/rad or N·s/m).
+    armature_kgm2: reflected rotor inertia added to each joint (0.05 kg·m², a harmonic drive's
+        order of magnitude).
+    gravity_m_s2: the gravity vector in the base frame ((0, 0, −9.81)).
+    torque_limits_nm: per-joint torque limits [N·m or N]; None takes :func:`torque_limits`.
+    """
+
+    link_radius_m: float = 0.045
+    link_density_kg_m: float = 8.0
+    min_link_mass_kg: float = 0.6
+    damping_nms_rad: float = 0.5
+    armature_kgm2: float = 0.05
+    gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    torque_limits_nm: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("link_radius_m", "link_density_kg_m", "min_link_mass_kg"):
+            check_number(getattr(self, name), name, low=0.0, low_open=True)
+        for name in ("damping_nms_rad", "armature_kgm2"):
+            check_number(getattr(self, name), name, low=0.0)
+        g = as_finite_array(self.gravity_m_s2, "gravity_m_s2", (3,))
+        object.__setattr__(self, "gravity_m_s2", (float(g[0]), float(g[1]), float(g[2])))
+        if self.torque_limits_nm is not None:
+            lim = as_finite_array(self.torque_limits_nm, "torque_limits_nm", (None,))
+            if np.any(lim <= 0.0):
+                raise InvalidInputError(f"torque_limits_nm must be > 0, got {lim}")
+            object.__setattr__(self, "torque_limits_nm", tuple(float(v) for v in lim))
+
+
+def _quat(R: FloatArray) -> FloatArray:
+    """The unit quaternion (w, x, y, z) of a rotation matrix (MuJoCo's order)."""
+    mujoco = _mujoco()
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).ravel())
+    return q
+
+
+def _fmt(values: Any) -> str:
+    return " ".join(repr(float(v)) for v in np.ravel(values))
+
+
+def _body_frames(robot: Chain) -> list[FloatArray]:
+    """Body i's pose in its parent: L_i · M_i(offset_i) (module docstring)."""
+    frames = []
+    for joint in robot.joints:
+        M = np.eye(4)
+        if joint.kind == "revolute":
+            a = joint.axis
+            K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+            c, s = math.cos(joint.offset), math.sin(joint.offset)
+            M[:3, :3] = np.eye(3) + s * K + (1.0 - c) * (K @ K)
+        else:
+            M[:3, 3] = joint.axis * joint.offset
+        frames.append(joint.origin @ M)
+    return frames
+
+
+def build_mjcf(robot: Chain, physics: PhysicsOptions | None = None) -> str:
+    """The MJCF text of ``robot``'s model (module docstring): nested bodies, one joint each,
+    capsule links, the hand site ``hand`` at the tool, contacts off."""
+    opts = physics or PhysicsOptions()
+    frames = _body_frames(robot)
+    n = robot.n
+    ends = [robot.joints[i + 1].origin[:3, 3] for i in range(n - 1)] + [robot.tool[:3, 3]]
+    lines = [
+        f"<mujoco model={quoteattr(robot.name)}>",
+        '  <compiler angle="radian" inertiafromgeom="true" autolimits="true"/>',
+        f'  <option gravity="{_fmt(opts.gravity_m_s2)}"><flag contact="disable"/></option>',
+        "  <worldbody>",
+    ]
+    indent = "    "
+    for i, (joint, frame) in enumerate(zip(robot.joints, frames, strict=True)):
+        lines.append(
+            f'{indent}<body name="link{i + 1}" pos="{_fmt(frame[:3, 3])}" '
+            f'quat="{_fmt(_quat(frame[:3, :3]))}">'
+        )
+        kind = "hinge" if joint.kind == "revolute" else "slide"
+        limited = bool(np.isfinite(joint.lower) and np.isfinite(joint.upper))
+        rng = f' range="{_fmt([joint.lower, joint.upper])}"' if limited else ""
+        lines.append(
+            f'{indent}  <joint name={quoteattr(joint.name)} type="{kind}" '
+            f'axis="{_fmt(joint.axis)}" damping="{opts.damping_nms_rad!r}" '
+            f'armature="{opts.armature_kgm2!r}" limited="{str(limited).lower()}"{rng}/>'
+        )
+        end = ends[i]
+        length = float(np.linalg.norm(end))
+        mass = max(opts.min_link_mass_kg, opts.link_density_kg_m * length)
+        if length > 1e-3:
+            lines.append(
+                f'{indent}  <geom type="capsule" fromto="0 0 0 {_fmt(end)}" '
+                f'size="{opts.link_radius_m!r}" mass="{mass!r}"/>'
+            )
+        else:
+            lines.append(
+                f'{indent}  <geom type="sphere" size="{opts.link_radius_m!r}" mass="{mass!r}"/>'
+            )
+        if i == n - 1:
+            lines.append(
+                f'{indent}  <site name="hand" pos="{_fmt(robot.tool[:3, 3])}" '
+                f'quat="{_fmt(_quat(robot.tool[:3, :3]))}"/>'
+            )
+        indent += "  "
+    for _ in range(n):
+        indent = indent[:-2]
+        lines.append(f"{indent}</body>")
+    lines += ["  </worldbody>", "</mujoco>"]
+    return "\n".join(lines)
+
+
+def torque_limits(robot: Chain, physics: PhysicsOptions | None = None) -> FloatArray:
+    """Per-joint torque limits [N·m or N]: ``physics.torque_limits_nm`` if given, else the
+    published ones (:data:`PUBLISHED_TORQUE_LIMITS_NM`), else an estimate: 2.5 × the largest
+    static gravity torque of the model over 256 seeded configurations within the limits, plus
+    5 N·m — room for gravity and for accelerating at the speed limits."""
+    opts = physics or PhysicsOptions()
+    if opts.torque_limits_nm is not None:
+        lim = np.asarray(opts.torque_limits_nm, dtype=np.float64)
+        if lim.shape != (robot.n,):
+            raise InvalidInputError(
+                f"torque_limits_nm: expected {robot.n} values for {robot.name!r}, got {lim.size}"
+            )
+        return lim
+    published = PUBLISHED_TORQUE_LIMITS_NM.get(robot.name)
+    if published is not None and len(published) == robot.n:
+        return np.asarray(published, dtype=np.float64)
+    mujoco = _mujoco()
+    model = mujoco.MjModel.from_xml_string(build_mjcf(robot, opts))
+    data = mujoco.MjData(model)
+    thetas = robot.random_configurations(256, np.random.default_rng(0), margin=0.0)
+    worst = np.zeros(robot.n)
+    for theta in thetas:
+        data.qpos[:] = theta
+        data.qvel[:] = 0.0
+        mujoco.mj_forward(model, data)
+        worst = np.maximum(worst, np.abs(data.qfrc_bias))
+    return 2.5 * worst + 5.0
+
+
+class MujocoArm:
+    """The MuJoCo arm with :class:`~selfmotion.arm.SimulatedArm`'s interface (module docstring).
+
+    Counters: ``commands_latched`` (host ticks), ``speed_saturations``, ``torque_saturations``
+    and ``limit_stops`` (physics steps).  ``torques`` is the last joint torque applied [N·m].
+    """
+
+    def __init__(
+        self,
+        robot: Chain,
+        theta0: Any,
+        options: ArmOptions | None = None,
+        physics: PhysicsOptions | None = None,
+    ) -> None:
+        if not isinstance(robot, Chain):
+            raise InvalidInputError(f"robot: expected a Chain, got {type(robot).__name__}")
+        mujoco = _mujoco()
+        self.robot = robot
+        self.options = options or ArmOptions()
+        self.physics = physics or PhysicsOptions()
+        th = robot.check_joints(theta0, "theta0")
+        if th.ndim != 1:
+            raise InvalidInputError(f"theta0: expected shape ({robot.n},), got {th.shape}")
+        lim = robot.position_limits
+        if np.any(th < lim[:, 0]) or np.any(th > lim[:, 1]):
+            raise JointLimitError(f"theta0 is outside the position limits: {th}")
+        self._lower, self._upper = lim[:, 0], lim[:, 1]
+        self._speed = robot.speed_limits
+        if not np.all(np.isfinite(self._speed)):
+            raise ModelError(f"{robot.name!r}: MujocoArm needs a speed limit on every joint")
+        self.torque_limits = torque_limits(robot, self.physics)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(build_mjcf(robot, self.physics))
+        except ValueError as exc:
+            raise ModelError(f"{robot.name!r}: MuJoCo did not compile the model: {exc}") from exc
+        self.model.opt.timestep = 1.0 / self.options.servo_rate_hz
+        self.data = mujoco.MjData(self.model)
+        self.data.qpos[:] = th
+        mujoco.mj_forward(self.model, self.data)
+        self._mujoco = mujoco
+        self._M = np.zeros((robot.n, robot.n))
+        self._legacy_full_m = hasattr(self.data, "qM")
+        self._step = 0
+        self._host_period = 1.0 / self.options.host_rate_hz
+        self._servo_period = 1.0 / self.options.servo_rate_hz
+        self._next_host = 0.0
+        self._pending = JointCommand.stop(robot.n)
+        self._active = self._pending
+        self._rng = np.random.default_rng(self.options.seed)
+        self.torques = np.zeros(robot.n)
+        self.speed_saturations = 0
+        self.torque_saturations = 0
+        self.limit_stops = 0
+        self.commands_latched = 0
+
+    @property
+    def time_s(self) -> float:
+        """Simulated time [s] (physics steps × the step)."""
+        return self._step * self._servo_period
+
+    @property
+    def active_command(self) -> JointCommand:
+        """The command the servos execute (latched at the last host tick)."""
+        return self._active
+
+    def hand_pose(self) -> FloatArray:
+        """The hand's pose in the base frame from MuJoCo's own kinematics (the ``hand`` site)."""
+        T = np.eye(4)
+        site = self.model.site("hand").id
+        T[:3, :3] = self.data.site_xmat[site].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[site]
+        return T
+
+    def send(self, command: JointCommand) -> None:
+        """Queue a command for the next host tick; a position command beyond a position limit
+        raises :class:`JointLimitError` (as :meth:`SimulatedArm.send`)."""
+        if not isinstance(command, JointCommand):
+            raise InvalidInputError(
+                f"command: expected a JointCommand, got {type(command).__name__}"
+            )
+        if command.values.shape != (self.robot.n,):
+            raise InvalidInputError(
+                f"command: expected {self.robot.n} joint values, got {command.values.shape}"
+            )
+        if command.mode == "position":
+            bad = (command.values < self._lower) | (command.values > self._upper)
+            if bad.any():
+                joints = [int(i) + 1 for i in np.flatnonzero(bad)]
+                raise JointLimitError(f"position command beyond the limits on joints {joints}")
+        self._pending = command
+
+    def advance(self, until_s: float) -> None:
+        """Run host ticks and physics steps up to ``until_s`` [s] (the last step at or before
+        it); a host tick falls on the first step at or after its time."""
+        if not (is_number(until_s) and math.isfinite(until_s)):
+            raise InvalidInputError(f"advance: expected a finite time [s], got {until_s!r}")
+        if until_s < self.time_s - 1e-12:
+            raise InvalidInputError(f"advance: time goes backwards ({until_s} < {self.time_s})")
+        while (self._step + 1) * self._servo_period <= until_s + 1e-12:
+            if self.time_s + 1e-12 >= self._next_host:
+                self._active = self._pending
+                self.commands_latched += 1
+                self._next_host += self._host_period
+            self._physics_step()
+
+    def _target_velocity(self, theta: FloatArray) -> FloatArray:
+        cmd = self._active
+        if cmd.mode == "velocity":
+            target = cmd.values
+        elif cmd.mode == "position":
+            target = self.options.position_gain_per_s * (cmd.values - theta)
+            target = np.clip(target, -self._speed, self._speed)
+        else:
+            target = np.zeros(self.robot.n)
+        if np.any(np.abs(target) > self._speed):
+            self.speed_saturations += 1
+            target = np.clip(target, -self._speed, self._speed)
+        return np.asarray(target, dtype=np.float64)
+
+    def _physics_step(self) -> None:
+        mj, model, data = self._mujoco, self.model, self.data
+        # mj_step1 computes M(θ) and c(θ, θ̇) at the current state; mj_step2 integrates with
+        # the torque applied in between (MuJoCo's split step for controllers).
+        mj.mj_step1(model, data)
+        theta = np.array(data.qpos)
+        target = self._target_velocity(theta)
+        if self._legacy_full_m:  # MuJoCo 3: mj_fullM(m, dst, qM); 4: mj_fullM(m, d, dst)
+            mj.mj_fullM(model, self._M, data.qM)
+        else:
+            mj.mj_fullM(model, data, self._M)
+        tau_v = self.options.velocity_time_constant_s
+        tau = data.qfrc_bias + self.physics.damping_nms_rad * target
+        tau = tau + self._M @ (target - data.qvel) / tau_v
+        over = np.abs(tau) > self.torque_limits
+        if over.any():
+            self.torque_saturations += 1
+            tau = np.clip(tau, -self.torque_limits, self.torque_limits)
+        data.qfrc_applied[:] = tau
+        self.torques = tau
+        mj.mj_step2(model, data)
+        self._step += 1
+        if np.any(data.qpos >= self._upper) or np.any(data.qpos <= self._lower):
+            self.limit_stops += 1
+
+    def read(self) -> ArmReading:
+        """Measured joints (with noise if configured) and velocities at the current time."""
+        theta = np.array(self.data.qpos)
+        if self.options.noise_std_rad > 0:
+            theta = theta + self._rng.normal(0.0, self.options.noise_std_rad, theta.shape)
+        return ArmReading(self.time_s, theta, np.array(self.data.qvel))
+
+
+__all__ = [
+    "PUBLISHED_TORQUE_LIMITS_NM",
+    "MujocoArm",
+    "MujocoUnavailableError",
+    "PhysicsOptions",
+    "build_mjcf",
+    "torque_limits",
+]

@@ -1,0 +1,198 @@
+"""MujocoArm: the physics arm behind the simulated arm's host interface."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import selfmotion as sm
+from selfmotion.arm import ArmOptions, SimulatedArm
+
+mujoco = pytest.importorskip("mujoco")
+
+from selfmotion.mujoco_arm import (  # noqa: E402
+    MujocoArm,
+    PhysicsOptions,
+    build_mjcf,
+    torque_limits,
+)
+
+MODELS = [
+    "panda",
+    "iiwa14",
+    "gen3",
+    "rrc_k1207",
+    "rrc_k1607",
+    "ur5",
+    "planar3r",
+    "prismatic_revolute",
+]
+THETA = np.array([0.1, -0.3, 0.2, -1.8, 0.1, 1.6, 0.3])
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_mujoco_bodies_are_the_chains_partial_products(name: str) -> None:
+    """The MJCF built from a chain puts the hand site at T(θ) (Eq. 54) and body i at U_i(θ)
+    (Eqs. 56–57) for random θ: MuJoCo's kinematics equal ours to 1e-12."""
+    robot = getattr(sm.models, name)()
+    model = mujoco.MjModel.from_xml_string(build_mjcf(robot))
+    data = mujoco.MjData(model)
+    worst = 0.0
+    for theta in robot.random_configurations(20, np.random.default_rng(5), margin=0.0):
+        data.qpos[:] = theta
+        mujoco.mj_kinematics(model, data)
+        U = robot.partial_products(theta)
+        for i in range(robot.n):
+            body = model.body(f"link{i + 1}").id
+            worst = max(worst, float(np.max(np.abs(data.xpos[body] - U[i, :3, 3]))))
+            worst = max(worst, float(np.max(np.abs(data.xmat[body].reshape(3, 3) - U[i, :3, :3]))))
+        site = model.site("hand").id
+        T = robot.fk(theta)
+        worst = max(worst, float(np.max(np.abs(data.site_xpos[site] - T[:3, 3]))))
+    print(f"{name}: worst body/hand pose difference {worst:.2e}")
+    assert worst < 1e-12
+
+
+def test_a_stop_holds_the_arm_against_gravity() -> None:
+    """With gravity compensation a stop command holds the Panda where it is (< 1e-9 rad in
+    2 s) with torques within the limits."""
+    arm = MujocoArm(sm.models.panda(), THETA)
+    arm.advance(2.0)
+    drift = float(np.max(np.abs(arm.read().theta - THETA)))
+    print(f"drift {drift:.2e} rad, torques {np.round(arm.torques, 2)}")
+    assert drift < 1e-9
+    assert np.all(np.abs(arm.torques) <= arm.torque_limits)
+    assert arm.torque_saturations == 0
+    assert np.abs(arm.torques[1]) > 1.0  # gravity really acts on the shoulder
+
+
+def test_velocity_commands_are_followed_and_speed_saturation_is_counted() -> None:
+    """A velocity command within the limits is reached in steady state (1e-9 rad/s); one
+    beyond a speed limit is saturated at the limit and counted, never silently."""
+    robot = sm.models.panda()
+    arm = MujocoArm(robot, THETA)
+    arm.send(sm.JointCommand("velocity", np.full(7, 0.3)))
+    arm.advance(0.5)
+    np.testing.assert_allclose(arm.read().theta_dot, 0.3, atol=1e-9)
+    assert arm.speed_saturations == 0
+    too_fast = np.zeros(7)
+    too_fast[6] = 10.0
+    arm.send(sm.JointCommand("velocity", too_fast))
+    arm.advance(0.8)
+    assert arm.speed_saturations > 0
+    assert abs(arm.read().theta_dot[6]) <= robot.speed_limits[6] + 1e-9
+
+
+def test_torque_limits_bind_and_are_counted() -> None:
+    """With torque limits too small for gravity the arm sags, the torque stays within the
+    limit at every step, and torque_saturations counts it."""
+    robot = sm.models.panda()
+    small = tuple([1.0] * 7)
+    arm = MujocoArm(robot, THETA, physics=PhysicsOptions(torque_limits_nm=small))
+    for k in range(1, 50):
+        arm.advance(k * 0.01)
+        assert np.all(np.abs(arm.torques) <= 1.0 + 1e-12)
+    assert arm.torque_saturations > 0
+    assert float(np.max(np.abs(arm.read().theta - THETA))) > 1e-3
+
+
+def test_a_position_command_past_a_limit_raises_as_on_the_simulated_arm() -> None:
+    """JointLimitError names the joint, as SimulatedArm.send does."""
+    robot = sm.models.panda()
+    arm = MujocoArm(robot, THETA)
+    beyond = THETA.copy()
+    beyond[3] = robot.position_limits[3, 1] + 0.1
+    with pytest.raises(sm.JointLimitError, match="joints \\[4\\]"):
+        arm.send(sm.JointCommand("position", beyond))
+
+
+def test_a_deterministic_run_repeats_bit_for_bit() -> None:
+    """Two runs with the same commands give the same joints, velocities and torques exactly."""
+
+    def run() -> tuple[np.ndarray, np.ndarray]:
+        arm = MujocoArm(sm.models.iiwa14(), np.zeros(7) + 0.2, ArmOptions(noise_std_rad=1e-4))
+        readings = []
+        for k in range(40):
+            arm.send(sm.JointCommand("velocity", 0.2 * np.sin(np.arange(7) + k / 5)))
+            arm.advance((k + 1) / 60)
+            readings.append(arm.read().theta)
+        return np.array(readings), arm.torques.copy()
+
+    a, b = run(), run()
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def _elbow_swing(
+    arm: MujocoArm | SimulatedArm, robot: sm.Chain, theta0: np.ndarray
+) -> tuple[str, float, float]:
+    """Run the controller at 60 Hz on ``arm`` toward p = 0.5 at the start pose: (status,
+    final p, worst hand distance from the start [m])."""
+    ctrl = sm.Controller(robot)
+    state = ctrl.start(theta0)
+    goal = sm.ArmGoal(pose=robot.fk(theta0), p=[0.5])
+    assert goal.pose is not None
+    dt = 1 / 60
+    worst_hand = 0.0
+    status = "idle"
+    for k in range(600):
+        command, state, info = ctrl.step(state, goal, arm.read().theta, dt)
+        status = info.status
+        if status == "reached":
+            break
+        arm.send(command)
+        arm.advance((k + 1) * dt)
+        if isinstance(arm, MujocoArm):
+            assert np.all(np.abs(arm.torques) <= arm.torque_limits)
+        hand = robot.fk(arm.read().theta)[:3, 3]
+        worst_hand = max(worst_hand, float(np.linalg.norm(hand - goal.pose[:3, 3])))
+    return status, float(state.p[0]), worst_hand
+
+
+def test_the_controller_swings_the_elbow_on_the_physics_arm_as_on_the_kinematic_one() -> None:
+    """The paper's controller on MujocoArm at 60 Hz reaches a self-motion goal p = 0.5 at the
+    start pose, with torques within their limits, and the hand's excursion on the way is that
+    of the kinematic SimulatedArm within 1 mm (printed side by side: issue 10 is about
+    making both small)."""
+    robot = sm.models.iiwa14()
+    theta0 = np.array([0.2, 0.6, 0.1, -1.3, 0.2, 0.9, 0.1])
+    physics = _elbow_swing(MujocoArm(robot, theta0), robot, theta0)
+    kinematic = _elbow_swing(SimulatedArm(robot, theta0), robot, theta0)
+    print(f"MujocoArm: {physics}; SimulatedArm: {kinematic}")
+    for status, p, _ in (physics, kinematic):
+        assert status == "reached" and abs(p - 0.5) < 1e-4
+    assert abs(physics[2] - kinematic[2]) < 1e-3
+
+
+def test_estimated_torque_limits_cover_gravity() -> None:
+    """For a model without published torques the estimate exceeds the largest static gravity
+    torque (it is 2.5× that plus 5 N·m)."""
+    robot = sm.models.rrc_k1207()
+    lim = torque_limits(robot)
+    model = mujoco.MjModel.from_xml_string(build_mjcf(robot))
+    data = mujoco.MjData(model)
+    for theta in robot.random_configurations(50, np.random.default_rng(9), margin=0.0):
+        data.qpos[:] = theta
+        mujoco.mj_forward(model, data)
+        assert np.all(np.abs(data.qfrc_bias) < lim)
+
+
+@pytest.mark.parametrize(
+    ("make", "error"),
+    [
+        (lambda: MujocoArm("panda", THETA), sm.InvalidInputError),  # type: ignore[arg-type]
+        (lambda: MujocoArm(sm.models.panda(), np.zeros(7)), sm.JointLimitError),
+        (lambda: PhysicsOptions(link_radius_m=0.0), sm.OptionsError),
+        (lambda: PhysicsOptions(torque_limits_nm=(1.0, -1.0)), sm.InvalidInputError),
+        (
+            lambda: MujocoArm(
+                sm.models.panda(), THETA, physics=PhysicsOptions(torque_limits_nm=(1.0,))
+            ),
+            sm.InvalidInputError,
+        ),
+        (lambda: MujocoArm(sm.models.panda(), THETA).advance(float("nan")), sm.InvalidInputError),
+    ],
+)
+def test_bad_input_raises_named_errors(make: object, error: type[Exception]) -> None:
+    """Bad robots, joints, options and times raise the project's named errors."""
+    with pytest.raises(error):
+        make()  # type: ignore[operator]
