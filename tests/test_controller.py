@@ -35,7 +35,7 @@ from scipy.spatial.transform import Rotation
 import selfmotion as sm
 from selfmotion.arm import SimulatedArm
 from selfmotion.control.codes import ModeCode, StatusCode
-from selfmotion.control.controller import _resolve_with_limits
+from selfmotion.control.limits import resolve_with_limits
 from selfmotion.lockstep import GoalEvent, LockstepResult, run_lockstep
 
 K1207_THETA0 = np.array([0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3])
@@ -581,7 +581,7 @@ def test_locked_joint_stops_exactly_at_its_limit_and_the_rest_keep_the_task() ->
         upper[i] = theta[i] + 0.3 * first[i] * horizon
     else:
         lower[i] = theta[i] + 0.3 * first[i] * horizon
-    v, locked = _resolve_with_limits(
+    v, locked = resolve_with_limits(
         theta, J, Q, np.zeros(7), first, lower, upper, robot.speed_limits, horizon, 1e-9
     )
     assert locked == (i,)

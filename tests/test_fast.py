@@ -27,6 +27,7 @@ pytest.importorskip("numba", reason="the fast path needs numba (the 'fast' extra
 
 import selfmotion as sm
 from selfmotion import fast
+from selfmotion.control.descent import merit
 from selfmotion.coordinates import align_null_basis
 from selfmotion.lie import exp_se3
 
@@ -98,11 +99,14 @@ def is_rounding_tie(case: Any, expected: Any, fraction: float) -> bool:
     robot = ctrl.robot
     tracker = new_state.tracker
     T_goal = goal.target_pose(robot)
-    horizon = 1.0 / ctrl.options.gain if info.mode == "position" else dt
+    opts = ctrl.options
+    # The controller's look-ahead: 1/gain in position mode, max(dt, command_hold_s) else.
+    horizon = 1.0 / opts.gain if info.mode == "position" else max(dt, opts.command_hold_s)
     trial = theta + fraction * (info.theta_dot / info.step_fraction) * horizon
-    phi0 = ctrl._merit(robot.task.error(T_goal, tracker.T), goal.p - tracker.p)
+    gain = opts.self_motion_gain
+    phi0 = merit(robot.task.error(T_goal, tracker.T), goal.p - tracker.p, gain)
     dp1 = goal.p - (tracker.p + tracker.C @ (trial - theta))
-    phi1 = ctrl._merit(robot.task.error(T_goal, robot.fk(trial)), dp1)
+    phi1 = merit(robot.task.error(T_goal, robot.fk(trial)), dp1, gain)
     return abs(phi1 - phi0) <= 1e-12 * phi0
 
 
@@ -287,7 +291,7 @@ def step_both(
     ws = fst.arrays_from_state(state)
     ws.set_goal(goal)
     fst.step_arrays(ws, theta, 1 / 60)
-    lazy = bool(ws.out[fst._slot[fst._k.O_SV_VALID][0]] == 0.0)
+    lazy = bool(ws.out[fst.compiled.index(fst.compiled.kernels.O_SV_VALID)] == 0.0)
     assert_arrays_equal(ws, expected, case)
     return expected, lazy, ws
 
@@ -467,7 +471,7 @@ def test_other_argument_types_never_compile_a_new_kernel() -> None:
     """After warm-up, θ as a list, an int array or a strided view is converted, not compiled
     for: each kernel keeps its single signature."""
     _, fst = controllers("panda", "default")
-    kernels = fst._k
+    kernels = fst.compiled.kernels
     before = {
         name: len(getattr(kernels, name).signatures) for name in ("step_kernel", "finish_kernel")
     }
@@ -609,9 +613,10 @@ def test_batched_inputs_are_checked() -> None:
         fast.jacobians_and_null_vectors(robot, np.zeros((3, 7)), threads=0)
 
 
-def test_tracker_options_differing_from_the_controller_use_the_reference() -> None:
-    """A state whose tracker has other options (here a re-anchoring threshold of 0.9) is
-    stepped by the reference rules, not the controller's."""
+def test_a_state_of_other_tracker_options_is_refused_by_both_controllers() -> None:
+    """A state whose tracker has other options (here a re-anchoring threshold of 0.9) is not
+    this controller's: both step APIs and arrays_from_state raise InvalidStateError, with the
+    reference's message."""
     robot = ROBOTS["panda"]
     ref, fst = controllers("panda", "default")
     theta = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
@@ -619,6 +624,10 @@ def test_tracker_options_differing_from_the_controller_use_the_reference() -> No
     state = replace(ref.start(theta), tracker=tracker)
     goal = sm.ArmGoal(pose=robot.fk(theta), p=[0.0])
     moved = theta + 0.3
-    assert_step_equal(fst.step(state, goal, moved, 0.01), ref.step(state, goal, moved, 0.01))
-    with pytest.raises(sm.InvalidInputError):
+    with pytest.raises(sm.InvalidStateError, match="tracker has other options") as expected:
+        ref.step(state, goal, moved, 0.01)
+    with pytest.raises(sm.InvalidStateError) as got:
+        fst.step(state, goal, moved, 0.01)
+    assert str(got.value) == str(expected.value)
+    with pytest.raises(sm.InvalidStateError):
         fst.arrays_from_state(state)

@@ -13,13 +13,13 @@ from .errors import (
     InvalidGoalError,
     InvalidInputError,
     InvalidRotationError,
+    InvalidStateError,
     JointLimitError,
     ModelError,
     OptionsError,
     RuntimeSystemError,
     SelfMotionError,
     SingularConfigurationError,
-    UnreachableGoalError,
 )
 from .kinematics import Chain, Joint, TaskSpace
 from .nullspace import NullSpace, null_space, null_spaces
@@ -37,6 +37,7 @@ __all__ = [
     "InvalidGoalError",
     "InvalidInputError",
     "InvalidRotationError",
+    "InvalidStateError",
     "Joint",
     "JointCommand",
     "JointLimitError",
@@ -50,7 +51,6 @@ __all__ = [
     "StepInfo",
     "TaskSpace",
     "TrackerOptions",
-    "UnreachableGoalError",
     "__version__",
     "baselines",
     "lie",

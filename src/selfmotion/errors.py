@@ -23,8 +23,9 @@ class InvalidGoalError(InvalidInputError):
     """A goal (pose, x or p) is malformed: not finite, wrong size, or not a rotation."""
 
 
-class UnreachableGoalError(SelfMotionError):
-    """A goal cannot be reached (outside the workspace or behind joint limits)."""
+class InvalidStateError(InvalidInputError):
+    """A controller state handed to a step is not this controller's: not a ``ControllerState``,
+    or made for another robot (another ``Chain``) or with other options."""
 
 
 class JointLimitError(SelfMotionError):

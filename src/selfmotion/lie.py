@@ -24,10 +24,12 @@ from .errors import InvalidRotationError
 #: Largest accepted ``‖RᵀR − I‖_max`` for a matrix taken as a rotation.
 ROTATION_TOLERANCE = 1e-6
 
-# Below this angle [rad] the Taylor series of the sinc-like coefficients are used.
-_SMALL_ANGLE = 1e-4
-# Above π minus this margin [rad] the axis is recovered from the symmetric part of R.
-_NEAR_PI = 1e-3
+#: Below this angle [rad] the Taylor series of the sinc-like coefficients are used (published
+#: for the fast path, whose logarithm takes the same branches).
+SMALL_ANGLE = 1e-4
+#: Above π minus this margin [rad] the axis is recovered from the symmetric part of R
+#: (published for the fast path).
+NEAR_PI = 1e-3
 
 
 def hat(w: Any) -> FloatArray:
@@ -99,7 +101,7 @@ def _exp_so3(w: FloatArray) -> FloatArray:
     th2 = float(w @ w)
     th = math.sqrt(th2)
     W = hat(w)
-    if th < _SMALL_ANGLE:
+    if th < SMALL_ANGLE:
         a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
         b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
     else:
@@ -123,9 +125,9 @@ def _log_so3(R: FloatArray) -> FloatArray:
     sin_th = math.sqrt(float(s @ s))
     cos_th = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
     th = math.atan2(sin_th, cos_th)
-    if th < _SMALL_ANGLE:
+    if th < SMALL_ANGLE:
         return s * (1.0 + th * th / 6.0 + 7.0 * th**4 / 360.0)
-    if th < math.pi - _NEAR_PI:
+    if th < math.pi - NEAR_PI:
         return s * (th / sin_th)
     # Near π: R + Rᵀ = 2 cos θ I + 2 (1 − cos θ) a aᵀ.
     M = (0.5 * (R + R.T) - cos_th * np.eye(3)) / (1.0 - cos_th)
@@ -141,7 +143,7 @@ def _log_so3(R: FloatArray) -> FloatArray:
 def _left_jacobian_coefficients(th: float) -> tuple[float, float]:
     """(b, c) with V = I + b W + c W², the SE(3) left Jacobian of SO(3) at angle θ."""
     th2 = th * th
-    if th < _SMALL_ANGLE:
+    if th < SMALL_ANGLE:
         return 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
     # 1 − cos θ = 2 sin²(θ/2) avoids the cancellation that costs eps/θ² of relative accuracy.
     s = math.sin(0.5 * th)
@@ -177,7 +179,7 @@ def _log_se3(T: FloatArray) -> FloatArray:
     d = T[:3, 3]
     # V⁻¹ = I − W/2 + e W², e = (1 − θ sin θ / (2 (1 − cos θ))) / θ² = (1 − (θ/2) cot(θ/2)) / θ²;
     # the half-angle form avoids the cancellation in 1 − cos θ.
-    if th < _SMALL_ANGLE:
+    if th < SMALL_ANGLE:
         e = 1.0 / 12.0 + th * th / 720.0
     else:
         half = 0.5 * th

@@ -39,7 +39,7 @@ truncated J⁺.
 E Q + F q̇ is a descent direction of Φ to first order where dQ ≈ −J dθ and C ≈ B (J E ⪰ 0,
 B F = I), so on the way to a reachable goal the step θ + θ̇ h (h the look-ahead) lowers Φ.
 Where the linearisation fails (a fold of the workspace boundary, a joint limit) the step is
-halved until it does, at most ``_MAX_HALVINGS`` times, else dropped; ``step_fraction``
+halved until it does, at most ``MAX_HALVINGS`` (10) times, else dropped; ``step_fraction``
 reports the factor (1 on every approach to the tests' reachable goals).  Skipped once the
 goal is reached.
 
@@ -50,220 +50,49 @@ says why).  Once a goal is unreachable the command is "stop": the arm rests wher
 closest rather than hunt around the closest point (with the host interface's latency it
 would).  With ``self_motion_gain = 0`` (Whitney's J⁺) p is not controlled and its error does
 not enter the status.
+
+**Stages.**  :meth:`Controller.step` runs these pure functions in order, each a module of its
+own; the fast kernel (``selfmotion.fast``) has a section of the same name for each, in the
+same order, so a difference between the two points at a stage:
+
+==========  ==============================================  ===================================
+stage       function                                        computes
+==========  ==============================================  ===================================
+tracker     ``SelfMotionTracker.update``                    T, J, V, B aligned to C, p, q
+idle        :func:`~selfmotion.control.finish.idle_step`    the step without a goal (stop)
+law         :func:`~selfmotion.control.law.control_law`     Q, p^G − p, E, Δθ, θ̇, goal time,
+                                                            scale, mode, look-ahead
+limits      :func:`~.limits.resolve_with_limits`            θ̇ within speed and position limits
+progress    :func:`~.progress.pose_errors`,                 errors, the stall rule
+            :func:`~.progress.goal_error`,
+            :func:`~.progress.track_progress`
+status      :func:`~selfmotion.control.finish.step_status`  reached, moving, ..., unreachable
+descent     :func:`~.descent.descent_fraction`              the line search on Φ
+command     :func:`~.finish.joint_command`                  the joint command
+==========  ==============================================  ===================================
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
-import numpy as np
-
-from .._validate import FloatArray, check_integer, check_number, is_number
-from ..coordinates import SelfMotionTracker, TrackerOptions
+from .._validate import as_finite_array, is_number
+from ..coordinates import SelfMotionTracker
 from ..errors import InvalidGoalError, InvalidInputError, OptionsError
 from ..kinematics import Chain
-from ..nullspace import NullSpace, _null_space
 from .codes import StatusName
-from .records import ArmGoal, CommandMode, JointCommand
-
-#: Halvings of a step that would not lower the goal error Φ before the step is dropped.
-_MAX_HALVINGS = 10
+from .descent import descent_fraction
+from .finish import idle_step, joint_command, step_status
+from .law import control_law
+from .limits import JointBounds, resolve_with_limits
+from .options import ControllerOptions
+from .progress import goal_error, goal_key, pose_errors, track_progress
+from .records import ArmGoal, JointCommand
+from .state import ControllerState, StepInfo, check_state, tracker_facts
 
 Status = StatusName
-
-
-@dataclass(frozen=True)
-class ControllerOptions:
-    """Validated options of :class:`Controller` (units in brackets).
-
-    gain: [1/s] rate on the task correction Q (1 = the paper's "reach T^C in one second").
-    self_motion_gain: [1/s] rate on p^G − p (Eq. 65; 1 in the paper, 0 gives Whitney's J⁺).
-    position_mode_time: [s] send position commands when the goal time is below this.
-    position_tolerance: [m] translation error below which the hand is at the goal.
-    orientation_tolerance: [rad] rotation error below which the hand is at the goal.
-    p_tolerance: [rad] |p^G − p| below which the self-motion is at the goal.
-    limit_margin: [rad or m] commanded positions stay this far inside the position limits.
-    singular_threshold: [-] σ_i / σ_max of J below which E damps direction i (module docstring;
-        0 gives the plain truncated J⁺ everywhere).
-    stall_steps: [steps] no 1 % improvement of the goal error for this many steps → unreachable.
-    command_hold_s: [s] how long the arm may keep executing a velocity command (the look-ahead
-        of the position-limit check); default two host periods of the paper's 28 Hz interface.
-    tracker: options of the self-motion tracker (re-anchoring threshold, rank tolerance).
-    """
-
-    gain: float = 1.0
-    self_motion_gain: float = 1.0
-    position_mode_time: float = 0.1
-    position_tolerance: float = 1e-4
-    orientation_tolerance: float = 1e-4
-    p_tolerance: float = 1e-4
-    limit_margin: float = 0.0
-    singular_threshold: float = 0.01
-    stall_steps: int = 180
-    command_hold_s: float = 0.072
-    tracker: TrackerOptions = field(default_factory=TrackerOptions)
-
-    def __post_init__(self) -> None:
-        positive = ("gain", "position_tolerance", "orientation_tolerance", "p_tolerance")
-        for name in positive:
-            check_number(getattr(self, name), name, low=0.0, low_open=True)
-        for name in ("self_motion_gain", "position_mode_time", "limit_margin", "command_hold_s"):
-            check_number(getattr(self, name), name, low=0.0)
-        check_number(
-            self.singular_threshold, "singular_threshold", low=0.0, high=1.0, high_open=True
-        )
-        check_integer(self.stall_steps, "stall_steps", low=1)
-        if not isinstance(self.tracker, TrackerOptions):
-            raise OptionsError(f"tracker must be TrackerOptions, got {type(self.tracker).__name__}")
-
-
-@dataclass(frozen=True, eq=False)
-class ControllerState:
-    """What the controller carries between steps (the paper's aState, with the tracker)."""
-
-    tracker: SelfMotionTracker
-    steps: int = 0
-    goal_key: bytes = b""
-    best_error: float = math.inf
-    steps_without_progress: int = 0
-
-    @property
-    def p(self) -> FloatArray:
-        """Self-motion coordinates p (Eq. 28)."""
-        return self.tracker.p
-
-    @property
-    def q(self) -> FloatArray:
-        """Self-motion parameters q (Eq. 26)."""
-        return self.tracker.q
-
-    @property
-    def theta(self) -> FloatArray:
-        """The joints of the last step."""
-        return self.tracker.theta
-
-
-@dataclass(frozen=True, eq=False)
-class StepInfo:
-    """Diagnostics of one step (units: rad, m, s; module docstring for the terms).
-
-    ``task_error`` Q (Eq. 64), ``p_error`` p^G − p (Eq. 65), ``joint_correction`` Δθ = E Q + F q̇
-    (Eq. 25), ``theta_dot`` the commanded rate after scaling, limits and the descent check,
-    ``goal_time`` [s], ``scale`` the speed-limit factor, ``limited_joints`` 0-based indices of
-    joints stopped at a position limit, ``step_fraction`` the descent check's factor.
-    """
-
-    x: FloatArray
-    p: FloatArray
-    q: FloatArray
-    cos_mu: float
-    mu: float
-    epsilon: float
-    rank: int
-    k: int
-    anchors: int
-    task_error: FloatArray
-    p_error: FloatArray
-    translation_error: float
-    orientation_error: float
-    joint_correction: FloatArray
-    theta_dot: FloatArray
-    goal_time: float
-    scale: float
-    mode: CommandMode
-    status: Status
-    detail: str
-    limited_joints: tuple[int, ...]
-    step_fraction: float = 1.0
-
-
-def _resolved_rate_matrix(ns: NullSpace, threshold: float) -> tuple[FloatArray, int]:
-    """E (n, m): J⁺ truncated at the rank, damped below threshold · σ_max; and the number of
-    damped directions (module docstring, "Near singularities").  Reuses the tracker's SVD.
-
-    E = Σ_i g(σ_i) v_i u_iᵀ over the r = rank singular values, with g(σ) = 1/σ for σ ≥ σ₀ and
-    σ/σ₀² below σ₀ = threshold · σ_max.  With nothing damped this is ``ns.pinv`` exactly.
-    """
-    s = ns.singular_values
-    r = ns.rank
-    if r == 0:
-        return ns.pinv, 0
-    s0 = threshold * s[0]
-    sr = s[:r]
-    damped = sr < s0
-    if not damped.any():
-        return ns.pinv, 0
-    g = np.where(damped, sr / (s0 * s0), 1.0 / sr)
-    return (ns.row_basis * g) @ ns.left[:, :r].T, int(np.count_nonzero(damped))
-
-
-def _tracker_facts(tracker: SelfMotionTracker) -> dict[str, Any]:
-    """The StepInfo fields that come straight from the tracker (the paper's aState)."""
-    return {
-        "x": tracker.x,
-        "p": tracker.p,
-        "q": tracker.q,
-        "cos_mu": tracker.cos_mu,
-        "mu": tracker.mu,
-        "epsilon": tracker.epsilon,
-        "rank": tracker.rank,
-        "k": tracker.k,
-        "anchors": tracker.anchors,
-    }
-
-
-def _goal_key(T_goal: FloatArray, p_goal: FloatArray) -> bytes:
-    return T_goal.tobytes() + p_goal.tobytes()
-
-
-def _resolve_with_limits(
-    theta: FloatArray,
-    J: FloatArray,
-    Q: FloatArray,
-    null_motion: FloatArray,
-    first: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    speed: FloatArray,
-    horizon: float,
-    rtol: float,
-    threshold: float = 0.0,
-) -> tuple[FloatArray, tuple[int, ...]]:
-    """θ̇ within speed limits whose motion over ``horizon`` [s] stays inside [lower, upper].
-
-    ``first`` is the unconstrained θ̇ (gain · E Q + F q̇); locked joints stop at their limit and
-    the rest re-solve the task and the self-motion (module docstring):
-    θ̇_f = E_f (Q − J_l θ̇_l) + N_f N_fᵀ (F q̇)_f with E_f the (damped, ``threshold``) J_f⁺.
-    Returns θ̇ and the locked joints (0-based).
-    """
-    n = theta.size
-    v = first / max(1.0, float(np.max(np.abs(first) / speed)))
-    locked = np.zeros(n, dtype=bool)
-    v_locked = np.zeros(n)
-    for _ in range(n):
-        reach = theta + v * horizon
-        over = (~locked) & ((reach > upper) | (reach < lower))
-        if not over.any():
-            break
-        bound = np.where(reach > upper, upper, lower)
-        v_locked = np.where(over, np.clip((bound - theta) / horizon, -speed, speed), v_locked)
-        locked |= over
-        free = ~locked
-        if not free.any():
-            v = v_locked
-            break
-        Jf = J[:, free]
-        nsf = _null_space(Jf, rtol)
-        Ef, _ = _resolved_rate_matrix(nsf, threshold)
-        residual = Q - J[:, locked] @ v_locked[locked]
-        Nf = nsf.V
-        vf = Ef @ residual + Nf @ (Nf.T @ null_motion[free])
-        vf = vf / max(1.0, float(np.max(np.abs(vf) / speed[free])))
-        v = v_locked.copy()
-        v[free] = vf
-    return v, tuple(int(i) for i in np.flatnonzero(locked))
 
 
 class Controller:
@@ -283,120 +112,93 @@ class Controller:
     """
 
     def __init__(self, robot: Chain, options: ControllerOptions | None = None) -> None:
+        if not isinstance(robot, Chain):
+            raise InvalidInputError(f"robot must be a Chain, got {type(robot).__name__}")
+        if options is not None and not isinstance(options, ControllerOptions):
+            raise OptionsError(f"options must be ControllerOptions, got {type(options).__name__}")
         self.robot = robot
         self.options = options or ControllerOptions()
-        limits = robot.position_limits
-        self._lower = limits[:, 0] + self.options.limit_margin
-        self._upper = limits[:, 1] - self.options.limit_margin
-        self._speed = robot.speed_limits
-        tight = np.flatnonzero(self._lower >= self._upper)
-        if tight.size:
-            raise OptionsError(
-                f"limit_margin = {self.options.limit_margin} leaves no room between the position "
-                f"limits of joints {[int(i) + 1 for i in tight]} "
-                f"({limits[tight].tolist()})"
-            )
-        unlimited = np.flatnonzero(~np.isfinite(self._speed))
-        if unlimited.size:
-            raise OptionsError(
-                f"{robot.name!r}: joints {[int(i) + 1 for i in unlimited]} have no speed limit; "
-                "the controller needs one per joint (its speed scaling, goal time and command "
-                "mode rest on them): build the chain with speed_limits or use with_limits()"
-            )
+        #: The position limits (shrunk by the limit margin) and speed limits every command
+        #: stays within (also the fast path's).
+        margin = self.options.limit_margin
+        self.bounds = JointBounds.of(robot, margin).check(robot, margin)
 
     def start(self, theta0: Any, C: Any | None = None) -> ControllerState:
         """The state at θ₀: C = B(0), p = q = 0 (Eqs. 26–28), or the given anchor C."""
-        return ControllerState(SelfMotionTracker.start(self.robot, theta0, self.options.tracker, C))
+        if C is not None:
+            C = as_finite_array(C, "C", error=OptionsError)
+        tracker = SelfMotionTracker.start(self.robot, theta0, self.options.tracker, C)
+        return ControllerState(tracker, self.options)
+
+    def check_state(self, state: Any) -> ControllerState:
+        """``state`` if it is a state of this controller's robot and options, else
+        :class:`~selfmotion.errors.InvalidStateError` (:func:`~.state.check_state`)."""
+        return check_state(state, self.robot, self.options)
 
     def step(
         self, state: ControllerState, goal: ArmGoal | None, theta: Any, dt: float
     ) -> tuple[JointCommand, ControllerState, StepInfo]:
         """One control step at measured joints θ with period dt [s] (see the module docstring).
 
-        ``goal=None`` commands a stop.  Bad goals raise :class:`InvalidGoalError`; an
-        unreachable goal does not raise: the status says so.
+        ``goal=None`` commands a stop.  Bad goals raise :class:`InvalidGoalError`, a state of
+        another robot or other options :class:`InvalidStateError`; an unreachable goal does
+        not raise: the status says so.
         """
         if not (is_number(dt) and math.isfinite(dt) and dt > 0.0):
             raise InvalidInputError(f"dt must be a finite period > 0 [s], got {dt!r}")
         robot = self.robot
+        opts = self.options
+        bounds = self.bounds
+        check_state(state, robot, opts)
         th = robot.check_joints(theta)
         if th.ndim != 1:
             raise InvalidInputError(f"theta: expected shape ({robot.n},), got {th.shape}")
-        tracker = state.tracker._update(th)
+        # ---- tracker: T, J, null space, B aligned to C, q, p, re-anchoring (Eqs. 26–30, 37)
+        tracker = state.tracker.update(th)
+        # ---- idle: no goal
         if goal is None:
-            return self._idle(state, tracker)
+            return idle_step(state, tracker)
         if not isinstance(goal, ArmGoal):
             raise InvalidGoalError(f"goal must be an ArmGoal, got {type(goal).__name__}")
         goal.check_for(robot)
-        opts = self.options
         T_goal = goal.target_pose(robot)
-        T = tracker.T
-        Q = robot.task.error(T_goal, T)  # Eqs. 60–64 (rows of the task)
-        dp = goal.p - tracker.p  # Eq. 65
-        null_motion = tracker.F[:, : tracker.k0] @ (opts.self_motion_gain * dp)
-        E, damped = _resolved_rate_matrix(tracker.null, opts.singular_threshold)
-        EQ = E @ Q
-        correction = EQ + null_motion  # Eq. 25, the 1-second correction Δθ (gain 1)
-        first = opts.gain * EQ + null_motion
-        goal_time = float(np.max(np.abs(correction) / self._speed))
-        scale = max(1.0, float(np.max(np.abs(first) / self._speed)))
-        near = goal_time < opts.position_mode_time
-        if near and opts.self_motion_gain > 0.0 and opts.self_motion_gain != opts.gain:
-            # A position command is θ + θ̇/gain: take q̇ at the task's rate so that it is the
-            # linearised goal θ + E Q + F (p^G − p) (Eq. 25) whatever the two gains are —
-            # otherwise p would step by (self_motion_gain/gain)(p^G − p) and overshoot.
-            null_motion = tracker.F[:, : tracker.k0] @ (opts.gain * dp)
-            first = opts.gain * EQ + null_motion
-        horizon = 1.0 / opts.gain if near else max(float(dt), opts.command_hold_s)
-        theta_dot, limited = _resolve_with_limits(
+        # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)
+        law = control_law(tracker, T_goal, goal.p, opts, bounds.speed, dt)
+        Q, dp, horizon = law.task_error, law.p_error, law.horizon
+        # ---- limits: speed scaling, joints stopped at a position limit, re-solve
+        theta_dot, limited = resolve_with_limits(
             th,
             tracker.J,
             opts.gain * Q,
-            null_motion,
-            first,
-            self._lower,
-            self._upper,
-            self._speed,
+            law.null_motion,
+            law.first,
+            bounds.lower,
+            bounds.upper,
+            bounds.speed,
             horizon,
             opts.tracker.rank_rtol,
             opts.singular_threshold,
         )
-        trans_err, rot_err = _pose_errors(T_goal, T, Q, robot)
-        p_err = float(np.max(np.abs(dp))) if dp.size and opts.self_motion_gain > 0.0 else 0.0
-        err = max(
-            trans_err / opts.position_tolerance,
-            rot_err / opts.orientation_tolerance,
-            p_err / opts.p_tolerance,
+        # ---- progress: pose and p errors, the stall rule (independent of θ̇)
+        trans_err, rot_err = pose_errors(T_goal, tracker.T, Q, robot.task)
+        err = goal_error(trans_err, rot_err, dp, opts)
+        key = goal_key(T_goal, goal.p)
+        best, stale = track_progress(
+            key, err, state.goal_key, state.best_error, state.steps_without_progress
         )
-        key = _goal_key(T_goal, goal.p)
-        if key == state.goal_key:
-            best, stale = state.best_error, state.steps_without_progress
-        else:
-            best, stale = math.inf, 0
-        if err < 0.99 * best:
-            best, stale = err, 0
-        else:
-            stale += 1
-        status, detail = self._status(err, stale, limited, damped, tracker)
-
+        # ---- status: reached, unreachable, joint_limit, singular or moving
+        status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
+        # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
         fraction = 1.0
         if status not in ("reached", "unreachable"):
-            fraction = self._descent_fraction(
-                th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp
+            fraction = descent_fraction(
+                th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts.self_motion_gain
             )
             theta_dot = fraction * theta_dot
-        mode: CommandMode = "position" if near else "velocity"
-        if status == "unreachable":
-            # Given up: hold where the arm came to rather than hunt around the closest point.
-            mode, theta_dot, fraction = "stop", np.zeros(robot.n), 0.0
-            command = JointCommand.stop(robot.n)
-        elif near:
-            # θ + θ̇·h can round one ulp past a limit a locked joint was stopped at.
-            command = JointCommand(
-                mode, np.clip(th + theta_dot * horizon, self._lower, self._upper)
-            )
-        else:
-            command = JointCommand(mode, theta_dot)
+        # ---- command: stop, position θ + θ̇ h or velocity θ̇
+        command, mode, theta_dot, fraction = joint_command(
+            status, law.mode, th, theta_dot, fraction, horizon, bounds
+        )
         new_state = replace(
             state,
             tracker=tracker,
@@ -406,15 +208,15 @@ class Controller:
             steps_without_progress=stale,
         )
         info = StepInfo(
-            **_tracker_facts(tracker),
+            **tracker_facts(tracker),
             task_error=Q,
             p_error=dp,
             translation_error=trans_err,
             orientation_error=rot_err,
-            joint_correction=correction,
+            joint_correction=law.correction,
             theta_dot=theta_dot,
-            goal_time=goal_time,
-            scale=scale,
+            goal_time=law.goal_time,
+            scale=law.scale,
             mode=mode,
             status=status,
             detail=detail,
@@ -423,121 +225,5 @@ class Controller:
         )
         return command, new_state, info
 
-    def _merit(self, Q: FloatArray, dp: FloatArray) -> float:
-        """Φ = |Q|² + |p^G − p|² (the p term only when p is controlled)."""
-        phi = float(Q @ Q)
-        if self.options.self_motion_gain > 0.0:
-            phi += float(dp @ dp)
-        return phi
 
-    def _descent_fraction(
-        self,
-        th: FloatArray,
-        step: FloatArray,
-        T_goal: FloatArray,
-        p_goal: FloatArray,
-        tracker: SelfMotionTracker,
-        Q: FloatArray,
-        dp: FloatArray,
-    ) -> float:
-        """The largest 2⁻ʲ (j ≤ ``_MAX_HALVINGS``) for which θ + 2⁻ʲ step lowers Φ; else 0.
-
-        p(θ') = p + C (θ' − θ) exactly (Eq. 28 between anchors); T(θ') by forward kinematics.
-        """
-        robot = self.robot
-        phi0 = self._merit(Q, dp)
-        fraction = 1.0
-        for _ in range(_MAX_HALVINGS + 1):
-            trial = th + fraction * step
-            T1 = robot._partial_products(trial[None])[0, -1] @ robot.tool
-            Q1 = robot.task.error(T_goal, T1)
-            dp1 = p_goal - (tracker.p + tracker.C @ (trial - th))
-            if self._merit(Q1, dp1) <= phi0:
-                return fraction
-            fraction *= 0.5
-        return 0.0
-
-    def _status(
-        self,
-        err: float,
-        stale: int,
-        limited: tuple[int, ...],
-        damped: int,
-        tracker: SelfMotionTracker,
-    ) -> tuple[Status, str]:
-        robot = self.robot
-        if err <= 1.0:
-            return "reached", "all tolerances met"
-        reasons = []
-        if limited:
-            reasons.append(f"position limits bind on joints {[i + 1 for i in limited]}")
-        singular = ""
-        if tracker.rank < min(robot.m, robot.n):
-            singular = (
-                f"J has lost rank (r = {tracker.rank} < m = {robot.m}, ε = {tracker.epsilon:.3g})"
-            )
-        elif damped:
-            singular = (
-                f"J is near singular ({damped} direction(s) below "
-                f"{self.options.singular_threshold:g} σ_max damped, ε = {tracker.epsilon:.3g})"
-            )
-        if singular:
-            reasons.append(singular)
-        if stale >= self.options.stall_steps:
-            why = "; ".join(reasons) if reasons else "the goal may be outside the workspace"
-            return "unreachable", f"no progress for {stale} steps: {why}"
-        if limited:
-            return "joint_limit", reasons[0]
-        if singular:
-            return "singular", singular
-        return "moving", ""
-
-    def _idle(
-        self, state: ControllerState, tracker: SelfMotionTracker
-    ) -> tuple[JointCommand, ControllerState, StepInfo]:
-        n = self.robot.n
-        zeros_k = np.zeros(tracker.k0)
-        info = StepInfo(
-            **_tracker_facts(tracker),
-            task_error=np.zeros(self.robot.m),
-            p_error=zeros_k,
-            translation_error=0.0,
-            orientation_error=0.0,
-            joint_correction=np.zeros(n),
-            theta_dot=np.zeros(n),
-            goal_time=0.0,
-            scale=1.0,
-            mode="stop",
-            status="idle",
-            detail="no goal",
-            limited_joints=(),
-        )
-        # No goal: forget the last goal's progress record, so a goal given again starts afresh.
-        idle = replace(
-            state,
-            tracker=tracker,
-            steps=state.steps + 1,
-            goal_key=b"",
-            best_error=math.inf,
-            steps_without_progress=0,
-        )
-        return JointCommand.stop(n), idle, info
-
-
-def _pose_errors(
-    T_goal: FloatArray, T: FloatArray, Q: FloatArray, robot: Chain
-) -> tuple[float, float]:
-    """(translation error [m], rotation angle error [rad]) on the task's components.
-
-    The angle is |w| of Q = vee(log T^C) (|φ_z| for a planar task): accurate at small angles.
-    """
-    task = robot.task
-    if task.kind == "point":
-        return float(np.linalg.norm(Q)), 0.0
-    trans = T_goal[:3, 3] - T[:3, 3]
-    if task.kind == "planar":
-        return float(np.linalg.norm(trans[:2])), abs(float(Q[0]))
-    return float(np.linalg.norm(trans)), float(np.linalg.norm(Q[:3]))
-
-
-__all__ = ["Controller", "ControllerOptions", "ControllerState", "StepInfo"]
+__all__ = ["Controller", "ControllerOptions", "ControllerState", "Status", "StepInfo"]

@@ -24,14 +24,23 @@ def _goal_array(value: Any, name: str) -> FloatArray:
     return as_finite_array(value, name, error=InvalidGoalError)
 
 
+def _read_only(arr: FloatArray) -> FloatArray:
+    """A read-only copy: a value keeps what it was built with, whatever the caller's array
+    does afterwards, and cannot be edited in place."""
+    out = np.array(arr, dtype=np.float64, copy=True)
+    out.flags.writeable = False
+    return out
+
+
 @dataclass(frozen=True, eq=False, init=False)
 class ArmGoal:
     """A goal for the hand and the self-motion (the paper's aGoal, Sec. 3; Fig. 1).
 
     Give exactly one of ``pose`` (4×4 T^G) or ``x`` (task vector x^G; [h; d] with h the
     rotation vector [rad] and d [m] for a spatial task, Eq. 40), and the self-motion goal
-    ``p`` (p^G [rad], k₀ = n − m values).  Any array-like is accepted and stored as a float
-    array.  Invalid input raises :class:`InvalidGoalError` naming the field.
+    ``p`` (p^G [rad], k₀ = n − m values).  Any array-like is accepted and stored as a
+    read-only float array copy (``goal.pose[:3, :3] *= 2`` raises ``ValueError``: build a new
+    goal instead).  Invalid input raises :class:`InvalidGoalError` naming the field.
     """
 
     pose: FloatArray | None
@@ -63,9 +72,9 @@ class ArmGoal:
             raise InvalidGoalError(
                 f"p: expected a 1-D vector of self-motion coordinates, got shape {p_arr.shape}"
             )
-        object.__setattr__(self, "pose", pose_arr)
-        object.__setattr__(self, "x", x_arr)
-        object.__setattr__(self, "p", p_arr)
+        object.__setattr__(self, "pose", None if pose_arr is None else _read_only(pose_arr))
+        object.__setattr__(self, "x", None if x_arr is None else _read_only(x_arr))
+        object.__setattr__(self, "p", _read_only(p_arr))
 
     def target_pose(self, robot: Chain) -> FloatArray:
         """T^G for ``robot``: the pose, or the pose of x in the robot's task space."""
@@ -104,6 +113,7 @@ class JointCommand:
     """A joint goal (the paper's rrGoal): ``mode`` and ``values`` (n,).
 
     velocity: θ̇ [rad/s]; position: θ [rad]; stop: zero velocity (values are zeros).
+    ``values`` is a read-only float copy of what was given.
     """
 
     mode: CommandMode
@@ -112,10 +122,10 @@ class JointCommand:
     def __post_init__(self) -> None:
         if self.mode not in ("velocity", "position", "stop"):
             raise InvalidInputError(f"mode: expected velocity, position or stop, got {self.mode!r}")
-        values = np.asarray(self.values, dtype=np.float64)
-        if values.ndim != 1 or not np.all(np.isfinite(values)):
+        values = as_finite_array(self.values, "values")
+        if values.ndim != 1:
             raise InvalidInputError(f"values: expected a finite 1-D joint vector, got {values}")
-        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "values", _read_only(values))
 
     @classmethod
     def stop(cls, n: int) -> JointCommand:

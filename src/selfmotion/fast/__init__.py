@@ -2,12 +2,42 @@
 
 Needs numba (``pip install 'selfmotion[fast]'``); this package imports without it and raises
 :class:`FastPathUnavailableError` on first use.  See :mod:`selfmotion.fast.controller` for the
-step (and its switch rule to the reference), :mod:`selfmotion.fast.batched` for the batched
-API and :mod:`selfmotion.fast._numba` for compilation, the on-disk cache and :func:`warm_up`.
+step (and its switch rule to the reference), :mod:`selfmotion.fast.arrays` for its workspace,
+:mod:`selfmotion.fast.convert` for buffers ↔ the reference's objects,
+:mod:`selfmotion.fast.batched` for the batched API and :mod:`selfmotion.fast._numba` for
+compilation, the on-disk cache and :func:`warm_up`.
+
+**The step, stage by stage.**  ``Controller.step`` (``selfmotion.control``) and the kernel's
+``_step`` (``fast/_kernels.py``) run the same stages in the same order; each kernel section
+is headed ``# ---- <stage>: ...``.  Each pair is checked on random inputs at 1e-10 by one test
+in ``tests/test_stage_pairs.py``:
+
+==========  =================================================  ==============================
+stage       reference (``selfmotion.control``)                 kernel (``fast/_kernels.py``)
+==========  =================================================  ==============================
+tracker     ``SelfMotionTracker.update``                       section ``tracker`` of ``_step``
+idle        ``finish.idle_step``                               section ``idle`` of ``_step``
+law         ``law.control_law``                                section ``law`` of ``_step``
+law (E)     ``law.resolved_rate_matrix``                       ``_damped_solve`` (damped band)
+limits      ``limits.resolve_with_limits`` (speed scaling,     ``_limits_bind``; where a limit
+            the binding check)                                 binds Python runs the reference
+progress    ``progress.pose_errors``                           ``_pose_errors``
+progress    ``progress.goal_error``                            ``_goal_error``
+progress    ``progress.track_progress`` (the stall rule)       ``_track_progress``
+status      ``finish.step_status``                             ``_status``
+descent     ``descent.merit``                                  ``_merit``
+descent     ``descent.descent_fraction``                       ``_descent_fraction``
+command     ``finish.joint_command``                           ``_command``
+==========  =================================================  ==============================
+
+The kernel takes the reference's constants from published names only: ``Chain.packed()``,
+``control.limits.JointBounds``, ``control.descent.MAX_HALVINGS``, ``lie.SMALL_ANGLE`` and
+``lie.NEAR_PI`` (see :mod:`selfmotion.fast.model`).
 """
 
 from ..errors import FastPathUnavailableError
 from ._numba import WarmUp, warm_up
+from .arrays import StepArrays
 from .batched import (
     NullVectors,
     SelfMotionSamples,
@@ -15,16 +45,8 @@ from .batched import (
     null_spaces,
     self_motion_samples,
 )
-from .controller import (
-    MODE_NAMES,
-    PATH_LIMITS,
-    PATH_QR,
-    PATH_REFERENCE,
-    PATH_SVD,
-    STATUS_NAMES,
-    FastController,
-    StepArrays,
-)
+from .controller import FastController
+from .convert import MODE_NAMES, PATH_LIMITS, PATH_QR, PATH_REFERENCE, PATH_SVD, STATUS_NAMES
 from .model import FAST_PATH_MIN_RATIO
 
 __all__ = [

@@ -28,7 +28,7 @@ Numerics (the reference is SVD based, ``selfmotion.nullspace``):
   under 1e-12 wherever the fast path runs (σ_min ≥ 1e-4 σ_max).  The step needs them only
   where 1 / (‖R‖_F ‖R⁻¹‖_F), a lower bound on σ_min / σ_max, does not settle its switch rule.
 * Where the reference damps (σ_min < singular_threshold · σ_max), LAPACK's SVD of J
-  (``np.linalg.svd``, gesdd as in numpy) gives E exactly as ``_resolved_rate_matrix`` does.
+  (``np.linalg.svd``, gesdd as in numpy) gives E exactly as ``resolved_rate_matrix`` does.
 * For the sizes of a 7-joint spatial arm (n = 7, m = 6) the QR, the eigenvalues, the null
   vector and J⁺ Q are called with constant sizes and inlined, so LLVM unrolls their loops.
 * The log of SE(3) and SO(3) is a line-by-line port of ``selfmotion.lie`` (same branches,
@@ -79,27 +79,30 @@ TASK_SPATIAL, TASK_PLANAR, TASK_POINT = 0, 1, 2
 # fmt: off
 # Sizes and task (components at 5, 6, 7).
 H_N, H_M, H_K0, H_KIND, H_NCOMP, H_COMP0 = 0, 1, 2, 3, 4, 5
-# Options, and the reference's own constants (lie thresholds, line-search halvings).
-H_GAIN, H_SMG, H_PMT, H_PTOL, H_OTOL, H_PPTOL, H_STALL = 8, 9, 10, 11, 12, 13, 14
-H_REANCHOR, H_TRACK_RTOL, H_CTRL_RTOL, H_SING, H_HALVINGS, H_FAST_RATIO = 15, 16, 17, 18, 19, 20
-H_SMALL_ANGLE, H_NEAR_PI = 21, 22
+# Options: gain, self-motion gain [1/s], position-mode time [s], the position [m], rotation
+# [rad] and p [rad] tolerances, stall steps, the re-anchoring threshold, the rank tolerance
+# (the tracker's and the controller's, one value), the singular threshold; and the
+# reference's own constants (line-search halvings, the fast path's ratio, lie thresholds).
+H_GAIN, H_SMG, H_PMT, H_POS_TOL, H_ROT_TOL, H_P_TOL, H_STALL = 8, 9, 10, 11, 12, 13, 14
+H_REANCHOR, H_RANK_RTOL, H_SING, H_HALVINGS, H_FAST_RATIO = 15, 16, 17, 18, 19
+H_SMALL_ANGLE, H_NEAR_PI = 20, 21
 # Model arrays: L_i (n×4×4), T_tool, a_i, offsets, revolute flags, speed and position limits,
 # and per joint 0, 1, 2 when its axis is exactly +x, +y, +z, else 3 (any unit axis).
 (H_ORIGINS, H_TOOL, H_AXES, H_OFFSETS, H_REVOLUTE, H_SPEED, H_LOWER, H_UPPER,
- H_AXIS_KIND) = range(23, 32)
+ H_AXIS_KIND) = range(22, 31)
 # State slots.
 (S_THETA, S_B0, S_C, S_THETA_ANCHOR, S_P_ANCHOR, S_P, S_Q, S_ANCHORS, S_STEPS, S_BEST,
- S_STALE, S_HAS_KEY, S_KEY) = range(32, 45)
+ S_STALE, S_HAS_KEY, S_KEY) = range(31, 44)
 # Goal slots.
-G_ACTIVE, G_T, G_P = 45, 46, 47
-# Out slots.
+G_ACTIVE, G_T, G_P = 44, 45, 46
+# Out slots (O_ROW_BASIS: the SVD's row-space basis V_r of Jᵀ, n×m, for the object API).
 (O_FULL, O_VALUES, O_THETA_DOT, O_CORRECTION, O_FIRST, O_NULL_MOTION, O_LIMITED, O_T, O_J,
- O_V, O_B, O_X, O_Q, O_DP, O_ALIGNMENT, O_SV, O_PINV, O_Q1, O_EPSILON, O_RANK, O_GOAL_TIME,
- O_SCALE, O_TRANS_ERR, O_ROT_ERR, O_ERR, O_HORIZON, O_NEAR, O_MODE, O_STATUS, O_FRACTION,
- O_DAMPED, O_PATH, O_LEFT, O_SV_VALID, O_WORK) = range(48, 83)
+ O_V, O_B, O_X, O_Q, O_DP, O_ALIGNMENT, O_SV, O_PINV, O_ROW_BASIS, O_EPSILON, O_RANK,
+ O_GOAL_TIME, O_SCALE, O_TRANS_ERR, O_ROT_ERR, O_ERR, O_HORIZON, O_NEAR, O_MODE, O_STATUS,
+ O_FRACTION, O_DAMPED, O_PATH, O_LEFT, O_SV_VALID, O_WORK) = range(47, 82)
 # Where state, goal and out sit in the one buffer a step takes (and its size).
-H_BUF_STATE, H_BUF_GOAL, H_BUF_OUT, H_BUF_SIZE = 83, 84, 85, 86
-HEADER_SIZE = 87
+H_BUF_STATE, H_BUF_GOAL, H_BUF_OUT, H_BUF_SIZE = 82, 83, 84, 85
+HEADER_SIZE = 86
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -161,7 +164,7 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
         [(O_FULL, 1), (O_VALUES, n), (O_THETA_DOT, n), (O_CORRECTION, n), (O_FIRST, n),
          (O_NULL_MOTION, n), (O_LIMITED, n), (O_T, 16), (O_J, m * n), (O_V, n * k0),
          (O_B, k0 * n), (O_X, m), (O_Q, m), (O_DP, k0), (O_ALIGNMENT, k0), (O_SV, m),
-         (O_PINV, n * m), (O_Q1, n * m), (O_EPSILON, 1), (O_RANK, 1), (O_GOAL_TIME, 1),
+         (O_PINV, n * m), (O_ROW_BASIS, n * m), (O_EPSILON, 1), (O_RANK, 1), (O_GOAL_TIME, 1),
          (O_SCALE, 1), (O_TRANS_ERR, 1), (O_ROT_ERR, 1), (O_ERR, 1), (O_HORIZON, 1),
          (O_NEAR, 1), (O_MODE, 1), (O_STATUS, 1), (O_FRACTION, 1), (O_DAMPED, 1), (O_PATH, 1),
          (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work)],
@@ -758,13 +761,13 @@ def _damped_solve(
     x: FloatArray,
 ) -> int:
     """x = E rhs with E = Σ_i g(σ_i) v_i u_iᵀ over σ_i > rank_rtol σ_max, g = 1/σ above
-    σ₀ = singular_threshold σ_max and σ/σ₀² below (``controller._resolved_rate_matrix``);
+    σ₀ = singular_threshold σ_max and σ/σ₀² below (``control.law.resolved_rate_matrix``);
     returns how many directions were damped.  J = U Σ Vᵀ (row-major U m×m, Vᵀ m×n)."""
     s_max = S[0]
     s0 = model[H_SING] * s_max
     damped = 0
     for i in range(m):
-        if not S[i] > model[H_CTRL_RTOL] * s_max:
+        if not S[i] > model[H_RANK_RTOL] * s_max:
             y[i] = 0.0
             continue
         if S[i] < s0:
@@ -798,7 +801,7 @@ def _key_matches(state: FloatArray, goal: FloatArray, k0: int, sk: int, gt: int,
 
 @njit(**_JIT)
 def _merit(model: FloatArray, Q: FloatArray, m: int, dp: FloatArray, k0: int) -> float:
-    """Φ = |Q|² + |p^G − p|² (the p term only when p is controlled; ``Controller._merit``)."""
+    """Φ = |Q|² + |p^G − p|² (the p term only when p is controlled; ``control.descent.merit``)."""
     phi = 0.0
     for i in range(m):
         phi += Q[i] * Q[i]
@@ -814,8 +817,8 @@ def _merit(model: FloatArray, Q: FloatArray, m: int, dp: FloatArray, k0: int) ->
 def _descent_fraction(
     model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
 ) -> float:
-    """The largest 2⁻ʲ (j ≤ _MAX_HALVINGS) for which θ + 2⁻ʲ θ̇ h lowers Φ, else 0
-    (``Controller._descent_fraction``); p(θ') = p + C (θ' − θ) exactly (Eq. 28)."""
+    """The largest 2⁻ʲ (j ≤ MAX_HALVINGS) for which θ + 2⁻ʲ θ̇ h does not raise Φ, else 0
+    (``control.descent.descent_fraction``); p(θ') = p + C (θ' − θ) exactly (Eq. 28)."""
     n = int(model[H_N])
     m = int(model[H_M])
     k0 = int(model[H_K0])
@@ -852,13 +855,11 @@ def _descent_fraction(
 
 
 @njit(**_JIT)
-def _finish(
-    model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
-) -> int:
-    """After θ̇ is known: the status (returned), the descent fraction and the command."""
+def _status(model: FloatArray, state: FloatArray, out: FloatArray) -> int:
+    """The status rule (``control.finish.step_status``): reached when the goal error is
+    ≤ 1, unreachable after ``stall_steps`` steps without progress, else joint_limit where a
+    joint was stopped at a limit, singular where E was damped, else moving."""
     n = int(model[H_N])
-    o_td = int(model[O_THETA_DOT])
-    o_val = int(model[O_VALUES])
     err = out[int(model[O_ERR])]
     stale = state[int(model[S_STALE])]
     limited = False
@@ -866,16 +867,25 @@ def _finish(
         if out[int(model[O_LIMITED]) + i] != 0.0:
             limited = True
     if err <= 1.0:
-        status = STATUS_REACHED
-    elif stale >= model[H_STALL]:
-        status = STATUS_UNREACHABLE
-    elif limited:
-        status = STATUS_JOINT_LIMIT
-    elif out[int(model[O_DAMPED])] != 0.0:
-        status = STATUS_SINGULAR
-    else:
-        status = STATUS_MOVING
-    out[int(model[O_STATUS])] = status
+        return STATUS_REACHED
+    if stale >= model[H_STALL]:
+        return STATUS_UNREACHABLE
+    if limited:
+        return STATUS_JOINT_LIMIT
+    if out[int(model[O_DAMPED])] != 0.0:
+        return STATUS_SINGULAR
+    return STATUS_MOVING
+
+
+@njit(**_JIT)
+def _command(
+    model: FloatArray, theta: FloatArray, out: FloatArray, status: int, fraction: float
+) -> None:
+    """The command (``control.finish.joint_command``): stop once unreachable; else θ̇ scaled
+    by the descent fraction, sent as θ + θ̇ h (position mode) or θ̇ (velocity mode)."""
+    n = int(model[H_N])
+    o_td = int(model[O_THETA_DOT])
+    o_val = int(model[O_VALUES])
     if status == STATUS_UNREACHABLE:
         # Given up: hold where the arm came to rather than hunt around the closest point.
         out[int(model[O_FRACTION])] = 0.0
@@ -883,10 +893,7 @@ def _finish(
         for i in range(n):
             out[o_td + i] = 0.0
             out[o_val + i] = 0.0
-        return status
-    fraction = 1.0
-    if status != STATUS_REACHED:
-        fraction = _descent_fraction(model, state, goal, theta, out)
+        return
     out[int(model[O_FRACTION])] = fraction
     near = out[int(model[O_NEAR])] != 0.0
     horizon = out[int(model[O_HORIZON])]
@@ -900,7 +907,111 @@ def _finish(
             out[o_val + i] = min(max(theta[i] + td * horizon, model[lo + i]), model[up + i])
         else:
             out[o_val + i] = td
+
+
+@njit(**_JIT)
+def _finish(
+    model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
+) -> int:
+    """After θ̇ is known: the status (returned), the descent fraction and the command."""
+    # ---- status: reached, unreachable, joint_limit, singular or moving
+    status = int(_status(model, state, out))
+    out[int(model[O_STATUS])] = status
+    # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
+    fraction = 1.0
+    if status != STATUS_REACHED and status != STATUS_UNREACHABLE:
+        fraction = _descent_fraction(model, state, goal, theta, out)
+    # ---- command: stop, position θ + θ̇ h or velocity θ̇
+    _command(model, theta, out, status, fraction)
     return status
+
+
+@njit(**_JIT)
+def _limits_bind(model: FloatArray, theta: FloatArray, out: FloatArray) -> bool:
+    """θ̇ = θ̇_first / max(1, s), s = max_i |θ̇_first,i| / θ̇_max,i (the speed scaling of
+    ``control.limits.resolve_with_limits``), into O_THETA_DOT; True when θ + θ̇ h leaves
+    [lower, upper] for some joint (Python then runs ``resolve_with_limits`` itself)."""
+    n = int(model[H_N])
+    o_first = int(model[O_FIRST])
+    o_td = int(model[O_THETA_DOT])
+    ss = int(model[H_SPEED])
+    lo = int(model[H_LOWER])
+    up = int(model[H_UPPER])
+    horizon = out[int(model[O_HORIZON])]
+    vscale = 1.0
+    for i in range(n):
+        vscale = max(vscale, abs(out[o_first + i]) / model[ss + i])
+    binds = False
+    for i in range(n):
+        v = out[o_first + i] / vscale
+        out[o_td + i] = v
+        reach = theta[i] + v * horizon
+        if reach > model[up + i] or reach < model[lo + i]:
+            binds = True
+    return binds
+
+
+@njit(**_JIT)
+def _pose_errors(
+    model: FloatArray, T_goal: FloatArray, T: FloatArray, Q: FloatArray
+) -> tuple[float, float]:
+    """(translation error [m], rotation angle error [rad]) on the task's components
+    (``control.progress.pose_errors``)."""
+    m = int(model[H_M])
+    if int(model[H_KIND]) == TASK_POINT:
+        acc = 0.0
+        for i in range(m):
+            acc += Q[i] * Q[i]
+        return math.sqrt(acc), 0.0
+    t0 = T_goal[3] - T[3]
+    t1 = T_goal[7] - T[7]
+    t2 = T_goal[11] - T[11]
+    if int(model[H_KIND]) == TASK_PLANAR:
+        return math.sqrt(t0 * t0 + t1 * t1), abs(Q[0])
+    rot = math.sqrt(Q[0] * Q[0] + Q[1] * Q[1] + Q[2] * Q[2])
+    return math.sqrt(t0 * t0 + t1 * t1 + t2 * t2), rot
+
+
+@njit(**_JIT)
+def _goal_error(
+    model: FloatArray, trans_err: float, rot_err: float, dp: FloatArray, k0: int
+) -> float:
+    """The goal error in units of the tolerances (``control.progress.goal_error``)."""
+    p_err = 0.0
+    if k0 > 0 and model[H_SMG] > 0.0:
+        for a in range(k0):
+            p_err = max(p_err, abs(dp[a]))
+    return float(
+        max(trans_err / model[H_POS_TOL], rot_err / model[H_ROT_TOL], p_err / model[H_P_TOL])
+    )
+
+
+@njit(**_JIT)
+def _track_progress(model: FloatArray, state: FloatArray, goal: FloatArray, err: float) -> None:
+    """The stall rule (``control.progress.track_progress``): the best error and the steps
+    without a 1 % improvement toward the same goal, and the goal's key, into ``state``."""
+    k0 = int(model[H_K0])
+    gt = int(model[G_T])
+    gp = int(model[G_P])
+    sk = int(model[S_KEY])
+    if state[int(model[S_HAS_KEY])] != 0.0 and _key_matches(state, goal, k0, sk, gt, gp):
+        best = state[int(model[S_BEST])]
+        stale = state[int(model[S_STALE])]
+    else:
+        best = math.inf
+        stale = 0.0
+    if err < 0.99 * best:
+        best = err
+        stale = 0.0
+    else:
+        stale += 1.0
+    state[int(model[S_BEST])] = best
+    state[int(model[S_STALE])] = stale
+    state[int(model[S_HAS_KEY])] = 1.0
+    for i in range(16):
+        state[sk + i] = goal[gt + i]
+    for a in range(k0):
+        state[sk + 16 + a] = goal[gp + a]
 
 
 @njit(**_JIT)
@@ -973,7 +1084,7 @@ def _step(
     # σ_min > ratio σ_max, and the reference damps no direction where σ_min ≥ s σ_max
     # (s = singular_threshold).  The bound σ_min / σ_max ≥ 1 / (‖R‖_F ‖R⁻¹‖_F) settles both
     # for most configurations without the singular values (O_SV_VALID = 0: computed on request).
-    ratio = max(model[H_FAST_RATIO], model[H_TRACK_RTOL], model[H_CTRL_RTOL])
+    ratio = max(model[H_FAST_RATIO], model[H_RANK_RTOL])
     guard = max(ratio, model[H_SING]) * (1.0 + 1e-6)
     full = out[int(model[O_FULL])] != 0.0
     damped_band = False
@@ -1048,7 +1159,7 @@ def _step(
     if out[int(model[O_FULL])] != 0.0:
         # The object API also reports E = J⁺ (n×m) and the SVD's U (m×m) and V_r (n×m).
         o_pinv = int(model[O_PINV])
-        o_q1 = int(model[O_Q1])
+        o_rb = int(model[O_ROW_BASIS])
         o_left = int(model[O_LEFT])
         for c in range(m):
             for j in range(m):
@@ -1056,7 +1167,7 @@ def _step(
             _min_norm_solve(A, n, m, tau, e, y, xv)
             for i in range(n):
                 out[o_pinv + i * m + c] = xv[i]
-                out[o_q1 + i * m + c] = Vts[c * n + i]
+                out[o_rb + i * m + c] = Vts[c * n + i]
         for k in range(m * m):
             out[o_left + k] = Us[k]
     state[int(model[S_STEPS])] += 1.0
@@ -1072,6 +1183,7 @@ def _step(
     out[int(model[O_DAMPED])] = 0.0
     for i in range(n):
         out[o_lim + i] = 0.0
+    # ---- idle: no goal (a stop; the progress record forgotten)
     if goal[int(model[G_ACTIVE])] == 0.0:
         for i in range(n):
             out[o_td + i] = 0.0
@@ -1093,13 +1205,13 @@ def _step(
         out[int(model[O_MODE])] = MODE_STOP
         out[int(model[O_STATUS])] = STATUS_IDLE
         out[int(model[O_FRACTION])] = 1.0
-        # No goal: forget the last goal's progress record (Controller._idle does the same).
+        # Forget the last goal's progress record, so a goal given again starts afresh.
         state[int(model[S_HAS_KEY])] = 0.0
         state[int(model[S_BEST])] = np.inf
         state[int(model[S_STALE])] = 0.0
         return STATUS_IDLE
 
-    # ---- control: Q, q̇ = p^G − p, Δθ = E Q + F q̇, speed scaling, mode (Eqs. 25, 59–65)
+    # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)
     gt = int(model[G_T])
     gp = int(model[G_P])
     T_goal = goal[gt : gt + 16]
@@ -1130,79 +1242,35 @@ def _step(
         goal_time = max(goal_time, abs(cor) / model[ss + i])
         scale = max(scale, abs(fst) / model[ss + i])
     near = goal_time < model[H_PMT]
-    vscale = scale
     if near and smg > 0.0 and smg != gain:
-        # Position command θ + θ̇/gain = θ + E Q + F (p^G − p) (as in Controller.step).
-        vscale = 1.0
+        # Position command θ + θ̇/gain = θ + E Q + F (p^G − p) (as in control_law).
         for i in range(n):
             acc = 0.0
             for a in range(k0):
                 acc += B[a * n + i] * (gain * dp[a])
             out[o_nm + i] = acc
             out[o_first + i] = gain * xv[i] + acc
-            vscale = max(vscale, abs(out[o_first + i]) / model[ss + i])
     horizon = 1.0 / gain if near else dt
     out[int(model[O_GOAL_TIME])] = goal_time
     out[int(model[O_SCALE])] = scale
     out[int(model[O_NEAR])] = 1.0 if near else 0.0
     out[int(model[O_HORIZON])] = horizon
     out[int(model[O_MODE])] = MODE_POSITION if near else MODE_VELOCITY
-    lo = int(model[H_LOWER])
-    up = int(model[H_UPPER])
-    binds = False
-    for i in range(n):
-        v = out[o_first + i] / vscale
-        out[o_td + i] = v
-        reach = theta[i] + v * horizon
-        if reach > model[up + i] or reach < model[lo + i]:
-            binds = True
 
-    # ---- errors and progress (independent of θ̇)
-    if int(model[H_KIND]) == TASK_POINT:
-        acc = 0.0
-        for i in range(m):
-            acc += Qv[i] * Qv[i]
-        trans_err = math.sqrt(acc)
-        rot_err = 0.0
-    else:
-        t0 = T_goal[3] - T[3]
-        t1 = T_goal[7] - T[7]
-        t2 = T_goal[11] - T[11]
-        if int(model[H_KIND]) == TASK_PLANAR:
-            trans_err = math.sqrt(t0 * t0 + t1 * t1)
-            rot_err = abs(Qv[0])
-        else:
-            trans_err = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-            rot_err = math.sqrt(Qv[0] * Qv[0] + Qv[1] * Qv[1] + Qv[2] * Qv[2])
-    p_err = 0.0
-    if k0 > 0 and smg > 0.0:
-        for a in range(k0):
-            p_err = max(p_err, abs(dp[a]))
-    err = max(trans_err / model[H_PTOL], rot_err / model[H_OTOL], p_err / model[H_PPTOL])
+    # ---- limits: speed scaling; does a position limit bind within h (re-solved in Python)
+    binds = _limits_bind(model, theta, out)
+
+    # ---- progress: pose and p errors, the stall rule (independent of θ̇)
+    trans_err, rot_err = _pose_errors(model, T_goal, T, Qv)
+    err = _goal_error(model, trans_err, rot_err, dp, k0)
     out[int(model[O_TRANS_ERR])] = trans_err
     out[int(model[O_ROT_ERR])] = rot_err
     out[int(model[O_ERR])] = err
-    sk = int(model[S_KEY])
-    if state[int(model[S_HAS_KEY])] != 0.0 and _key_matches(state, goal, k0, sk, gt, gp):
-        best = state[int(model[S_BEST])]
-        stale = state[int(model[S_STALE])]
-    else:
-        best = math.inf
-        stale = 0.0
-    if err < 0.99 * best:
-        best = err
-        stale = 0.0
-    else:
-        stale += 1.0
-    state[int(model[S_BEST])] = best
-    state[int(model[S_STALE])] = stale
-    state[int(model[S_HAS_KEY])] = 1.0
-    for i in range(16):
-        state[sk + i] = goal[gt + i]
-    for a in range(k0):
-        state[sk + 16 + a] = goal[gp + a]
+    _track_progress(model, state, goal, err)
     if binds:
+        # The limits stage is finished in Python (resolve_with_limits), then finish_kernel.
         return LIMITS_BIND
+    # ---- status, descent, command
     return int(_finish(model, state, goal, theta, out))
 
 

@@ -1,5 +1,10 @@
 """The fast path's flat model buffer: a chain, its limits, its task and the controller's
-options packed for the kernels (:func:`build_model`), with the switch threshold they share."""
+options packed for the kernels (:func:`build_model`), with the switch threshold they share.
+
+Everything comes through published names: ``Chain.packed()`` (the A-matrix data, Eq. 54),
+``JointBounds`` (the limits the reference's commands stay within), ``MAX_HALVINGS`` (the
+reference's line search) and ``lie.SMALL_ANGLE`` / ``lie.NEAR_PI`` (the logarithm's branches).
+"""
 
 from __future__ import annotations
 
@@ -9,9 +14,10 @@ import numpy as np
 
 from .._validate import FloatArray
 from ..control import ControllerOptions
-from ..control import controller as reference
+from ..control.descent import MAX_HALVINGS
+from ..control.limits import JointBounds
 from ..kinematics import Chain
-from ..lie import _NEAR_PI, _SMALL_ANGLE
+from ..lie import NEAR_PI, SMALL_ANGLE
 
 #: Smallest σ_min / σ_max the fast path runs at (module docstring, "Switch rule").
 FAST_PATH_MIN_RATIO = 1e-4
@@ -39,32 +45,32 @@ def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[Float
         k.H_GAIN: options.gain,
         k.H_SMG: options.self_motion_gain,
         k.H_PMT: options.position_mode_time,
-        k.H_PTOL: options.position_tolerance,
-        k.H_OTOL: options.orientation_tolerance,
-        k.H_PPTOL: options.p_tolerance,
+        k.H_POS_TOL: options.position_tolerance,
+        k.H_ROT_TOL: options.orientation_tolerance,
+        k.H_P_TOL: options.p_tolerance,
         k.H_STALL: options.stall_steps,
         k.H_REANCHOR: options.tracker.reanchor_threshold,
-        k.H_TRACK_RTOL: options.tracker.rank_rtol,
-        k.H_CTRL_RTOL: options.tracker.rank_rtol,
+        k.H_RANK_RTOL: options.tracker.rank_rtol,
         k.H_SING: options.singular_threshold,
-        k.H_HALVINGS: reference._MAX_HALVINGS,
+        k.H_HALVINGS: MAX_HALVINGS,
         k.H_FAST_RATIO: FAST_PATH_MIN_RATIO,
-        k.H_SMALL_ANGLE: _SMALL_ANGLE,
-        k.H_NEAR_PI: _NEAR_PI,
+        k.H_SMALL_ANGLE: SMALL_ANGLE,
+        k.H_NEAR_PI: NEAR_PI,
     }
     for index, value in header.items():
         model[index] = value
-    limits = robot.position_limits
+    chain = robot.packed()
+    bounds = JointBounds.of(robot, options.limit_margin)
     arrays: dict[int, Any] = {
-        k.H_ORIGINS: robot._origins,
-        k.H_TOOL: robot.tool,
-        k.H_AXES: robot._axes,
-        k.H_OFFSETS: robot._offsets,
-        k.H_REVOLUTE: robot._revolute.astype(np.float64),
-        k.H_SPEED: robot.speed_limits,
-        k.H_LOWER: limits[:, 0] + options.limit_margin,
-        k.H_UPPER: limits[:, 1] - options.limit_margin,
-        k.H_AXIS_KIND: [axis_kind(axis) for axis in robot._axes],
+        k.H_ORIGINS: chain.origins,
+        k.H_TOOL: chain.tool,
+        k.H_AXES: chain.axes,
+        k.H_OFFSETS: chain.offsets,
+        k.H_REVOLUTE: chain.revolute.astype(np.float64),
+        k.H_SPEED: bounds.speed,
+        k.H_LOWER: bounds.lower,
+        k.H_UPPER: bounds.upper,
+        k.H_AXIS_KIND: [axis_kind(axis) for axis in chain.axes],
     }
     for key, values in arrays.items():
         offset, size = layout.slots[key]

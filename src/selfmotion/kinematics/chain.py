@@ -422,6 +422,36 @@ class Chain:
 
         return chain_from_urdf(cls, path, base_link, tip_link, task, tool)
 
+    # ------------------------------------------------------------------ for the fast path
+    @dataclass(frozen=True, eq=False)
+    class Packed:
+        """The chain's A-matrix data as read-only arrays (Eq. 54), for the fast path's model
+        buffer: ``origins`` L_i (n, 4, 4), ``axes`` unit a_i (n, 3), ``offsets`` [rad or m]
+        (n,), ``revolute`` (n,) True for revolute joints, ``tool`` T_tool (4, 4)."""
+
+        origins: FloatArray
+        axes: FloatArray
+        offsets: FloatArray
+        revolute: NDArray[np.bool_]
+        tool: FloatArray
+
+    def packed(self) -> Chain.Packed:
+        """The chain as the arrays its product of A matrices uses (:class:`Chain.Packed`):
+        a documented internal interface for ``selfmotion.fast`` (read-only copies)."""
+
+        def frozen(a: Any) -> Any:
+            out = np.array(a, copy=True)
+            out.flags.writeable = False
+            return out
+
+        return Chain.Packed(
+            origins=frozen(self._origins),
+            axes=frozen(self._axes),
+            offsets=frozen(self._offsets),
+            revolute=frozen(self._revolute),
+            tool=frozen(self.tool),
+        )
+
 
 def _replace(joint: Joint, **changes: Any) -> Joint:
     return dataclasses.replace(joint, **changes)

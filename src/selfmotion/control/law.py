@@ -1,0 +1,122 @@
+"""Stage *law* of a step: the resolved rates of Sec. 2.4 before any limit (Eqs. 25, 59–65).
+
+    Q  = vee(log(T^G T⁻¹))                  (Eqs. 60–64)  the task correction reached in 1 s
+    q̇  = p^G − p                            (Eq. 65)
+    Δθ = E Q + F q̇,  E = J⁺ (damped near singularities),  F = V = Bᵀ     (Eqs. 25, 37–38)
+    θ̇  = gain · E Q + self_motion_gain · F q̇                (before speed scaling and limits)
+
+with the goal time max_i |Δθ_i| / θ̇_max,i [s], the speed-limit factor s = max(1, max_i
+|θ̇_i| / θ̇_max,i), the command mode (position when the goal time is below
+``position_mode_time``) and the look-ahead h of the limits and the command.  The fast kernel's
+section ``# ---- law`` computes the same (``selfmotion.fast`` lists the pairs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validate import FloatArray
+from ..coordinates import SelfMotionTracker
+from ..nullspace import NullSpace
+from .options import ControllerOptions
+from .records import CommandMode
+
+
+@dataclass(frozen=True, eq=False)
+class Law:
+    """The control law of one step (units rad, m, s).
+
+    ``task_error`` Q (m,) (Eq. 64); ``p_error`` p^G − p (k₀,) (Eq. 65); ``damped`` how many
+    directions of E are damped; ``correction`` Δθ = E Q + F q̇ (n,) [rad] (Eq. 25);
+    ``null_motion`` F q̇ at the command's rate (n,) [rad/s]; ``first`` the unconstrained rate
+    θ̇ = gain E Q + F q̇ (n,) [rad/s]; ``goal_time`` [s]; ``scale`` max(1, s) [-]; ``mode``
+    position or velocity; ``horizon`` [s] the look-ahead h (1/gain in position mode, else
+    max(dt, command_hold_s)).
+    """
+
+    task_error: FloatArray
+    p_error: FloatArray
+    damped: int
+    correction: FloatArray
+    null_motion: FloatArray
+    first: FloatArray
+    goal_time: float
+    scale: float
+    mode: CommandMode
+    horizon: float
+
+    @property
+    def near(self) -> bool:
+        """Position mode: the goal time is below ``position_mode_time``."""
+        return self.mode == "position"
+
+
+def resolved_rate_matrix(ns: NullSpace, threshold: float) -> tuple[FloatArray, int]:
+    """E (n, m): J⁺ truncated at the rank, damped below threshold · σ_max; and the number of
+    damped directions (Eq. 38; :mod:`selfmotion.control.controller`, "Near singularities").
+
+    E = Σ_i g(σ_i) v_i u_iᵀ over the r = rank singular values, with g(σ) = 1/σ for σ ≥ σ₀ and
+    σ/σ₀² below σ₀ = threshold · σ_max.  With nothing damped this is ``ns.pinv`` exactly.
+    Kernel pair: ``_damped_solve`` (which applies E to a vector).
+    """
+    s = ns.singular_values
+    r = ns.rank
+    if r == 0:
+        return ns.pinv, 0
+    s0 = threshold * s[0]
+    sr = s[:r]
+    damped = sr < s0
+    if not damped.any():
+        return ns.pinv, 0
+    g = np.where(damped, sr / (s0 * s0), 1.0 / sr)
+    return (ns.row_basis * g) @ ns.left[:, :r].T, int(np.count_nonzero(damped))
+
+
+def control_law(
+    tracker: SelfMotionTracker,
+    T_goal: FloatArray,
+    p_goal: FloatArray,
+    options: ControllerOptions,
+    speed: FloatArray,
+    dt: float,
+) -> Law:
+    """The law at the tracker's configuration toward (T^G, p^G) (Eqs. 25, 59–65).
+
+    ``speed`` (n,) the joint speed limits [rad/s or m/s], ``dt`` [s] the control period.
+    In position mode with a self-motion gain other than the gain, q̇ is taken at the task's
+    rate so that the position command θ + θ̇/gain is the linearised goal θ + E Q + F (p^G − p)
+    (Eq. 25): otherwise p would step by (self_motion_gain/gain)(p^G − p) and overshoot.
+    """
+    opts = options
+    Q = tracker.robot.task.error(T_goal, tracker.T)  # Eqs. 60–64 (rows of the task)
+    dp = p_goal - tracker.p  # Eq. 65
+    F = tracker.F[:, : tracker.k0]
+    null_motion = F @ (opts.self_motion_gain * dp)
+    E, damped = resolved_rate_matrix(tracker.null, opts.singular_threshold)
+    EQ = E @ Q
+    correction = EQ + null_motion  # Eq. 25, the 1-second correction Δθ (gain 1)
+    first = opts.gain * EQ + null_motion
+    goal_time = float(np.max(np.abs(correction) / speed))
+    scale = max(1.0, float(np.max(np.abs(first) / speed)))
+    near = goal_time < opts.position_mode_time
+    if near and opts.self_motion_gain > 0.0 and opts.self_motion_gain != opts.gain:
+        null_motion = F @ (opts.gain * dp)
+        first = opts.gain * EQ + null_motion
+    horizon = 1.0 / opts.gain if near else max(float(dt), opts.command_hold_s)
+    return Law(
+        task_error=Q,
+        p_error=dp,
+        damped=damped,
+        correction=correction,
+        null_motion=null_motion,
+        first=first,
+        goal_time=goal_time,
+        scale=scale,
+        mode="position" if near else "velocity",
+        horizon=horizon,
+    )
+
+
+__all__ = ["Law", "control_law", "resolved_rate_matrix"]

@@ -1,0 +1,139 @@
+"""What a step carries to the next (:class:`ControllerState`, the paper's aState with the
+tracker) and what it reports (:class:`StepInfo`), and the check that a state is this
+controller's (:func:`check_state`)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from .._validate import FloatArray
+from ..coordinates import SelfMotionTracker
+from ..errors import InvalidStateError
+from ..kinematics import Chain
+from .codes import StatusName
+from .options import ControllerOptions
+from .records import CommandMode
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerState:
+    """What the controller carries between steps (the paper's aState, with the tracker).
+
+    ``options`` are the options of the controller that made the state (with ``tracker.robot``
+    they identify it: a step refuses a state of another robot or other options);
+    ``goal_key``, ``best_error`` and ``steps_without_progress`` are the progress record of the
+    stall rule (:func:`selfmotion.control.progress.track_progress`).
+    """
+
+    tracker: SelfMotionTracker
+    options: ControllerOptions
+    steps: int = 0
+    goal_key: bytes = b""
+    best_error: float = math.inf
+    steps_without_progress: int = 0
+
+    @property
+    def p(self) -> FloatArray:
+        """Self-motion coordinates p (Eq. 28)."""
+        return self.tracker.p
+
+    @property
+    def q(self) -> FloatArray:
+        """Self-motion parameters q (Eq. 26)."""
+        return self.tracker.q
+
+    @property
+    def theta(self) -> FloatArray:
+        """The joints of the last step."""
+        return self.tracker.theta
+
+
+@dataclass(frozen=True, eq=False)
+class StepInfo:
+    """Diagnostics of one step (units: rad, m, s; :mod:`selfmotion.control.controller`).
+
+    ``task_error`` Q (Eq. 64), ``p_error`` p^G − p (Eq. 65), ``joint_correction`` Δθ = E Q + F q̇
+    (Eq. 25), ``theta_dot`` the commanded rate after scaling, limits and the descent check,
+    ``goal_time`` [s], ``scale`` the speed-limit factor, ``limited_joints`` 0-based indices of
+    joints stopped at a position limit, ``step_fraction`` the descent check's factor.
+    """
+
+    x: FloatArray
+    p: FloatArray
+    q: FloatArray
+    cos_mu: float
+    mu: float
+    epsilon: float
+    rank: int
+    k: int
+    anchors: int
+    task_error: FloatArray
+    p_error: FloatArray
+    translation_error: float
+    orientation_error: float
+    joint_correction: FloatArray
+    theta_dot: FloatArray
+    goal_time: float
+    scale: float
+    mode: CommandMode
+    status: StatusName
+    detail: str
+    limited_joints: tuple[int, ...]
+    step_fraction: float = 1.0
+
+
+def tracker_facts(tracker: SelfMotionTracker) -> dict[str, Any]:
+    """The StepInfo fields that come straight from the tracker (the paper's aState)."""
+    return {
+        "x": tracker.x,
+        "p": tracker.p,
+        "q": tracker.q,
+        "cos_mu": tracker.cos_mu,
+        "mu": tracker.mu,
+        "epsilon": tracker.epsilon,
+        "rank": tracker.rank,
+        "k": tracker.k,
+        "anchors": tracker.anchors,
+    }
+
+
+def check_state(state: object, robot: Chain, options: ControllerOptions) -> ControllerState:
+    """``state`` if it is a :class:`ControllerState` of this robot (the same ``Chain``) and
+    these options, else :class:`~selfmotion.errors.InvalidStateError` saying which differs.
+
+    A state computes with the kinematics of the robot it was started on: stepping it on
+    another controller would command one arm with another arm's Jacobian.
+    """
+    if not isinstance(state, ControllerState):
+        raise InvalidStateError(
+            f"state: expected a ControllerState (from Controller.start), got {type(state).__name__}"
+        )
+    tracker = state.tracker
+    if not isinstance(tracker, SelfMotionTracker):
+        raise InvalidStateError(
+            f"state.tracker: expected a SelfMotionTracker, got {type(tracker).__name__}"
+        )
+    if tracker.robot is not robot:
+        other = tracker.robot
+        same = " (another Chain object of that name)" if other.name == robot.name else ""
+        raise InvalidStateError(
+            f"state: made for robot {other.name!r} ({other.n} joints){same}, not for this "
+            f"controller's {robot.name!r} ({robot.n} joints); start the state with this "
+            "controller"
+        )
+    if state.options is not options and state.options != options:
+        raise InvalidStateError(
+            f"state: made with other controller options ({state.options}) than this "
+            f"controller's ({options})"
+        )
+    if tracker.options is not options.tracker and tracker.options != options.tracker:
+        raise InvalidStateError(
+            f"state: its tracker has other options ({tracker.options}) than this controller's "
+            f"({options.tracker})"
+        )
+    return state
+
+
+__all__ = ["ControllerState", "StepInfo", "check_state", "tracker_facts"]

@@ -1,0 +1,418 @@
+"""The step's stages, reference against kernel, one test per pair (``selfmotion.fast``'s table).
+
+Each test feeds one reference stage function (``selfmotion.control``: law, limits, progress,
+finish, descent) and its kernel counterpart (``fast/_kernels.py``) the same random inputs and
+checks they agree to 1e-10 relative to max(1, |reference|) — integer results (codes, counts,
+flags) exactly.  A difference in the end-to-end equality tests (tests/test_fast.py) then
+points at the stage whose test here fails.
+
+Run time: a few seconds once the kernels' helpers are in numba's cache (the first run compiles
+them for Python calls, about 20–40 s).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba", reason="the fast path needs numba (the 'fast' extra)")
+
+import selfmotion as sm
+from selfmotion.control.codes import ModeCode
+from selfmotion.control.descent import MAX_HALVINGS, descent_fraction, merit
+from selfmotion.control.finish import idle_step, joint_command, step_status
+from selfmotion.control.law import control_law, resolved_rate_matrix
+from selfmotion.control.limits import JointBounds, resolve_with_limits
+from selfmotion.control.progress import goal_error, goal_key, pose_errors, track_progress
+from selfmotion.fast._numba import load_kernels
+from selfmotion.fast.convert import MODE_NAMES, STATUS_NAMES, CompiledStep, state_to_buffer
+from selfmotion.lie import exp_se3
+from selfmotion.nullspace import null_space_unchecked
+
+TOL = 1e-10
+K = load_kernels()
+OPTIONS = {
+    "default": sm.ControllerOptions(),
+    "gains": sm.ControllerOptions(gain=2.0, self_motion_gain=0.5, position_mode_time=0.5),
+    "whitney": sm.ControllerOptions(self_motion_gain=0.0, singular_threshold=0.0),
+    "damped": sm.ControllerOptions(singular_threshold=0.3, stall_steps=3),
+}
+ROBOTS = {"panda": sm.models.panda(), "rrc_k1207": sm.models.rrc_k1207()}
+PLANAR = sm.models.planar3r()
+POINT = sm.Chain(PLANAR.joints, PLANAR.tool, sm.TaskSpace("point", (0, 1)), "p3r_xy")
+
+
+def assert_close(actual: Any, expected: Any, what: str) -> None:
+    a = np.asarray(actual, dtype=float)
+    b = np.asarray(expected, dtype=float)
+    assert a.shape == b.shape, f"{what}: shape {a.shape} != {b.shape}"
+    if b.size:
+        scale = max(1.0, float(np.max(np.abs(b))))
+        err = float(np.max(np.abs(a - b)))
+        assert err <= TOL * scale, f"{what}: differs by {err:.3g} (scale {scale:.3g})"
+
+
+def compiled(robot: sm.Chain, options: sm.ControllerOptions) -> CompiledStep:
+    return CompiledStep.build(robot, options, K)
+
+
+def kernel_step(
+    cs: CompiledStep,
+    state: sm.ControllerState,
+    goal: sm.ArmGoal | None,
+    theta: np.ndarray,
+    dt: float,
+) -> tuple[int, np.ndarray]:
+    """Run the step kernel from a reference state (the object API's full outputs)."""
+    buffer = np.zeros(cs.layout.buffer_size)
+    state_to_buffer(cs, state, buffer[: cs.layout.state_size])
+    k = cs.kernels
+    if goal is not None:
+        buffer[cs.at[k.G_T]] = goal.target_pose(cs.robot).ravel()
+        buffer[cs.at[k.G_P]] = goal.p
+        buffer[cs.at[k.G_ACTIVE]] = 1.0
+    buffer[cs.at[k.O_FULL]] = 1.0
+    hold = cs.options.command_hold_s
+    code = int(k.step_kernel(cs.model, buffer, theta, max(dt, hold)))
+    return code, buffer
+
+
+def random_states(
+    robot: sm.Chain, options: sm.ControllerOptions, count: int, seed: int
+) -> list[tuple[sm.ControllerState, np.ndarray, sm.ArmGoal]]:
+    """States anchored at random configurations (a random C half the time, p ≠ 0 after a
+    first step), measured joints a small move away and goals near or far."""
+    rng = np.random.default_rng(seed)
+    ctrl = sm.Controller(robot, options)
+    k0 = robot.n - robot.m
+    lim = robot.position_limits
+    cases = []
+    for _ in range(count):
+        theta0 = robot.random_configurations(1, rng, margin=0.05)[0]
+        C = np.linalg.qr(rng.normal(size=(robot.n, k0)))[0].T if rng.random() < 0.5 else None
+        state = ctrl.start(theta0, C)
+        if rng.random() < 0.5:
+            mid = np.clip(theta0 + rng.normal(scale=0.05, size=robot.n), lim[:, 0], lim[:, 1])
+            state = ctrl.step(state, None, mid, 0.01)[1]
+        theta = np.clip(state.theta + rng.normal(scale=0.05, size=robot.n), lim[:, 0], lim[:, 1])
+        size = 10.0 ** rng.uniform(-4, 0.3)
+        target = robot.fk(theta) @ exp_se3(rng.normal(scale=size, size=6))
+        goal = sm.ArmGoal(pose=target, p=rng.normal(scale=size, size=k0))
+        cases.append((state, theta, goal))
+    return cases
+
+
+# ------------------------------------------------------------------------------ tracker, idle
+@pytest.mark.parametrize("robot_name", list(ROBOTS))
+def test_tracker_section_equals_tracker_update(robot_name: str) -> None:
+    """The kernel's tracker section leaves θ, B, C, θ*, p*, p, q and the anchor count of
+    SelfMotionTracker.update in its state (re-anchorings included)."""
+    robot = ROBOTS[robot_name]
+    cs = compiled(robot, OPTIONS["default"])
+    k = K
+    checked = 0
+    for state, theta, _ in random_states(robot, cs.options, 60, 1):
+        code, buffer = kernel_step(cs, state, None, theta, 0.01)
+        if code == k.OUTSIDE:
+            continue
+        ref = state.tracker.update(theta)
+        k0 = ref.k0
+        part = buffer[: cs.layout.state_size]
+        for key, value in (
+            (k.S_THETA, ref.theta),
+            (k.S_B0, ref.B[:k0].ravel()),
+            (k.S_C, ref.C.ravel()),
+            (k.S_THETA_ANCHOR, ref.theta_anchor),
+            (k.S_P_ANCHOR, ref.p_anchor),
+            (k.S_P, ref.p),
+            (k.S_Q, ref.q),
+        ):
+            assert_close(part[cs.slot(key)], value, f"state slot {key}")
+        assert int(part[cs.index(k.S_ANCHORS)]) == ref.anchors
+        assert_close(buffer[cs.at[k.O_ALIGNMENT]], ref.alignment, "alignment")
+        checked += 1
+    assert checked >= 40
+
+
+def test_idle_section_equals_idle_step() -> None:
+    """Without a goal the kernel commands a stop with zero errors and forgets the progress
+    record, as idle_step does."""
+    robot = ROBOTS["panda"]
+    cs = compiled(robot, OPTIONS["default"])
+    k = K
+    ctrl = sm.Controller(robot, cs.options)
+    for state, theta, goal in random_states(robot, cs.options, 20, 2):
+        state = ctrl.step(state, goal, state.theta, 0.01)[1]  # a progress record to forget
+        code, buffer = kernel_step(cs, state, None, theta, 0.01)
+        if code == k.OUTSIDE:
+            continue
+        command, new_state, info = idle_step(state, state.tracker.update(theta))
+        assert STATUS_NAMES[code] == info.status == "idle"
+        assert MODE_NAMES[int(buffer[cs.at[k.O_MODE]][0])] == command.mode
+        assert_close(buffer[cs.at[k.O_VALUES]], command.values, "command")
+        assert_close(buffer[cs.at[k.O_Q]], info.task_error, "task error")
+        assert_close(buffer[cs.at[k.O_DP]], info.p_error, "p error")
+        assert buffer[cs.at[k.S_HAS_KEY]][0] == 0.0 and new_state.goal_key == b""
+        assert buffer[cs.at[k.S_STALE]][0] == new_state.steps_without_progress == 0
+        assert math.isinf(buffer[cs.at[k.S_BEST]][0]) and math.isinf(new_state.best_error)
+
+
+# ------------------------------------------------------------------------------ law
+@pytest.mark.parametrize("options_name", list(OPTIONS))
+def test_law_section_equals_control_law(options_name: str) -> None:
+    """Q, p^G − p, Δθ, F q̇, the unconstrained θ̇, goal time, scale, mode, look-ahead and the
+    damped count of the kernel's law section equal control_law's."""
+    robot = ROBOTS["rrc_k1207"]
+    cs = compiled(robot, OPTIONS[options_name])
+    k = K
+    bounds = JointBounds.of(robot, cs.options.limit_margin)
+    modes = set()
+    for state, theta, goal in random_states(robot, cs.options, 60, 3):
+        dt = 0.01
+        code, b = kernel_step(cs, state, goal, theta, dt)
+        if code == k.OUTSIDE:
+            continue
+        tracker = state.tracker.update(theta)
+        law = control_law(tracker, goal.target_pose(robot), goal.p, cs.options, bounds.speed, dt)
+        assert_close(b[cs.at[k.O_Q]], law.task_error, "Q")
+        assert_close(b[cs.at[k.O_DP]], law.p_error, "p error")
+        assert_close(b[cs.at[k.O_CORRECTION]], law.correction, "Δθ")
+        assert_close(b[cs.at[k.O_NULL_MOTION]], law.null_motion, "F q̇")
+        assert_close(b[cs.at[k.O_FIRST]], law.first, "θ̇ before limits")
+        assert_close(b[cs.at[k.O_GOAL_TIME]], [law.goal_time], "goal time")
+        assert_close(b[cs.at[k.O_SCALE]], [law.scale], "scale")
+        assert_close(b[cs.at[k.O_HORIZON]], [law.horizon], "look-ahead")
+        assert (b[cs.at[k.O_NEAR]][0] != 0.0) == law.near
+        assert int(b[cs.at[k.O_DAMPED]][0]) == law.damped
+        modes.add(law.mode)
+    assert modes == {"position", "velocity"}
+
+
+def test_damped_solve_equals_resolved_rate_matrix() -> None:
+    """_damped_solve applies E = Σ g(σ_i) v_i u_iᵀ to a vector, E and the damped count of
+    resolved_rate_matrix, on Jacobians whose smallest singular values fall in and below the
+    damped band."""
+    rng = np.random.default_rng(4)
+    m, n = 6, 7
+    threshold = 0.05
+    model = compiled(ROBOTS["panda"], sm.ControllerOptions(singular_threshold=threshold)).model
+    rtol = sm.TrackerOptions().rank_rtol
+    damped_seen = set()
+    for _ in range(200):
+        U = np.linalg.qr(rng.normal(size=(m, m)))[0]
+        V = np.linalg.qr(rng.normal(size=(n, n)))[0]
+        s = np.sort(10.0 ** rng.uniform(-4, 0, size=m))[::-1]
+        J = U @ np.diag(s) @ V[:, :m].T
+        rhs = rng.normal(size=m)
+        E, damped = resolved_rate_matrix(null_space_unchecked(J, rtol), threshold)
+        Us, Ss, Vts = np.linalg.svd(J, full_matrices=False)
+        x = np.zeros(n)
+        got = K._damped_solve(
+            model, Us.ravel().copy(), Ss, Vts.ravel().copy(), m, n, rhs, np.zeros(m), x
+        )
+        assert got == damped
+        assert_close(x, E @ rhs, "E rhs")
+        damped_seen.add(damped)
+    assert 0 in damped_seen and max(damped_seen) >= 2
+
+
+# ------------------------------------------------------------------------------ limits
+def test_limits_bind_equals_resolve_with_limits() -> None:
+    """_limits_bind scales θ̇ to the speed limits as resolve_with_limits does, and reports a
+    binding limit exactly where resolve_with_limits locks a joint (θ̇ equal where none does)."""
+    robot = ROBOTS["panda"]
+    cs = compiled(robot, OPTIONS["default"])
+    k = K
+    bounds = JointBounds.of(robot, 0.0)
+    rng = np.random.default_rng(5)
+    outcomes = set()
+    for _ in range(300):
+        theta = robot.random_configurations(1, rng)[0]
+        first = rng.normal(scale=10.0 ** rng.uniform(-2, 1), size=robot.n)
+        horizon = float(rng.choice([0.072, 0.5, 1.0]))
+        J = robot.task_jacobian(theta)
+        Q = rng.normal(size=robot.m)
+        null_motion = rng.normal(size=robot.n)
+        v, limited = resolve_with_limits(
+            theta, J, Q, null_motion, first, bounds.lower, bounds.upper, bounds.speed,
+            horizon, 1e-9, 0.01,
+        )  # fmt: skip
+        out = np.zeros(cs.layout.out_size)
+        out[cs.slot(k.O_FIRST)] = first
+        out[cs.index(k.O_HORIZON)] = horizon
+        binds = bool(K._limits_bind(cs.model, theta, out))
+        assert binds == bool(limited)
+        if not binds:
+            assert_close(out[cs.slot(k.O_THETA_DOT)], v, "θ̇")
+        outcomes.add(binds)
+    assert outcomes == {True, False}
+
+
+# ------------------------------------------------------------------------------ progress
+@pytest.mark.parametrize("robot", [ROBOTS["panda"], PLANAR, POINT], ids=lambda r: r.name)
+def test_pose_errors_equal_the_reference(robot: sm.Chain) -> None:
+    """_pose_errors gives pose_errors' translation [m] and rotation [rad] errors on spatial,
+    planar and point tasks."""
+    cs = compiled(robot, OPTIONS["default"])
+    rng = np.random.default_rng(6)
+    for _ in range(100):
+        theta = robot.random_configurations(2, rng)
+        T, T_goal = robot.fk(theta)
+        Q = robot.task.error(T_goal, T)
+        got = K._pose_errors(cs.model, T_goal.ravel().copy(), T.ravel().copy(), Q)
+        assert_close(got, pose_errors(T_goal, T, Q, robot.task), "pose errors")
+
+
+@pytest.mark.parametrize("options_name", list(OPTIONS))
+def test_goal_error_equals_the_reference(options_name: str) -> None:
+    """_goal_error gives goal_error: the largest error in units of its tolerance, the p term
+    only when p is controlled."""
+    options = OPTIONS[options_name]
+    cs = compiled(ROBOTS["rrc_k1207"], options)
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        trans, rot = 10.0 ** rng.uniform(-7, 0, size=2)
+        dp = rng.normal(scale=10.0 ** rng.uniform(-7, 0), size=1)
+        got = K._goal_error(cs.model, trans, rot, dp, 1)
+        assert_close(got, goal_error(trans, rot, dp, options), "goal error")
+
+
+def test_track_progress_equals_the_stall_rule() -> None:
+    """_track_progress keeps the best error and the steps without progress as track_progress
+    does, for the same goal (a key bit for bit equal), a new goal and no record."""
+    robot = ROBOTS["rrc_k1207"]
+    cs = compiled(robot, OPTIONS["default"])
+    k = K
+    rng = np.random.default_rng(8)
+    goals = [(robot.fk(robot.random_configurations(1, rng)[0]), rng.normal(size=1)) for _ in "ab"]
+    buffer = np.zeros(cs.layout.buffer_size)
+    state, goal, _ = cs.parts(buffer)
+    key, best, stale = b"", math.inf, 0
+    for _ in range(300):
+        T_goal, p_goal = goals[int(rng.random() < 0.1)]
+        goal[cs.slot(k.G_T)] = T_goal.ravel()
+        goal[cs.slot(k.G_P)] = p_goal
+        err = float(10.0 ** rng.uniform(-1, 1))
+        new_key = goal_key(T_goal, p_goal)
+        best, stale = track_progress(new_key, err, key, best, stale)
+        key = new_key
+        K._track_progress(cs.model, state, goal, err)
+        assert state[cs.index(k.S_BEST)] == best
+        assert state[cs.index(k.S_STALE)] == stale
+        assert state[cs.slot(k.S_KEY)].tobytes() == key
+
+
+# ------------------------------------------------------------------------------ finish
+def test_status_rule_equals_step_status() -> None:
+    """_status gives step_status' status from the goal error, the stall count, the joints at
+    a limit and the damped count (at full rank, where the kernel runs)."""
+    robot = ROBOTS["panda"]
+    options = OPTIONS["damped"]
+    cs = compiled(robot, options)
+    k = K
+    theta = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    tracker = sm.Controller(robot, options).start(theta).tracker
+    assert tracker.rank == robot.m
+    rng = np.random.default_rng(9)
+    buffer = np.zeros(cs.layout.buffer_size)
+    state, _, out = cs.parts(buffer)
+    seen = set()
+    for _ in range(300):
+        err = float(rng.choice([0.5, 1.0, 1.5, 30.0]))
+        stale = int(rng.integers(0, 5))
+        mask = (rng.random(robot.n) < 0.1).astype(float)
+        damped = int(rng.integers(0, 2))
+        state[cs.index(k.S_STALE)] = stale
+        out[cs.index(k.O_ERR)] = err
+        out[cs.slot(k.O_LIMITED)] = mask
+        out[cs.index(k.O_DAMPED)] = damped
+        limited = tuple(int(i) for i in np.flatnonzero(mask))
+        status, _ = step_status(err, stale, limited, damped, tracker, options)
+        assert STATUS_NAMES[K._status(cs.model, state, out)] == status
+        seen.add(status)
+    assert seen == {"reached", "moving", "joint_limit", "singular", "unreachable"}
+
+
+def test_merit_equals_the_reference() -> None:
+    """_merit gives Φ = |Q|² + |p^G − p|², the p term only when p is controlled."""
+    rng = np.random.default_rng(10)
+    for options in OPTIONS.values():
+        model = compiled(ROBOTS["rrc_k1207"], options).model
+        for _ in range(50):
+            Q = rng.normal(size=6)
+            dp = rng.normal(size=1)
+            got = K._merit(model, Q, 6, dp, 1)
+            assert_close(got, merit(Q, dp, options.self_motion_gain), "Φ")
+
+
+@pytest.mark.parametrize("options_name", ["default", "whitney"])
+def test_descent_fraction_equals_the_line_search(options_name: str) -> None:
+    """_descent_fraction returns descent_fraction's 2⁻ʲ (or 0) for steps from small to far
+    too long, with Φ from forward kinematics and p = p + C (θ' − θ)."""
+    robot = ROBOTS["rrc_k1207"]
+    options = OPTIONS[options_name]
+    cs = compiled(robot, options)
+    k = K
+    rng = np.random.default_rng(11)
+    fractions = set()
+    for state, _, goal in random_states(robot, options, 80, 12):
+        tracker = state.tracker
+        theta = tracker.theta
+        T_goal = goal.target_pose(robot)
+        Q = robot.task.error(T_goal, tracker.T)
+        dp = goal.p - tracker.p
+        rate = rng.normal(scale=10.0 ** rng.uniform(-2, 1), size=robot.n)
+        horizon = float(rng.choice([0.072, 1.0]))
+        buffer = np.zeros(cs.layout.buffer_size)
+        st, gl, out = cs.parts(buffer)
+        state_to_buffer(cs, state, st)
+        gl[cs.slot(k.G_T)] = T_goal.ravel()
+        gl[cs.slot(k.G_P)] = goal.p
+        out[cs.slot(k.O_Q)] = Q
+        out[cs.slot(k.O_DP)] = dp
+        out[cs.slot(k.O_THETA_DOT)] = rate
+        out[cs.index(k.O_HORIZON)] = horizon
+        got = K._descent_fraction(cs.model, st, gl, theta.copy(), out)
+        ref = descent_fraction(
+            theta, rate * horizon, T_goal, goal.p, tracker, Q, dp, options.self_motion_gain
+        )
+        assert got == ref
+        fractions.add(ref)
+    assert 1.0 in fractions and min(fractions) < 0.5
+    assert 2.0**-MAX_HALVINGS <= min(f for f in fractions if f > 0.0)
+
+
+def test_command_equals_joint_command() -> None:
+    """_command gives joint_command's command: a stop once unreachable, θ + θ̇ h clipped to
+    the bounds in position mode, θ̇ in velocity mode — and the reported θ̇ and fraction."""
+    robot = ROBOTS["panda"]
+    options = OPTIONS["default"]
+    cs = compiled(robot, options)
+    k = K
+    bounds = JointBounds.of(robot, 0.0)
+    rng = np.random.default_rng(13)
+    codes = [STATUS_NAMES.index(s) for s in ("moving", "reached", "unreachable")]
+    for _ in range(200):
+        theta = robot.random_configurations(1, rng)[0]
+        rate = rng.normal(size=robot.n)
+        fraction = float(rng.choice([1.0, 0.25, 2.0**-10]))
+        horizon = float(rng.choice([0.072, 1.0]))
+        near = bool(rng.random() < 0.5)
+        code = int(rng.choice(codes))
+        out = np.zeros(cs.layout.out_size)
+        out[cs.slot(k.O_THETA_DOT)] = rate
+        out[cs.index(k.O_HORIZON)] = horizon
+        out[cs.index(k.O_NEAR)] = 1.0 if near else 0.0
+        out[cs.index(k.O_MODE)] = ModeCode.POSITION if near else ModeCode.VELOCITY
+        K._command(cs.model, theta, out, code, fraction)
+        command, mode, theta_dot, frac = joint_command(
+            STATUS_NAMES[code], "position" if near else "velocity", theta, fraction * rate,
+            fraction, horizon, bounds,
+        )  # fmt: skip
+        assert MODE_NAMES[int(out[cs.index(k.O_MODE)])] == mode == command.mode
+        assert_close(out[cs.slot(k.O_VALUES)], command.values, "command")
+        assert_close(out[cs.slot(k.O_THETA_DOT)], theta_dot, "θ̇")
+        assert out[cs.index(k.O_FRACTION)] == frac
