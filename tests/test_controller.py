@@ -930,3 +930,160 @@ def test_position_commands_reach_p_without_overshoot_for_any_pair_of_gains(
     ps.append(float(state.p[0]))
     assert max(ps) <= 0.02 + 1e-6
     assert abs(ps[-1] - 0.02) < 1e-4
+
+
+# ---------------------------------------------------------------- the step trusts nothing
+PANDA_READY = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+
+
+def joint_check_refuses_non_real_values() -> bool:
+    """Whether Chain.check_joints refuses strings (the kinematics layer's own check, which
+    the controller's entry points go through)."""
+    try:
+        sm.models.panda().check_joints([str(v) for v in PANDA_READY])
+    except sm.InvalidInputError:
+        return True
+    return False
+
+
+def test_a_state_of_another_robot_is_refused_naming_both() -> None:
+    """A Panda controller handed a state started on an iiwa14 (7 joints too), on a UR5 (6
+    joints) or on another Panda Chain object raises InvalidStateError naming the state's
+    robot: it never computes with another arm's kinematics."""
+    panda = sm.models.panda()
+    ctrl = sm.Controller(panda)
+    goal = sm.ArmGoal(pose=panda.fk(PANDA_READY), p=[0.0])
+    others = [
+        (sm.models.iiwa14(), PANDA_READY),
+        (sm.models.ur5(), PANDA_READY[:6]),
+        (sm.models.panda(), PANDA_READY),
+    ]
+    for other, theta in others:
+        state = sm.Controller(other).start(theta)
+        with pytest.raises(sm.InvalidStateError, match=repr(other.name)):
+            ctrl.step(state, goal, PANDA_READY, DT)
+    ctrl.step(ctrl.start(PANDA_READY), goal, PANDA_READY, DT)  # its own state steps
+
+
+def test_a_state_of_other_options_is_refused_and_equal_options_are_accepted() -> None:
+    """A state started with other controller options (gain 2) or other tracker options is
+    refused with InvalidStateError; one started by another controller with equal options
+    steps like the controller's own."""
+    robot = k1207()
+    ctrl = sm.Controller(robot)
+    goal = sm.ArmGoal(pose=robot.fk(K1207_THETA0 + 0.1), p=[0.2])
+    other = sm.Controller(robot, sm.ControllerOptions(gain=2.0)).start(K1207_THETA0)
+    with pytest.raises(sm.InvalidStateError, match="other controller options"):
+        ctrl.step(other, goal, K1207_THETA0, DT)
+    tracker_opts = sm.ControllerOptions(tracker=sm.TrackerOptions(reanchor_threshold=0.5))
+    other = sm.Controller(robot, tracker_opts).start(K1207_THETA0)
+    with pytest.raises(sm.InvalidStateError):
+        ctrl.step(other, goal, K1207_THETA0, DT)
+    same = sm.Controller(robot, sm.ControllerOptions()).start(K1207_THETA0)
+    c1, _, i1 = ctrl.step(same, goal, K1207_THETA0, DT)
+    c2, _, i2 = ctrl.step(ctrl.start(K1207_THETA0), goal, K1207_THETA0, DT)
+    np.testing.assert_array_equal(c1.values, c2.values)
+    assert i1.status == i2.status
+
+
+@pytest.mark.parametrize("bad", [None, "state", 3, "tracker", "tracker field"])
+def test_a_state_that_is_not_a_controller_state_is_refused(bad: object) -> None:
+    """None, a string, a number, a bare tracker or a state whose tracker is not a
+    SelfMotionTracker raise InvalidStateError (not AttributeError)."""
+    robot = k1207()
+    ctrl = sm.Controller(robot)
+    state = ctrl.start(K1207_THETA0)
+    if bad == "tracker":
+        bad = state.tracker
+    elif bad == "tracker field":
+        bad = dataclasses.replace(state, tracker="x")
+    goal = sm.ArmGoal(pose=robot.fk(K1207_THETA0), p=[0.0])
+    with pytest.raises(sm.InvalidStateError, match="state"):
+        ctrl.step(bad, goal, K1207_THETA0, DT)  # type: ignore[arg-type]
+
+
+def test_goal_and_command_arrays_are_read_only_copies() -> None:
+    """ArmGoal keeps read-only copies of pose, x and p, JointCommand of its values: editing
+    them in place raises ValueError (``goal.pose[:3, :3] *= 2`` cannot turn into a "reached"
+    step with a wild command), and editing the arrays they were built from changes nothing."""
+    robot = k1207()
+    ctrl = sm.Controller(robot)
+    pose = robot.fk(K1207_THETA0)
+    p = np.array([0.0])
+    goal = sm.ArmGoal(pose=pose, p=p)
+    with pytest.raises(ValueError, match="read-only"):
+        goal.pose[:3, :3] *= 2  # type: ignore[index]
+    with pytest.raises(ValueError, match="read-only"):
+        goal.p[0] = 1.0
+    pose[:3, :3] *= 2
+    p[0] = 5.0
+    command, _, info = ctrl.step(ctrl.start(K1207_THETA0), goal, K1207_THETA0, DT)
+    assert info.status == "reached"
+    np.testing.assert_allclose(command.values, K1207_THETA0, atol=1e-12)
+    x = robot.task_coordinates(K1207_THETA0)
+    by_x = sm.ArmGoal(x=x, p=[0.0])
+    with pytest.raises(ValueError, match="read-only"):
+        by_x.x[0] = 1.0  # type: ignore[index]
+    x[0] += 1.0
+    np.testing.assert_allclose(by_x.target_pose(robot), robot.fk(K1207_THETA0), atol=1e-12)
+    values = np.ones(7)
+    held = sm.JointCommand("velocity", values)
+    values[0] = 9.0
+    with pytest.raises(ValueError, match="read-only"):
+        held.values[1] = 9.0
+    np.testing.assert_array_equal(held.values, np.ones(7))
+    with pytest.raises(ValueError, match="read-only"):
+        command.values[0] = 9.0
+
+
+@pytest.mark.parametrize(
+    "C", ["abc", [["a"] * 7], np.full((1, 7), np.nan), np.zeros((2, 7)), np.zeros((1, 6))]
+)
+def test_a_bad_anchor_in_start_raises_options_error(C: object) -> None:
+    """C given to start must be a finite (k₀, n) matrix: text, NaN or a wrong shape raise
+    OptionsError (a SelfMotionError), never a raw ValueError."""
+    with pytest.raises(sm.OptionsError, match="C"):
+        sm.Controller(k1207()).start(K1207_THETA0, C)
+
+
+@pytest.mark.parametrize("bad", [None, "panda", 3])
+def test_a_controller_needs_a_chain(bad: object) -> None:
+    """Controller(robot) with something else than a Chain raises InvalidInputError."""
+    with pytest.raises(sm.InvalidInputError, match="robot"):
+        sm.Controller(bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("bad", ["fast", 3, {"gain": 2.0}])
+def test_controller_options_must_be_controller_options(bad: object) -> None:
+    """Options that are not ControllerOptions (None gives the defaults) raise OptionsError."""
+    with pytest.raises(sm.OptionsError, match="options"):
+        sm.Controller(k1207(), bad)  # type: ignore[arg-type]
+
+
+NON_REAL_JOINTS = {
+    "strings": [str(v) for v in PANDA_READY],
+    "bools": [True] * 7,
+    "datetime64": np.array(["2020-01-01"] * 7, dtype="datetime64[D]"),
+    "complex": PANDA_READY.astype(complex) + 1j,
+}
+
+
+@pytest.mark.xfail(
+    not joint_check_refuses_non_real_values(),
+    reason="needs Chain.check_joints to refuse non-real joint values (the kinematics branch)",
+    strict=True,
+)
+@pytest.mark.parametrize("kind", list(NON_REAL_JOINTS))
+def test_joint_vectors_that_are_not_real_numbers_are_refused_by_start_and_step(
+    kind: str,
+) -> None:
+    """Strings, booleans, dates or complex numbers as joints raise InvalidInputError
+    from start and step (both go through Chain.check_joints), not a silent conversion."""
+    robot = sm.models.panda()
+    ctrl = sm.Controller(robot)
+    bad = NON_REAL_JOINTS[kind]
+    with pytest.raises(sm.InvalidInputError):
+        ctrl.start(bad)
+    goal = sm.ArmGoal(pose=robot.fk(PANDA_READY), p=[0.0])
+    with pytest.raises(sm.InvalidInputError):
+        ctrl.step(ctrl.start(PANDA_READY), goal, bad, DT)

@@ -631,3 +631,68 @@ def test_a_state_of_other_tracker_options_is_refused_by_both_controllers() -> No
     assert str(got.value) == str(expected.value)
     with pytest.raises(sm.InvalidStateError):
         fst.arrays_from_state(state)
+
+
+def test_a_state_that_is_not_this_controllers_is_refused_like_the_reference() -> None:
+    """A state of another robot (iiwa14, a 6-joint UR5, another Panda Chain object), None or
+    a string raise the reference's InvalidStateError with its message, from step and from
+    arrays_from_state — the fast path never steps them with the wrong kinematics."""
+    ref, fst = controllers("panda", "default")
+    theta = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    goal = sm.ArmGoal(pose=ROBOTS["panda"].fk(theta), p=[0.0])
+    bad: list[Any] = [
+        sm.Controller(sm.models.iiwa14()).start(theta),
+        sm.Controller(sm.models.ur5()).start(theta[:6]),
+        sm.Controller(sm.models.panda()).start(theta),
+        None,
+        "state",
+    ]
+    for state in bad:
+        with pytest.raises(sm.InvalidStateError) as expected:
+            ref.step(state, goal, theta, 0.01)
+        with pytest.raises(sm.InvalidStateError) as got:
+            fst.step(state, goal, theta, 0.01)
+        assert str(got.value) == str(expected.value)
+        with pytest.raises(sm.InvalidStateError):
+            fst.arrays_from_state(state)
+
+
+def joint_check_refuses_non_real_values() -> bool:
+    """Whether Chain.check_joints refuses strings (the check both step paths go through)."""
+    try:
+        ROBOTS["panda"].check_joints(["0.0"] * 7)
+    except sm.InvalidInputError:
+        return True
+    return False
+
+
+@pytest.mark.xfail(
+    not joint_check_refuses_non_real_values(),
+    reason="needs Chain.check_joints to refuse non-real joint values (the kinematics branch)",
+    strict=True,
+)
+@pytest.mark.parametrize("kind", ["strings", "bools", "datetime64", "complex"])
+def test_joint_vectors_that_are_not_real_numbers_are_refused_by_every_fast_entry(
+    kind: str,
+) -> None:
+    """Strings, booleans, dates or complex numbers as joints raise InvalidInputError from
+    start, step, start_arrays and step_arrays (each goes through Chain.check_joints)."""
+    _, fst = controllers("panda", "default")
+    theta = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    bad = {
+        "strings": [str(v) for v in theta],
+        "bools": [True] * 7,
+        "datetime64": np.array(["2020-01-01"] * 7, dtype="datetime64[D]"),
+        "complex": theta.astype(complex) + 1j,
+    }[kind]
+    goal = sm.ArmGoal(pose=ROBOTS["panda"].fk(theta), p=[0.0])
+    with pytest.raises(sm.InvalidInputError):
+        fst.start(bad)
+    with pytest.raises(sm.InvalidInputError):
+        fst.start_arrays(bad)
+    with pytest.raises(sm.InvalidInputError):
+        fst.step(fst.start(theta), goal, bad, 0.01)
+    ws = fst.start_arrays(theta)
+    ws.set_goal(goal)
+    with pytest.raises(sm.InvalidInputError):
+        fst.step_arrays(ws, bad, 0.01)  # type: ignore[arg-type]

@@ -307,3 +307,45 @@ def test_null_spaces_rejects_a_single_matrix() -> None:
     """null_spaces wants (N, m, n); a 2-D J raises InvalidInputError naming the shape."""
     with pytest.raises(sm.InvalidInputError, match=r"\(N, m, n\)"):
         sm.null_spaces(np.zeros((6, 7)))
+
+
+BAD_TOLERANCES = [
+    *(("rtol", bad) for bad in ("x", -1.0, math.nan, 2.0, 1.0, math.inf, True, None, 1j)),
+    *(("atol", bad) for bad in ("x", -1.0, math.nan, math.inf, True, None, 1j)),
+]
+
+
+@pytest.mark.parametrize(("name", "bad"), BAD_TOLERANCES)
+def test_null_space_refuses_a_bad_tolerance(name: str, bad: object) -> None:
+    """rtol must be a finite number in [0, 1) and atol a finite number ≥ 0: a string, −1,
+    NaN, inf, 1 or 2 (rtol), a bool, None or a complex number raise InvalidInputError naming
+    the tolerance, in null_space and in null_spaces."""
+    J = np.eye(3)
+    with pytest.raises(sm.InvalidInputError, match=name):
+        sm.null_space(J, **{name: bad})  # type: ignore[arg-type]
+    with pytest.raises(sm.InvalidInputError, match=name):
+        sm.null_spaces(J[None], **{name: bad})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("scale", [1e-310, 1e-315, 5e-324])
+def test_a_jacobian_of_subnormal_entries_has_rank_zero_and_a_finite_pinv(scale: float) -> None:
+    """A J whose singular values are all below 1/max_float (subnormal entries) cannot be
+    inverted in floats: its rank is 0, V spans everything and J⁺ = 0 — finite, never the NaN of
+    an overflowing 1/σ — in null_space and null_spaces alike."""
+    J = scale * np.array([[1.0, 2.0, 0.0], [0.0, 1.0, 3.0]])
+    ns = sm.null_space(J)
+    assert ns.rank == 0 and ns.k == 3
+    np.testing.assert_array_equal(ns.pinv, np.zeros((3, 2)))
+    np.testing.assert_allclose(ns.V.T @ ns.V, np.eye(3), atol=1e-12)
+    batch = sm.null_spaces(J[None])
+    assert int(batch.rank[0]) == 0
+
+
+def test_a_tiny_but_invertible_jacobian_keeps_its_rank() -> None:
+    """J = 1e-300 · A (normal floats, 1/σ finite) keeps A's rank 2 and J⁺ = 1e300 · A⁺: the
+    floor on σ drops only values whose reciprocal would overflow."""
+    A = np.array([[1.0, 2.0, 0.0], [0.0, 1.0, 3.0]])
+    ns = sm.null_space(1e-300 * A)
+    assert ns.rank == 2
+    assert np.all(np.isfinite(ns.pinv))
+    np.testing.assert_allclose(ns.pinv * 1e-300, np.linalg.pinv(A), rtol=1e-10)

@@ -137,10 +137,8 @@ class FastController:
         if type(dt) not in (float, np.float64) or not (0.0 < dt < math.inf):
             return ref.step(state, goal, theta, dt)
         check_state(state, self.robot, self.options)
-        th = theta
-        if not (isinstance(th, np.ndarray) and th.dtype == np.float64 and th.flags.c_contiguous):
-            # Anything but a float64 vector goes through the reference's joint check.
-            th = np.ascontiguousarray(self.robot.check_joints(theta))
+        # The reference's joint check (the same errors, the same accepted values).
+        th = np.ascontiguousarray(self.robot.check_joints(theta))
         if th.ndim != 1:
             return ref.step(state, goal, theta, dt)
         cs = self.compiled
