@@ -282,7 +282,8 @@ def test_goal_error_equals_the_reference(options_name: str) -> None:
 
 def test_track_progress_equals_the_stall_rule() -> None:
     """_track_progress keeps the best error and the steps without progress as track_progress
-    does, for the same goal (a key bit for bit equal), a new goal and no record."""
+    does, for the same goal (a key bit for bit equal), a new goal and no record, with errors
+    on both sides of the 1 % improvement rule."""
     robot = ROBOTS["rrc_k1207"]
     cs = compiled(robot, OPTIONS["default"])
     k = K
@@ -296,6 +297,8 @@ def test_track_progress_equals_the_stall_rule() -> None:
         goal[cs.slot(k.G_T)] = T_goal.ravel()
         goal[cs.slot(k.G_P)] = p_goal
         err = float(10.0 ** rng.uniform(-1, 1))
+        if math.isfinite(best) and rng.random() < 0.5:
+            err = best * float(rng.uniform(0.985, 0.995))  # about the 1 % rule's edge
         new_key = goal_key(T_goal, p_goal)
         best, stale = track_progress(new_key, err, key, best, stale)
         key = new_key
