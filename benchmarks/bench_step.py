@@ -56,7 +56,7 @@ def record_run(
     theta = THETA0.copy()
     thetas = []
     seen: Counter[str] = Counter()
-    valid = ctrl._sl[ctrl._k.O_SV_VALID].start
+    valid = ctrl.compiled.at[ctrl.compiled.kernels.O_SV_VALID].start
     for _ in range(steps):
         thetas.append(theta.copy())
         ctrl.step_arrays(ws, theta, DT)
@@ -84,7 +84,7 @@ def bench_ours(
     def kernel_only() -> float:
         ws = ctrl.start_arrays(THETA0)
         ws.set_goal(goal)
-        kernel, model, buf = ctrl._kernel, ctrl._model, ws.buffer
+        kernel, model, buf = ctrl.compiled.kernels.step_kernel, ctrl.compiled.model, ws.buffer
         start = time.perf_counter()
         for th in thetas:
             kernel(model, buf, th, DT)
@@ -211,8 +211,8 @@ def kernel_parts(ctrl: fast.FastController, goal: sm.ArmGoal) -> dict[str, float
     """ns per call of the kernel's pieces, each in a compiled loop with a varying input."""
     from numba import njit
 
-    k = ctrl._k
-    model = ctrl._model
+    k = ctrl.compiled.kernels
+    model = ctrl.compiled.model
     n, m = ctrl.robot.n, ctrl.robot.m
     ws = ctrl.start_arrays(THETA0)
     ws.set_goal(goal)
@@ -285,7 +285,7 @@ def dispatch_ns(ctrl: fast.FastController) -> float:
         return 0
 
     ws = ctrl.start_arrays(THETA0)
-    model, buf = ctrl._model, ws.buffer
+    model, buf = ctrl.compiled.model, ws.buffer
     count = 200_000
     start = time.perf_counter()
     for _ in range(count):

@@ -1000,7 +1000,7 @@ def _track_progress(model: FloatArray, state: FloatArray, goal: FloatArray, err:
     else:
         best = math.inf
         stale = 0.0
-    if err < 0.99 * best:
+    if err < 0.99 * best:  # control.progress.PROGRESS_FACTOR (tests/test_stage_pairs.py)
         best = err
         stale = 0.0
     else:
