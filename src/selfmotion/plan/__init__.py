@@ -1,0 +1,23 @@
+"""Path-wise choice of the self-motion coordinate p along a Cartesian path (:func:`plan_path`).
+
+See :mod:`.planner` for the method, :mod:`.manifold` for the nodes on the self-motion
+manifolds and :mod:`.search` for the dynamic program.
+"""
+
+from .manifold import Layers, newton_on_manifold, task_residual, trace_layers
+from .planner import PathPlan, PlanOptions, ik_seeds, path_metrics, plan_path
+from .search import SearchResult, cheapest_path
+
+__all__ = [
+    "Layers",
+    "PathPlan",
+    "PlanOptions",
+    "SearchResult",
+    "cheapest_path",
+    "ik_seeds",
+    "newton_on_manifold",
+    "path_metrics",
+    "plan_path",
+    "task_residual",
+    "trace_layers",
+]
