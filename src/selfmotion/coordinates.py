@@ -24,14 +24,78 @@ semi-definite, so ½(C Bᵀ + B Cᵀ) — the paper's ½(CᵀB + BᵀC) with B, 
 has eigenvalues Σ = the cosines of the principal angles between C's rows and the null space.
 For k = 1 this is the sign choice C·B > 0 and cos μ = |C·V|.  Its smallest eigenvalue is
 reported as ``cos_mu``; when it falls below ``reanchor_threshold`` we re-anchor: C = B(t*),
-θ* = θ, p* = p (p stays continuous, Sec. 2 after Eq. 28).
+θ* = θ, p* = p (p stays continuous, Sec. 2 after Eq. 28) — and keep the anchors passed, below.
+
+**The anchor chain: p single-valued across re-anchors.**  Re-anchoring at θ*₁ replaces the
+affine map p₀(θ) = p*₀ + C₀(θ − θ*₀) (Eq. 28) by p₁(θ) = p*₁ + C₁(θ − θ*₁) with
+p*₁ = p₀(θ*₁).  Used from then on everywhere, p₁ makes p a function of the path, not of θ: back
+at the start pose, p = 0 solves p₁(θ) = 0, and p₁(θ₀) = p*₁ + C₁(θ₀ − θ*₁) ≠ 0 in general — the
+arm comes back to another point of its self-motion manifold (issue 16: 0.607 rad).  Instead
+the two maps are glued where they agree.  Their difference
+
+    d₁(θ) = p₁(θ) − p₀(θ) = (C₁ − C₀)(θ − θ*₁)                    (p*₁ = p₀(θ*₁))
+
+vanishes on the *crease*, for k₀ = 1 the hyperplane H₁ through θ*₁ with normal (C₁ − C₀)ᵀ, and
+
+    p(θ) = p₁(θ) where s₁ d₁(θ) ≥ 0,   p(θ) = p₀(θ) where s₁ d₁(θ) < 0
+
+(max(p₀, p₁) for s₁ = +1, min for s₁ = −1) is one continuous, piecewise affine function of θ
+with ∂p/∂θ = C₀ or C₁: 1-Lipschitz, ‖p(θ') − p(θ)‖ ≤ ‖θ' − θ‖, since C has orthonormal rows.
+The side s₁ is the one the arm moves into: the previous configuration θ_j, still on anchor 0,
+stays on anchor 0's side, s₁ = −sign d₁(θ_j) (+1 if d₁(θ_j) = 0).  Along the self-motion curve
+of a pose near θ*₁, B ≈ C₁ and d₁' = (C₁ − C₀)·B ≈ 1 − cos μ* > 0: the curve crosses H₁ once,
+transversally, at θ*₁ itself for the pose of the re-anchoring — so returning there the arm
+crosses back where p = p*₁ ("p returns past p*₁") and from then on p = p₀ again: p = 0 at the
+start pose is θ₀.  The level sets of p on anchor 0's side are the paper's C₀(θ − θ₀) = const.
+
+The anchors form a stack: 0 (θ₀, from :meth:`SelfMotionTracker.start`), 1, …, a (active).
+Each update first *unwinds*: while s_a d_a(θ) < 0, anchor a − 1 becomes active again (its C,
+θ*, p* exactly as they were).  Then it *pushes* a new anchor when cos μ against the active C is
+below ``reanchor_threshold``, on the side away from θ_j — except right after an unwind: the
+crease lies within one step of where cos μ fell below the threshold, so the restored anchor can
+still read below it; θ_j was then on the anchor just unwound, and the new anchor takes its side
+(s = +sign d(θ_j)).  It holds only up to its own crease, one step behind, so the next step
+back unwinds it again; p stays the one continuous function throughout.
+
+*Continuity at an unwind.*  p(θ_j) and p(θ_{j+1}) are values of the one continuous function
+above, so ‖p(θ_{j+1}) − p(θ_j)‖ ≤ ‖θ_{j+1} − θ_j‖, the bound that holds between anchors.  What
+the active map would have read at θ_{j+1}, p_a(θ_{j+1}), differs from the unwound value
+p_{a−1}(θ_{j+1}) by |d_a(θ_{j+1})| ≤ ‖(C_a − C_{a−1})(θ_{j+1} − θ_j)‖ — how far the last step
+went past the crease; p itself does not jump.  p is exact (no integration) on either side.
+
+*k₀ > 1 (e.g. an 8-joint arm with a spatial task, k₀ = 2).*  Two affine maps ℝⁿ → ℝ^{k₀}
+agree across a hyperplane only when C₁ − C₀ has rank one, so a re-anchoring rotates only the
+failing principal direction.  With B₀ Procrustes-aligned, C₀ B₀ᵀ = W Σ Wᵀ (Σ ascending, the
+principal cosines), w = W e₁ and
+
+    C₁ = C₀ + w wᵀ (B₀ − C₀):   C₁ − C₀ = w gᵀ,  g = (B₀ − C₀)ᵀ w,
+
+whose rows are orthonormal (C₀ B₀ᵀ w = Σ₁ w and ‖B₀ᵀw − C₀ᵀw‖² = 2 − 2Σ₁ give C₁ C₁ᵀ = I).
+Then d₁(θ) = w gᵀ(θ − θ*₁): the crease is the hyperplane gᵀ(θ − θ*₁) = 0, the side test uses
+wᵀ d₁, and the components of p orthogonal to w keep their anchor.  The principal cosine along
+w becomes 1, the others are unchanged (C₁ B₀ᵀ = W diag(1, Σ₂, …) Wᵀ).  For k₀ = 1, w = 1 and
+C₁ = B₀ = B(t*), the paper's rule.
+
+*Where p cannot be kept single-valued* (``branch_kept`` false from then on, with the reason in
+``branch_detail``; the controller reports both in its step info):
+
+* B turned by 90° or more within one step (below): cos μ passed through 0 between θ_j and
+  θ_{j+1}, so K_C = [J; C] (the Jacobian of θ ↦ (x, p)) was singular on the step — the map
+  folds there, p no longer tells the two sides apart, and no crease can be placed on the
+  step.  The chain restarts at the new anchor (it becomes the only one).
+* J lost rank (k > k₀).  At a singular configuration the self-motion manifolds of nearby poses
+  meet; there K_C is singular for every C, (x, p) does not determine θ locally, and which k₀
+  directions of the larger null space continue C is a choice between branches.  A start so
+  close to a singularity that the rank tolerance (``rank_rtol``) reads J as rank deficient on
+  the way is such a case.
 
 **Continuity of B.**  Aligning to C alone would flip B (k = 1) if cos μ passed from above the
 threshold through 0 within a single step — a large step, or the null space turning fast near
 a singularity.  So each update also checks B against the previous step's B: if
 ½(B_prev Bᵀ + B B_prevᵀ) is not positive definite (B_prev·B ≤ 0 for k = 1), B is instead the
 null basis closest to B_prev (the same Procrustes rule with B_prev in place of C) and C is
-re-anchored to it.  B therefore never flips, and q integrates a continuous B.
+re-anchored to it (restarting the chain, above).  B therefore never flips, and q integrates a
+continuous B.
 
 **Rank changes.**  C, p and q keep the nominal dimension k₀ = n − m.  If J loses rank,
 k = n − r > k₀: B gets k rows, the first k₀ aligned to C as above (the k₀-dimensional part of
@@ -51,7 +115,7 @@ q_{j+1} = q_j + ½ (B_j + B_{j+1}) (θ_{j+1} − θ_j), on the aligned first k�
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -109,6 +173,86 @@ def align_null_basis(V: FloatArray, C: FloatArray) -> tuple[FloatArray, FloatArr
     return np.vstack([B0, rest]), sigma[::-1].copy()
 
 
+@dataclass(frozen=True, eq=False)
+class Anchor:
+    """One anchor of the chain (module docstring): p_i(θ) = p*_i + C_i (θ − θ*_i) (Eq. 28).
+
+    ``C`` (k₀, n) orthonormal rows; ``theta`` θ*_i (n,); ``p`` p*_i (k₀,); ``toward`` (k₀,)
+    s_i w_i, the side of its crease on which this anchor holds: it holds while
+    ``toward`` · (p_i(θ) − p_{i−1}(θ)) ≥ 0 (zeros for the first anchor, which has no crease).
+    """
+
+    C: FloatArray
+    theta: FloatArray
+    p: FloatArray
+    toward: FloatArray
+
+    def p_at(self, theta: FloatArray) -> FloatArray:
+        """p_i(θ) = p*_i + C_i (θ − θ*_i) (Eq. 28)."""
+        result: FloatArray = self.p + self.C @ (theta - self.theta)
+        return result
+
+
+@dataclass(frozen=True, eq=False)
+class AnchorChain:
+    """What a tracker keeps of the anchors it passed (module docstring, "The anchor chain").
+
+    ``passed`` the earlier anchors, the first (θ₀) first — the active one is the tracker's
+    ``C``, ``theta_anchor``, ``p_anchor``; ``toward`` the active anchor's side vector (see
+    :class:`Anchor`; empty while the active anchor is the first); ``branch_kept`` false once p
+    could not be kept single-valued, with the reason in ``detail``.
+    """
+
+    passed: tuple[Anchor, ...] = ()
+    toward: FloatArray = field(default_factory=lambda: np.zeros(0))
+    branch_kept: bool = True
+    detail: str = ""
+
+    @property
+    def depth(self) -> int:
+        """How many anchors the active one has below it (0: p = p₀(θ), the start's map)."""
+        return len(self.passed)
+
+
+def _unwound(
+    C: FloatArray,
+    theta_anchor: FloatArray,
+    p_anchor: FloatArray,
+    chain: AnchorChain,
+    theta: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, AnchorChain]:
+    """The active anchor at θ after unwinding every crease θ lies behind (module docstring):
+    while s_a d_a(θ) = toward · (p_a(θ) − p_{a−1}(θ)) < 0, anchor a − 1 becomes active."""
+    passed = chain.passed
+    toward = chain.toward
+    while passed:
+        below = passed[-1]
+        p_active = p_anchor + C @ (theta - theta_anchor)
+        if float(toward @ (p_active - below.p_at(theta))) >= 0.0:
+            break
+        C, theta_anchor, p_anchor, toward = below.C, below.theta, below.p, below.toward
+        passed = passed[:-1]
+    if passed is chain.passed:
+        return C, theta_anchor, p_anchor, chain
+    return C, theta_anchor, p_anchor, replace(chain, passed=passed, toward=toward)
+
+
+def _rotated_anchor(C: FloatArray, B0: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The new anchor matrix C₁ and the unit direction w (k₀,) of p it changes.
+
+    k₀ = 1: C₁ = B₀ = B(t*) (Eq. 27 at t*).  k₀ > 1: only the principal direction of smallest
+    cosine turns onto the null space, C₁ = C₀ + w wᵀ(B₀ − C₀) with C₀ B₀ᵀ = W Σ Wᵀ, w = W e₁
+    (module docstring): C₁ − C₀ has rank one, so the crease is a hyperplane.
+    """
+    k0 = C.shape[0]
+    if k0 == 1:
+        return B0.copy(), np.ones(1)
+    M = C @ B0.T
+    _, W = np.linalg.eigh(0.5 * (M + M.T))
+    w = W[:, 0]
+    return C + np.outer(w, w @ (B0 - C)), w
+
+
 def _turned_back(B_prev: FloatArray, B: FloatArray) -> bool:
     """True when ½(B_prev Bᵀ + B B_prevᵀ) (k₀×k₀) is not positive definite: B turned by
     90° or more since the previous step (for k₀ = 1: B_prev·B ≤ 0, a sign flip)."""
@@ -126,7 +270,8 @@ class SelfMotionTracker:
     ``null`` the SVD facts (V, rank, ε, J⁺); ``B`` (k, n) aligned null rows (Eq. 37);
     ``C`` (k₀, n) the anchor matrix (Eq. 27); ``theta_anchor``, ``p_anchor`` θ*, p*;
     ``p`` (k₀,) self-motion coordinates (Eq. 28); ``q`` (k₀,) self-motion parameters (Eq. 26);
-    ``alignment`` eigenvalues of ½(C B₀ᵀ + B₀ Cᵀ); ``anchors`` how many re-anchorings so far.
+    ``alignment`` eigenvalues of ½(C B₀ᵀ + B₀ Cᵀ); ``anchors`` how many re-anchorings so far;
+    ``chain`` the anchors passed and whether p is still single-valued (:class:`AnchorChain`).
     """
 
     robot: Chain
@@ -143,6 +288,7 @@ class SelfMotionTracker:
     q: FloatArray
     alignment: FloatArray
     anchors: int = 0
+    chain: AnchorChain = field(default_factory=AnchorChain)
 
     @classmethod
     def start(
@@ -217,30 +363,71 @@ class SelfMotionTracker:
         J = robot.task.jacobian(Js, T)[0]
         ns = _null_space(J, self.options.rank_rtol)
         k0 = self.C.shape[0]
-        B, eig = align_null_basis(ns.V, self.C)
-        reanchor = bool(k0) and eig[0] < self.options.reanchor_threshold
-        if k0 and _turned_back(self.B[:k0], B[:k0]):
+        C, theta_anchor, p_anchor, chain = self.C, self.theta_anchor, self.p_anchor, self.chain
+        if chain.passed:
+            C, theta_anchor, p_anchor, chain = _unwound(C, theta_anchor, p_anchor, chain, th)
+        unwound = chain.passed is not self.chain.passed
+        B, eig = align_null_basis(ns.V, C)
+        turned = bool(k0) and _turned_back(self.B[:k0], B[:k0])
+        if turned:
             # cos μ went from above the threshold through 0 within this one step: the
             # C-aligned B flipped.  Continue B from the previous step instead, and re-anchor.
             B, _ = align_null_basis(ns.V, self.B[:k0])
-            reanchor = True
         dtheta = th - self.theta
         q = self.q + 0.5 * (self.B[:k0] + B[:k0]) @ dtheta  # Eq. (26), trapezoidal
-        p = self.p_anchor + self.C @ (th - self.theta_anchor)  # Eq. (28), exact
-        new = replace(self, theta=th.copy(), T=T[0], J=J, null=ns, B=B, p=p, q=q, alignment=eig)
-        if reanchor:
-            C_new = B[:k0].copy()
-            B2, eig2 = align_null_basis(ns.V, C_new)
-            new = replace(
-                new,
-                C=C_new,
-                B=B2,
-                alignment=eig2,
-                theta_anchor=th.copy(),
-                p_anchor=p.copy(),
-                anchors=self.anchors + 1,
+        p = p_anchor + C @ (th - theta_anchor)  # Eq. (28), exact
+        if k0 and ns.rank < J.shape[0] and chain.branch_kept:
+            chain = replace(
+                chain,
+                branch_kept=False,
+                detail=(
+                    f"J lost rank (r = {ns.rank} < m = {J.shape[0]}, ε = {ns.epsilon:.3g}): "
+                    "self-motion branches meet there, so (x, p) need not determine θ"
+                ),
             )
-        return new
+        anchors = self.anchors
+        if turned:
+            C_new = B[:k0].copy()
+            chain = AnchorChain(
+                branch_kept=False,
+                detail=(
+                    "B turned by 90° or more within one step (cos μ passed through 0): "
+                    "p folds on that step, so the anchors before it were dropped"
+                ),
+            )
+            theta_anchor, p_anchor, C, anchors = th.copy(), p.copy(), C_new, anchors + 1
+            B, eig = align_null_basis(ns.V, C)
+        else:
+            # One principal direction per anchor (k₀ > 1), until every cosine is back above.
+            for _ in range(k0):
+                if eig[0] >= self.options.reanchor_threshold:
+                    break
+                C_new, w = _rotated_anchor(C, B[:k0])
+                # θ_j (the previous step) keeps the anchor it was on: it stays on the old side
+                # of the new crease, unless its anchor was unwound just now — then the new
+                # anchor takes that anchor's side.  wᵀ d_new(θ_j) tells where θ_j lies.
+                ahead = float(w @ ((C_new - C) @ (self.theta - th)))
+                toward = -w if (ahead > 0.0) != unwound and ahead != 0.0 else w
+                below = Anchor(C=C, theta=theta_anchor, p=p_anchor, toward=chain.toward)
+                chain = replace(chain, passed=(*chain.passed, below), toward=toward)
+                theta_anchor, p_anchor, C, anchors = th.copy(), p.copy(), C_new, anchors + 1
+                B, eig = align_null_basis(ns.V, C)
+        return replace(
+            self,
+            theta=th.copy(),
+            T=T[0],
+            J=J,
+            null=ns,
+            B=B,
+            C=C,
+            theta_anchor=theta_anchor,
+            p_anchor=p_anchor,
+            p=p,
+            q=q,
+            alignment=eig,
+            anchors=anchors,
+            chain=chain,
+        )
 
     # ---------------------------------------------------------------- derived views
     @property
@@ -252,6 +439,12 @@ class SelfMotionTracker:
     def k(self) -> int:
         """Current null-space dimension k = n − r (> k₀ where J has lost rank)."""
         return int(self.B.shape[0])
+
+    @property
+    def branch_kept(self) -> bool:
+        """False once p could not be kept single-valued (module docstring); see
+        ``chain.detail``."""
+        return self.chain.branch_kept
 
     @property
     def rank(self) -> int:

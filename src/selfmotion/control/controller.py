@@ -152,7 +152,10 @@ class StepInfo:
     ``task_error`` Q (Eq. 64), ``p_error`` p^G − p (Eq. 65), ``joint_correction`` Δθ = E Q + F q̇
     (Eq. 25), ``theta_dot`` the commanded rate after scaling, limits and the descent check,
     ``goal_time`` [s], ``scale`` the speed-limit factor, ``limited_joints`` 0-based indices of
-    joints stopped at a position limit, ``step_fraction`` the descent check's factor.
+    joints stopped at a position limit, ``step_fraction`` the descent check's factor,
+    ``anchor_depth`` how many anchors lie below the active one (0: p is the start's
+    C₀(θ − θ₀)), ``branch_kept`` false once p could not be kept a single-valued coordinate
+    (then ``branch_detail`` says why; :mod:`selfmotion.coordinates`, "The anchor chain").
     """
 
     x: FloatArray
@@ -177,6 +180,9 @@ class StepInfo:
     detail: str
     limited_joints: tuple[int, ...]
     step_fraction: float = 1.0
+    anchor_depth: int = 0
+    branch_kept: bool = True
+    branch_detail: str = ""
 
 
 def _resolved_rate_matrix(ns: NullSpace, threshold: float) -> tuple[FloatArray, int]:
@@ -211,6 +217,9 @@ def _tracker_facts(tracker: SelfMotionTracker) -> dict[str, Any]:
         "rank": tracker.rank,
         "k": tracker.k,
         "anchors": tracker.anchors,
+        "anchor_depth": tracker.chain.depth,
+        "branch_kept": tracker.chain.branch_kept,
+        "branch_detail": tracker.chain.detail,
     }
 
 

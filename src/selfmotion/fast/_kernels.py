@@ -915,8 +915,8 @@ def _step(
     """One controller step (``Controller.step``), fused; advances ``state`` and fills ``out``.
 
     Returns the status code when the step is complete, else LIMITS_BIND (state advanced, θ̇
-    still to re-solve in Python), OUTSIDE (state untouched: J is near rank deficient, run the
-    reference) or BAD_THETA / BAD_DT.
+    still to re-solve in Python), OUTSIDE (state untouched: J is near rank deficient or a
+    re-anchoring is due, run the reference) or BAD_THETA / BAD_DT.
     """
     n = int(model[H_N])
     m = int(model[H_M])
@@ -1018,6 +1018,9 @@ def _step(
         # cos μ went through 0 within this step: continue B from the previous step, re-anchor.
         _align(V, state[sb : sb + k0 * n], n, k0, B, xv)
         reanchor = True
+    if reanchor:
+        # A re-anchoring extends the anchor chain (coordinates.py): the reference step does it.
+        return OUTSIDE
     sta = int(model[S_THETA_ANCHOR])
     spa = int(model[S_P_ANCHOR])
     sp = int(model[S_P])
@@ -1030,15 +1033,6 @@ def _step(
             acc_p += state[sc + a * n + i] * (theta[i] - state[sta + i])
         state[sq + a] += acc_q  # Eq. (26), trapezoidal
         state[sp + a] = state[spa + a] + acc_p  # Eq. (28), exact
-    if reanchor:
-        for k in range(k0 * n):
-            state[sc + k] = B[k]
-        _align(V, state[sc : sc + k0 * n], n, k0, B, eig)
-        for i in range(n):
-            state[sta + i] = theta[i]
-        for a in range(k0):
-            state[spa + a] = state[sp + a]
-        state[int(model[S_ANCHORS])] += 1.0
     for i in range(n):
         state[st + i] = theta[i]
     for k in range(k0 * n):

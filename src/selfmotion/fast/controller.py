@@ -59,7 +59,7 @@ from ..control import (
 from ..control import controller as reference
 from ..control.codes import ModeCode, StatusCode
 from ..control.records import CommandMode
-from ..coordinates import SelfMotionTracker, align_null_basis
+from ..coordinates import AnchorChain, SelfMotionTracker, align_null_basis
 from ..errors import InvalidGoalError, InvalidInputError
 from ..kinematics import Chain
 from ..nullspace import NullSpace, _null_space
@@ -100,6 +100,8 @@ class StepArrays:
         self._goal_object: ArmGoal | None = None
         # The status detail of a step the reference ran (None: rebuild it from the buffers).
         self._detail: str | None = None
+        # The anchors passed (not in the buffer: while there are any, the reference steps).
+        self._chain = AnchorChain()
         o = self._view_out
         self.command = o(k.O_VALUES)
         self.theta_dot = o(k.O_THETA_DOT)
@@ -355,6 +357,7 @@ class FastController:
                 tracker.options is self.options.tracker or tracker.options == self.options.tracker
             )
             or type(dt) not in (float, np.float64)
+            or tracker.chain.passed
         ):
             return ref.step(state, goal, theta, dt)
         th = theta
@@ -438,6 +441,7 @@ class FastController:
             q=b[sl[k.S_Q]],
             alignment=b[sl[k.O_ALIGNMENT]],
             anchors=anchors,
+            chain=old.chain,
         )
         state_copy = b[: lay.state_size].copy()
         if goal is None:
@@ -482,6 +486,9 @@ class FastController:
             detail=detail,
             limited_joints=limited,
             step_fraction=float(scalars[at[k.O_FRACTION]]),
+            anchor_depth=tracker.chain.depth,
+            branch_kept=tracker.chain.branch_kept,
+            branch_detail=tracker.chain.detail,
         )
         return JointCommand(mode, b[sl[k.O_VALUES]]), new_state, info
 
@@ -501,6 +508,7 @@ class FastController:
             )
         ws = StepArrays(self)
         self._state_to_buffer(state, ws.state)
+        ws._chain = state.tracker.chain
         return ws
 
     def _parts(self, buffer: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -515,6 +523,8 @@ class FastController:
         Returns the status code (:data:`STATUS_NAMES`); the command is ``arrays.command`` in
         ``arrays.mode``.  Same results as ``Controller.step`` on ``arrays.to_state()``.
         """
+        if arrays._chain.passed:
+            return self._complete(arrays, self._k.OUTSIDE, theta, dt)
         hold = self._hold
         try:
             code: int = self._kernel(
@@ -550,6 +560,7 @@ class FastController:
         state = self._arrays_to_state(arrays)
         command, new_state, info = self.reference.step(state, arrays._goal_object, theta, dt)
         self._state_to_buffer(new_state, arrays.state)
+        arrays._chain = new_state.tracker.chain
         self._info_to_arrays(command, new_state, info, arrays)
         return STATUS_NAMES.index(info.status)
 
@@ -651,6 +662,7 @@ class FastController:
             q=s(k.S_Q),
             alignment=eig,
             anchors=int(arrays.state[self._slot[k.S_ANCHORS][0]]),
+            chain=arrays._chain,
         )
         has_key = arrays.state[self._slot[k.S_HAS_KEY][0]] != 0.0
         return ControllerState(
@@ -736,6 +748,9 @@ class FastController:
             detail=detail,
             limited_joints=arrays.limited_joints,
             step_fraction=arrays.step_fraction,
+            anchor_depth=arrays._chain.depth,
+            branch_kept=arrays._chain.branch_kept,
+            branch_detail=arrays._chain.detail,
         )
 
 
