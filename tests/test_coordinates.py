@@ -700,3 +700,165 @@ def test_a_given_anchor_must_have_orthonormal_rows() -> None:
     far = sm.SelfMotionTracker.start(robot, theta0, C=(row / np.linalg.norm(row))[None])
     assert far.cos_mu < far.options.reanchor_threshold
     assert far.update(theta0).anchors == 1
+
+
+# ---------------------------------------------------------------- the anchor chain (issue 16)
+#: The K-1207 start of issue 16 whose p 0 → 2 → 0 cycle re-anchors once.
+ISSUE16_THETA0 = np.array([0.2101, -0.2644, 2.5989, 2.4524, 1.6853, 0.9266, 1.9608])
+
+
+def out_and_back(
+    tracker: sm.SelfMotionTracker, thetas: list[np.ndarray]
+) -> tuple[list[sm.SelfMotionTracker], list[sm.SelfMotionTracker]]:
+    """The trackers along ``thetas`` and then along the same joints in reverse order."""
+    out = [tracker]
+    for theta in thetas[1:]:
+        out.append(out[-1].update(theta))
+    back = [out[-1]]
+    for theta in reversed(thetas[:-1]):
+        back.append(back[-1].update(theta))
+    return out, back
+
+
+def assert_unwinds_keep_p_continuous(path: list[sm.SelfMotionTracker]) -> tuple[float, float]:
+    """At every step ‖Δp‖ ≤ ‖Δθ‖ (C has orthonormal rows on either side of a crease); at every
+    unwind the crease lies on the step: with d = p_a − p_{a−1} affine along the segment, at
+    its zero θ_c the two maps agree to 1e-12.  Returns the largest ‖Δp‖ / ‖Δθ‖ at an unwind
+    and the largest overshoot |wᵀ d_a(θ_{j+1})| / ‖(C_a − C_{a−1}) Δθ‖ (≤ 1)."""
+    ratio = overshoot = 0.0
+    for before, tr in itertools.pairwise(path):
+        step = float(np.linalg.norm(tr.theta - before.theta))
+        jump = float(np.linalg.norm(tr.p - before.p))
+        assert jump <= step * (1.0 + 1e-12) + 1e-15
+        if tr.chain.depth < before.chain.depth:
+            assert tr.chain.depth == before.chain.depth - 1
+            below = before.chain.passed[-1]
+            toward = before.chain.toward
+
+            def d(theta: np.ndarray, b: sm.SelfMotionTracker = before) -> float:
+                active = b.p_anchor + b.C @ (theta - b.theta_anchor)
+                return float(toward @ (active - below.p_at(theta)))
+
+            d0, d1 = d(before.theta), d(tr.theta)
+            assert d0 >= 0.0 > d1
+            crossing = before.theta + d0 / (d0 - d1) * (tr.theta - before.theta)
+            active = before.p_anchor + before.C @ (crossing - before.theta_anchor)
+            np.testing.assert_allclose(active, below.p_at(crossing), atol=1e-12)
+            np.testing.assert_array_equal(tr.C, below.C)
+            np.testing.assert_array_equal(tr.theta_anchor, below.theta)
+            np.testing.assert_array_equal(tr.p_anchor, below.p)
+            ratio = max(ratio, jump / step)
+            bound = float(np.linalg.norm((before.C - below.C) @ (tr.theta - before.theta)))
+            overshoot = max(overshoot, abs(d1) / bound)
+    return ratio, overshoot
+
+
+def test_p_is_single_valued_out_past_a_reanchoring_and_back() -> None:
+    """Issue 16's K-1207 start: walking its self-motion manifold p = 0 → 2 re-anchors; the
+    same joints taken in reverse read the same p at every point (1e-12), unwind every anchor
+    on the way (the chain is empty again at θ₀, C = C₀, θ* = θ₀ bit for bit) and end at
+    p = 0 exactly.  At each unwind p is continuous: ‖Δp‖ ≤ ‖Δθ‖ and the two maps agree where
+    the step crosses the crease."""
+    robot = sm.models.rrc_k1207()
+    T0 = robot.fk(ISSUE16_THETA0)
+    start = sm.SelfMotionTracker.start(robot, ISSUE16_THETA0)
+    walk = walk_self_motion(start, T0, p_grid(0.0, 2.0, 100))
+    out, back = out_and_back(start, [tr.theta for tr in walk])
+    assert out[-1].anchors >= 1 and out[-1].chain.depth == out[-1].anchors
+    for there, here in zip(out, reversed(back), strict=True):
+        np.testing.assert_allclose(here.p, there.p, atol=1e-12)
+    end = back[-1]
+    assert end.chain.depth == 0 and end.branch_kept
+    np.testing.assert_array_equal(end.C, start.C)
+    np.testing.assert_array_equal(end.theta_anchor, ISSUE16_THETA0)
+    assert float(end.p[0]) == 0.0
+    ratio, overshoot = assert_unwinds_keep_p_continuous(back)
+    print(
+        f"anchors out {out[-1].anchors}, unwound {out[-1].chain.depth}; at the unwinds "
+        f"max |Δp|/|Δθ| = {ratio:.3f} (≤ 1), overshoot past the crease ≤ {overshoot:.3f} of "
+        "‖(C_a − C_a−1)Δθ‖"
+    )
+    assert 0.0 < ratio <= 1.0
+
+
+def test_an_anchor_pushed_right_after_an_unwind_takes_the_unwound_side() -> None:
+    """Step back across the crease by a hair (where cos μ against C₀ is still below the
+    threshold): the tracker unwinds and at once re-anchors — on the side of the anchor it
+    unwound, where the previous configuration was — so the next step back unwinds again, and
+    back at θ₀ p = 0 with the first anchor active.  (A new anchor on the far side would hold
+    all the way back, giving p(θ₀) ≠ 0, the fault of issue 16.)"""
+    robot = sm.models.rrc_k1207()
+    T0 = robot.fk(ISSUE16_THETA0)
+    start = sm.SelfMotionTracker.start(robot, ISSUE16_THETA0)
+    walk = walk_self_motion(start, T0, p_grid(0.0, 2.0, 100))
+    a = next(j for j, tr in enumerate(walk) if tr.anchors == 1)
+    pushed = walk[a]
+    assert pushed.chain.depth == 1
+    hair = walk[a].theta - 1e-3 * (walk[a].theta - walk[a - 1].theta)
+    again = pushed.update(hair)
+    assert again.anchors == 2 and again.chain.depth == 1
+    cos_c0 = abs(float(start.C[0] @ sm.null_space(robot.task_jacobian(hair)).V[:, 0]))
+    assert cos_c0 < start.options.reanchor_threshold
+    tr = again
+    for point in reversed(walk[:a]):
+        tr = tr.update(point.theta)
+        if point is walk[a - 1]:
+            assert tr.chain.depth == 0
+    assert tr.chain.depth == 0
+    np.testing.assert_array_equal(tr.C, start.C)
+    assert abs(float(tr.p[0])) < 1e-15
+    print(f"cos μ against C₀ just behind the crease {cos_c0:.4f}; back at θ₀ p = {tr.p[0]:.1e}")
+
+
+def test_k0_4_reanchoring_turns_one_principal_direction_and_unwinds() -> None:
+    """Position-only K-1207 (k₀ = 4), the smooth path of the k₀ = 4 test with threshold 0.9:
+    each new anchor differs from the one below by a rank-one change (its second singular value
+    < 1e-12) with orthonormal rows, the smallest cosine against the new C is back above the
+    threshold or the arm's next principal direction is turned at once; back along the same
+    joints p reads the same (1e-12) and every anchor is unwound."""
+    robot = k1207_position_task()
+    s = np.linspace(0.0, 1.0, 201)[:, None]
+    thetas = K1207_THETA0 + 0.8 * np.sin(np.pi * s * np.array([1, 2, 1, 0.5, 3, 1, 2]))
+    options = sm.TrackerOptions(reanchor_threshold=0.9)
+    start = sm.SelfMotionTracker.start(robot, thetas[0], options)
+    out, back = out_and_back(start, list(thetas))
+    assert out[-1].anchors >= 2
+    for before, tr in itertools.pairwise(out):
+        if tr.anchors == before.anchors:
+            continue
+        chain = [*tr.chain.passed[before.chain.depth :]]
+        Cs = [a.C for a in chain] + [tr.C]
+        for lower, upper in itertools.pairwise(Cs):
+            sv = np.linalg.svd(upper - lower, compute_uv=False)
+            assert sv[0] > 1e-3 and sv[1] < 1e-12
+            np.testing.assert_allclose(upper @ upper.T, np.eye(4), atol=1e-12)
+        assert tr.alignment[0] >= 0.9
+    for there, here in zip(out, reversed(back), strict=True):
+        np.testing.assert_allclose(here.p, there.p, atol=1e-12)
+    assert back[-1].chain.depth == 0
+    np.testing.assert_array_equal(back[-1].C, start.C)
+    ratio, overshoot = assert_unwinds_keep_p_continuous(back)
+    print(f"k₀ = 4: {out[-1].anchors} anchors out, all unwound; max |Δp|/|Δθ| {ratio:.3f}")
+
+
+def test_a_turn_through_zero_in_one_step_and_a_rank_loss_are_reported() -> None:
+    """Where p cannot be kept single-valued the tracker says so: B turning ≥ 90° within one
+    step (the case of the test above) restarts the chain with branch_kept false; passing a
+    rank loss of J sets it false from the singular configuration on, naming the rank."""
+    robot = sm.models.rrc_k1207()
+    theta_a = K1207_THETA0
+    theta_b = K1207_THETA0 + np.array([0.2, 0.3, -0.2, -0.6, 0.3, 0.3, 0.0])
+    Va = sm.null_space(robot.task_jacobian(theta_a)).V[:, 0]
+    Vb = sm.null_space(robot.task_jacobian(theta_b)).V[:, 0]
+    Vb = Vb * np.sign(Va @ Vb)
+    u = Vb - (Va @ Vb) * Va
+    C = 0.25 * Va - math.sqrt(1 - 0.25**2) * u / np.linalg.norm(u)
+    start = sm.SelfMotionTracker.start(robot, theta_a, C=C[None])
+    assert start.branch_kept
+    turned = start.update(theta_b)
+    assert not turned.branch_kept and turned.chain.depth == 0
+    assert "90°" in turned.chain.detail
+    path = rank_loss_passage("rrc_k1207-elbow")
+    kept = [tr.branch_kept for tr in path]
+    assert kept == [True] * 20 + [False] * 21
+    assert "lost rank (r = 5" in path[-1].chain.detail

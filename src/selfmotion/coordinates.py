@@ -57,6 +57,13 @@ still read below it; θ_j was then on the anchor just unwound, and the new ancho
 (s = +sign d(θ_j)).  It holds only up to its own crease, one step behind, so the next step
 back unwinds it again; p stays the one continuous function throughout.
 
+*An unwind that waits.*  After a transient (a pose error near a singularity) the way back can
+pass the crease where C_{a−1} no longer spans the null space's side it did on the way out —
+B aligned to it would turn ≥ 90° from the previous step, the fold of the case below.  There
+the unwind waits on anchor a (valid there) until a step on which C_{a−1} aligns without a
+turn, and p then moves from p_a(θ) to p_{a−1}(θ) by |d_a(θ)|: it is back on the start's
+map, at the price of that one jump.  Where the way back retraces the way out, no unwind waits.
+
 *Continuity at an unwind.*  p(θ_j) and p(θ_{j+1}) are values of the one continuous function
 above, so ‖p(θ_{j+1}) − p(θ_j)‖ ≤ ‖θ_{j+1} − θ_j‖, the bound that holds between anchors.  What
 the active map would have read at θ_{j+1}, p_a(θ_{j+1}), differs from the unwound value
@@ -220,15 +227,21 @@ def _unwound(
     p_anchor: FloatArray,
     chain: AnchorChain,
     theta: FloatArray,
+    V: FloatArray,
+    B_prev: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray, AnchorChain]:
     """The active anchor at θ after unwinding every crease θ lies behind (module docstring):
-    while s_a d_a(θ) = toward · (p_a(θ) − p_{a−1}(θ)) < 0, anchor a − 1 becomes active."""
+    while s_a d_a(θ) = toward · (p_a(θ) − p_{a−1}(θ)) < 0, anchor a − 1 becomes active —
+    unless B aligned to C_{a−1} would turn back from the previous step's B_prev (C_{a−1} folds
+    at θ): then the unwind waits, on anchor a, for a step where it does not."""
     passed = chain.passed
     toward = chain.toward
     while passed:
         below = passed[-1]
         p_active = p_anchor + C @ (theta - theta_anchor)
         if float(toward @ (p_active - below.p_at(theta))) >= 0.0:
+            break
+        if _turned_back(B_prev, align_null_basis(V, below.C)[0][: B_prev.shape[0]]):
             break
         C, theta_anchor, p_anchor, toward = below.C, below.theta, below.p, below.toward
         passed = passed[:-1]
@@ -365,7 +378,9 @@ class SelfMotionTracker:
         k0 = self.C.shape[0]
         C, theta_anchor, p_anchor, chain = self.C, self.theta_anchor, self.p_anchor, self.chain
         if chain.passed:
-            C, theta_anchor, p_anchor, chain = _unwound(C, theta_anchor, p_anchor, chain, th)
+            C, theta_anchor, p_anchor, chain = _unwound(
+                C, theta_anchor, p_anchor, chain, th, ns.V, self.B[:k0]
+            )
         unwound = chain.passed is not self.chain.passed
         B, eig = align_null_basis(ns.V, C)
         turned = bool(k0) and _turned_back(self.B[:k0], B[:k0])
