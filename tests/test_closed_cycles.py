@@ -19,13 +19,16 @@ Run time: about 5 s on the 2-core machine.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import math
 
 import numpy as np
 import pytest
 
 import selfmotion as sm
 from selfmotion.control.codes import StatusCode
+from selfmotion.fast import FastController
 from selfmotion.lockstep import GoalEvent, LockstepResult, run_lockstep
 
 THETA0 = np.array([0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3])
@@ -134,3 +137,166 @@ def test_self_motion_parameter_q_need_not_return_while_p_does() -> None:
     assert abs(q_loop) > 1e-2
     assert abs(q_cycle) < abs(q_loop) / 5
     assert abs(loop.info.p[0]) < 1e-4
+
+
+# ---------------------------------------------------------------- re-anchoring (issue 16)
+#: The K-1207 start of issue 16: its p 0 → 2 → 0 cycle at a fixed pose re-anchors once
+#: (cos μ < 0.2) and, before the anchor chain, ended 0.607 rad from θ₀.
+ISSUE16_THETA0 = np.array([0.2101, -0.2644, 2.5989, 2.4524, 1.6853, 0.9266, 1.9608])
+#: How close a closed cycle must bring the joints back [rad].
+CHAIN_RETURN_TOL = 1e-6
+#: An ideal kinematic arm at the paper's 60 Hz: θ += θ̇ dt, or θ = the position command.
+DT = 1 / 60
+#: σ_min / σ_max of J below which the controller damps E (ControllerOptions default).
+DAMPING_RATIO = sm.ControllerOptions().singular_threshold
+CYCLE_ARMS = ("rrc_k1207", "panda", "iiwa14", "gen3")
+
+
+@dataclasses.dataclass
+class PCycle:
+    """One p 0 → p_top → 0 cycle at a fixed pose on an ideal kinematic arm."""
+
+    theta0: np.ndarray
+    theta_end: np.ndarray
+    anchors: int
+    unwinds: int
+    depth_end: int
+    branch_kept: bool
+    statuses: tuple[str, str]
+    min_ratio: float  # the least σ_min / σ_max of J over the cycle
+    unwind_ratio: float  # the largest |Δp| / |Δθ| on a step that unwound an anchor
+
+    @property
+    def error(self) -> float:
+        return float(np.max(np.abs(self.theta_end - self.theta0)))
+
+    @property
+    def well_conditioned(self) -> bool:
+        """J undamped at every step: σ_min ≥ singular_threshold · σ_max, so E = J⁺ holds the
+        pose exactly (Eq. 38) and K_C = [J; C] is invertible with margin along the cycle."""
+        return self.min_ratio >= DAMPING_RATIO
+
+
+def p_cycle(
+    controller: sm.Controller | FastController,
+    theta0: np.ndarray,
+    p_top: float = 2.0,
+    leg_s: float = 8.0,
+    settle_steps: int | None = 30,
+) -> PCycle:
+    """Drive p to p_top and back to 0 at the pose of θ₀; a leg ends after ``leg_s`` or, with
+    ``settle_steps``, once the goal has been "reached" that many steps in a row (or is
+    "unreachable")."""
+    robot = controller.robot
+    pose = robot.fk(theta0)
+    state = controller.start(theta0)
+    theta = theta0.copy()
+    unwinds, unwind_ratio, min_ratio = 0, 0.0, math.inf
+    statuses = []
+    for p_goal in (p_top, 0.0):
+        goal = sm.ArmGoal(pose=pose, p=[p_goal])
+        reached = 0
+        for _ in range(round(leg_s / DT)):
+            depth = state.tracker.chain.depth
+            p_before, theta_before = state.p.copy(), state.theta.copy()
+            command, state, info = controller.step(state, goal, theta, DT)
+            sv = state.tracker.null.singular_values
+            min_ratio = min(min_ratio, float(sv[-1] / sv[0]))
+            if info.anchor_depth < depth and info.branch_kept:
+                unwinds += 1
+                step = float(np.linalg.norm(state.theta - theta_before))
+                unwind_ratio = max(unwind_ratio, float(np.linalg.norm(info.p - p_before)) / step)
+            if command.mode == "velocity":
+                theta = theta + command.values * DT
+            elif command.mode == "position":
+                theta = command.values.copy()
+            reached = reached + 1 if info.status == "reached" else 0
+            if settle_steps is not None and (
+                reached > settle_steps or info.status == "unreachable"
+            ):
+                break
+        statuses.append(info.status)
+    return PCycle(
+        theta0=theta0,
+        theta_end=theta,
+        anchors=info.anchors,
+        unwinds=unwinds,
+        depth_end=info.anchor_depth,
+        branch_kept=info.branch_kept,
+        statuses=(statuses[0], statuses[1]),
+        min_ratio=min_ratio,
+        unwind_ratio=unwind_ratio,
+    )
+
+
+def test_issue16_cycle_in_p_returns_the_joints_after_a_reanchoring() -> None:
+    """Issue 16's loop: from its θ₀ on the K-1207, p → 2 and back to 0 at the same pose, 8 s
+    each, with the reference controller.  The cycle re-anchors (cos μ < 0.2) and unwinds that
+    anchor on the way back; the joints end within 1e-6 rad of θ₀ (0.607 rad before the anchor
+    chain) with the hand on its pose, the chain empty, and the branch reported kept; p is
+    continuous at the unwind (|Δp| ≤ |Δθ| on that step)."""
+    robot = sm.models.rrc_k1207()
+    cycle = p_cycle(sm.Controller(robot), ISSUE16_THETA0, settle_steps=None)
+    hand = float(np.linalg.norm(robot.fk(cycle.theta_end)[:3, 3] - robot.fk(ISSUE16_THETA0)[:3, 3]))
+    print(
+        f"issue 16 loop: {cycle.anchors} re-anchoring(s), {cycle.unwinds} unwind(s), "
+        f"|θ_end − θ₀|_max = {cycle.error:.2e} rad, hand {hand:.1e} m, "
+        f"|Δp|/|Δθ| at the unwind {cycle.unwind_ratio:.3f}"
+    )
+    assert cycle.anchors >= 1 and cycle.unwinds >= 1 and cycle.depth_end == 0
+    assert cycle.statuses == ("reached", "reached") and cycle.branch_kept
+    assert cycle.error < CHAIN_RETURN_TOL
+    assert hand < 1e-9
+    assert cycle.unwind_ratio <= 1.0 + 1e-12
+
+
+def random_p_cycles(arm: str, count: int) -> list[PCycle]:
+    robot = getattr(sm.models, arm)()
+    controller = fast_controller(arm)
+    starts = robot.random_configurations(count, np.random.default_rng(16), margin=0.1)
+    return [p_cycle(controller, theta0) for theta0 in starts]
+
+
+@functools.cache
+def fast_controller(arm: str) -> FastController:
+    return FastController(getattr(sm.models, arm)())
+
+
+def check_random_p_cycles(arm: str, cycles: list[PCycle]) -> None:
+    """Every well-conditioned cycle (J undamped at every step) returns to θ₀ within 1e-6 rad
+    with its chain unwound, p continuous at every unwind; a cycle that ends elsewhere passed
+    the damped band of J, and the numbers of both kinds are printed."""
+    good = [c for c in cycles if c.well_conditioned]
+    off = [c for c in cycles if c.error >= CHAIN_RETURN_TOL]
+    print(
+        f"{arm}: {len(cycles)} cycles p 0 → 2 → 0, {sum(c.anchors > 0 for c in cycles)} "
+        f"re-anchored ({sum(c.anchors > 0 for c in good)} of them well conditioned), "
+        f"{sum(c.unwinds for c in cycles)} unwinds; well conditioned {len(good)}, "
+        f"of which off θ₀: {sum(c.error >= CHAIN_RETURN_TOL for c in good)} "
+        f"(max error {max((c.error for c in good), default=0.0):.1e} rad); "
+        f"off θ₀ overall {len(off)}, flagged branch_kept = False "
+        f"{sum(not c.branch_kept for c in off)}, "
+        f"ending unreachable {sum('unreachable' in c.statuses for c in off)}; "
+        f"max |Δp|/|Δθ| at an unwind {max((c.unwind_ratio for c in good), default=0.0):.3f}"
+    )
+    for c in good:
+        assert c.error < CHAIN_RETURN_TOL, (arm, c)
+        assert c.depth_end == 0 and c.branch_kept
+        assert c.unwind_ratio <= 1.0 + 1e-12
+    for c in off:
+        assert not c.well_conditioned
+
+
+@pytest.mark.parametrize("arm", CYCLE_ARMS)
+def test_random_p_cycles_return_the_joints(arm: str) -> None:
+    """40 random starts per arm (inside the limits by 0.1 rad), p 0 → 2 → 0 at the start pose on
+    an ideal kinematic arm at 60 Hz with the fast controller (the reference wherever a
+    re-anchoring or an anchor chain is involved): see :func:`check_random_p_cycles`."""
+    check_random_p_cycles(arm, random_p_cycles(arm, 40))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", CYCLE_ARMS)
+def test_random_p_cycles_return_the_joints_160(arm: str) -> None:
+    """The same for 160 random starts per arm (issue 16's count)."""
+    check_random_p_cycles(arm, random_p_cycles(arm, 160))

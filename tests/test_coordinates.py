@@ -720,6 +720,12 @@ def out_and_back(
     return out, back
 
 
+def crease_value(tr: sm.SelfMotionTracker, theta: np.ndarray) -> float:
+    """s_a d_a(θ) = toward · (p_a(θ) − p_{a−1}(θ)) for the active anchor a of ``tr``."""
+    active = tr.p_anchor + tr.C @ (theta - tr.theta_anchor)
+    return float(tr.chain.toward @ (active - tr.chain.passed[-1].p_at(theta)))
+
+
 def assert_unwinds_keep_p_continuous(path: list[sm.SelfMotionTracker]) -> tuple[float, float]:
     """At every step ‖Δp‖ ≤ ‖Δθ‖ (C has orthonormal rows on either side of a crease); at every
     unwind the crease lies on the step: with d = p_a − p_{a−1} affine along the segment, at
@@ -733,13 +739,7 @@ def assert_unwinds_keep_p_continuous(path: list[sm.SelfMotionTracker]) -> tuple[
         if tr.chain.depth < before.chain.depth:
             assert tr.chain.depth == before.chain.depth - 1
             below = before.chain.passed[-1]
-            toward = before.chain.toward
-
-            def d(theta: np.ndarray, b: sm.SelfMotionTracker = before) -> float:
-                active = b.p_anchor + b.C @ (theta - b.theta_anchor)
-                return float(toward @ (active - below.p_at(theta)))
-
-            d0, d1 = d(before.theta), d(tr.theta)
+            d0, d1 = crease_value(before, before.theta), crease_value(before, tr.theta)
             assert d0 >= 0.0 > d1
             crossing = before.theta + d0 / (d0 - d1) * (tr.theta - before.theta)
             active = before.p_anchor + before.C @ (crossing - before.theta_anchor)
@@ -813,9 +813,9 @@ def test_an_anchor_pushed_right_after_an_unwind_takes_the_unwound_side() -> None
 def test_k0_4_reanchoring_turns_one_principal_direction_and_unwinds() -> None:
     """Position-only K-1207 (k₀ = 4), the smooth path of the k₀ = 4 test with threshold 0.9:
     each new anchor differs from the one below by a rank-one change (its second singular value
-    < 1e-12) with orthonormal rows, the smallest cosine against the new C is back above the
-    threshold or the arm's next principal direction is turned at once; back along the same
-    joints p reads the same (1e-12) and every anchor is unwound."""
+    < 1e-12) with orthonormal rows, every principal cosine against the new C is above the
+    threshold after every re-anchoring step; back along the same joints p reads the same
+    (1e-12) and every anchor is unwound, p continuous at each unwind."""
     robot = k1207_position_task()
     s = np.linspace(0.0, 1.0, 201)[:, None]
     thetas = K1207_THETA0 + 0.8 * np.sin(np.pi * s * np.array([1, 2, 1, 0.5, 3, 1, 2]))
@@ -837,7 +837,7 @@ def test_k0_4_reanchoring_turns_one_principal_direction_and_unwinds() -> None:
         np.testing.assert_allclose(here.p, there.p, atol=1e-12)
     assert back[-1].chain.depth == 0
     np.testing.assert_array_equal(back[-1].C, start.C)
-    ratio, overshoot = assert_unwinds_keep_p_continuous(back)
+    ratio, _ = assert_unwinds_keep_p_continuous(back)
     print(f"k₀ = 4: {out[-1].anchors} anchors out, all unwound; max |Δp|/|Δθ| {ratio:.3f}")
 
 
