@@ -14,7 +14,13 @@ exact function of θ between anchors (Eq. 28), so a closed path in (x, p) is clo
 ``self_motion_gain = 0`` the controller is Whitney's θ̇ = J⁺Q (1969) and, as Klein and Huang
 found, a closed path in x need not be closed in θ.
 
-Run time: about 5 s on the 2-core machine.
+Past a re-anchoring p is still one function of θ — the anchor chain, unwound on the way back
+(selfmotion.coordinates) — so cycles in p that re-anchor close too (issue 16): the issue's
+K-1207 loop, and random p 0 → 2 → 0 cycles at a fixed pose on four arms, on an ideal kinematic
+arm (θ += θ̇ dt, or θ = the position command) at 60 Hz.
+
+Run time: about 70 s on the 2-core machine (the random cycles 55 s of it); ``--runslow`` adds
+the 160-cycle variants, about 4 min.
 """
 
 from __future__ import annotations
@@ -33,8 +39,11 @@ from selfmotion.lockstep import GoalEvent, LockstepResult, run_lockstep
 
 THETA0 = np.array([0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3])
 HOLD_S = 4.0
-#: How far the joints may end from θ₀ after a closed cycle [rad].
-RETURN_TOL = 1e-3
+#: How far the joints may end from θ₀ after a closed cycle [rad]: position commands near the
+#: goal converge far below the 1e-4 goal tolerances, so the cycles close to rounding.
+RETURN_TOL = 1e-9
+#: A drift that plainly does not close a cycle [rad] (plain J⁺).
+OPEN_DRIFT = 5e-3
 #: The least drift [rad] that counts as "measurable" for plain J⁺.
 DRIFT_MIN = 1e-2
 
@@ -97,7 +106,7 @@ def goals_reached_before_each_change(result: LockstepResult, segments: int) -> b
 @pytest.mark.parametrize("name", list(CYCLES))
 def test_closed_cycle_in_x_and_p_returns_the_joints(name: str) -> None:
     """With the self-motion term, every goal of the cycle is reached and at the end the joints
-    are back at θ₀ within 1e-3 rad, with p back at 0."""
+    are back at θ₀ within 1e-9 rad, with p back at 0."""
     result = cycle_run(name, 1.0)
     assert goals_reached_before_each_change(result, len(CYCLES[name]))
     error = float(np.max(np.abs(result.theta - THETA0)))
@@ -110,7 +119,7 @@ def test_closed_cycles_drift_with_plain_pseudo_inverse() -> None:
     """With self_motion_gain = 0 (Whitney's J⁺) the same x cycles are completed (every pose
     reached) but the joints do not all come back: the largest drift over the cycles is at
     least 1e-2 rad (Klein & Huang 1983), and both loops that enclose an area in x drift by more
-    than 5× the return tolerance.  The cycle in p alone does not move the arm at all."""
+    than 5e-3 rad.  The cycle in p alone does not move the arm at all."""
     drifts = {}
     for name in CYCLES:
         result = cycle_run(name, 0.0)
@@ -123,7 +132,7 @@ def test_closed_cycles_drift_with_plain_pseudo_inverse() -> None:
     assert max(drifts.values()) >= DRIFT_MIN
     assert drifts["p_cycle"] < 1e-9
     for name in ("position_square", "orientation_loop"):
-        assert drifts[name] > 5 * RETURN_TOL
+        assert drifts[name] > OPEN_DRIFT
 
 
 def test_self_motion_parameter_q_need_not_return_while_p_does() -> None:
