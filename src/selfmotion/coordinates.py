@@ -186,7 +186,7 @@ class Anchor:
 
     ``C`` (k₀, n) orthonormal rows; ``theta`` θ*_i (n,); ``p`` p*_i (k₀,); ``toward`` (k₀,)
     s_i w_i, the side of its crease on which this anchor holds: it holds while
-    ``toward`` · (p_i(θ) − p_{i−1}(θ)) ≥ 0 (zeros for the first anchor, which has no crease).
+    ``toward`` · (p_i(θ) − p_{i−1}(θ)) ≥ 0 (empty for the first anchor, which has no crease).
     """
 
     C: FloatArray

@@ -22,8 +22,12 @@ well conditioned, and the kernel runs exactly there:
   reference does, and applies the same damping (``PATH_SVD``).
 
 Outside, the kernel returns before touching the state and Python runs ``Controller.step``
-(``PATH_REFERENCE``).  Where a position limit binds, the kernel hands θ̇ to the reference's
-own ``_resolve_with_limits`` and finishes the step after it (``PATH_LIMITS``).
+(``PATH_REFERENCE``); so it does where a re-anchoring is due (cos μ below the threshold or B
+turning back) and while anchors lie below the active one — the anchor chain of
+:mod:`selfmotion.coordinates` lives in the ``ControllerState`` and beside the workspace's
+buffer (``StepArrays._chain``), not in the buffer.  Where a position limit binds, the kernel
+hands θ̇ to the reference's own ``_resolve_with_limits`` and finishes the step after it
+(``PATH_LIMITS``).
 
 Two APIs:
 
