@@ -173,7 +173,7 @@ class PCycle:
     branch_kept: bool
     statuses: tuple[str, str]
     min_ratio: float  # the least σ_min / σ_max of J over the cycle
-    unwind_ratio: float  # the largest |Δp| / |Δθ| on a step that unwound an anchor
+    unwind_ratio: float  # the largest |Δp| / |Δθ| on a step that unwound (and did not push)
 
     @property
     def error(self) -> float:
@@ -206,12 +206,12 @@ def p_cycle(
         goal = sm.ArmGoal(pose=pose, p=[p_goal])
         reached = 0
         for _ in range(round(leg_s / DT)):
-            depth = state.tracker.chain.depth
+            depth, anchors = state.tracker.chain.depth, state.tracker.anchors
             p_before, theta_before = state.p.copy(), state.theta.copy()
             command, state, info = controller.step(state, goal, theta, DT)
             sv = state.tracker.null.singular_values
             min_ratio = min(min_ratio, float(sv[-1] / sv[0]))
-            if info.anchor_depth < depth and info.branch_kept:
+            if info.anchor_depth < depth and info.anchors == anchors:  # unwound, no new anchor
                 unwinds += 1
                 step = float(np.linalg.norm(state.theta - theta_before))
                 unwind_ratio = max(unwind_ratio, float(np.linalg.norm(info.p - p_before)) / step)
@@ -273,8 +273,9 @@ def fast_controller(arm: str) -> FastController:
 
 def check_random_p_cycles(arm: str, cycles: list[PCycle]) -> None:
     """Every well-conditioned cycle (J undamped at every step) returns to θ₀ within 1e-6 rad
-    with its chain unwound, p continuous at every unwind; a cycle that ends elsewhere passed
-    the damped band of J, and the numbers of both kinds are printed."""
+    with its chain unwound, p continuous at every unwind (|Δp| ≤ |Δθ|) and the branch reported
+    kept; a cycle that ends elsewhere passed the damped band of J and reports branch_kept =
+    False — none ends elsewhere silently.  The numbers of each kind are printed."""
     good = [c for c in cycles if c.well_conditioned]
     off = [c for c in cycles if c.error >= CHAIN_RETURN_TOL]
     print(
@@ -293,7 +294,7 @@ def check_random_p_cycles(arm: str, cycles: list[PCycle]) -> None:
         assert c.depth_end == 0 and c.branch_kept
         assert c.unwind_ratio <= 1.0 + 1e-12
     for c in off:
-        assert not c.well_conditioned
+        assert not c.well_conditioned and not c.branch_kept, (arm, c)
 
 
 @pytest.mark.parametrize("arm", CYCLE_ARMS)

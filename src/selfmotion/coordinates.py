@@ -92,9 +92,12 @@ C₁ = B₀ = B(t*), the paper's rule.
   step.  The chain restarts at the new anchor (it becomes the only one).
 * J lost rank (k > k₀).  At a singular configuration the self-motion manifolds of nearby poses
   meet; there K_C is singular for every C, (x, p) does not determine θ locally, and which k₀
-  directions of the larger null space continue C is a choice between branches.  A start so
-  close to a singularity that the rank tolerance (``rank_rtol``) reads J as rank deficient on
-  the way is such a case.
+  directions of the larger null space continue C is a choice between branches.
+* J nearly singular: the controller damps E (σ_min < ``singular_threshold`` σ_max) and reports
+  it through :meth:`SelfMotionTracker.with_branch_lost`.  K_C = [J; C] then has a singular
+  value about ε, so within the goal tolerances (x, p) fixes θ only to about tol / ε, and the
+  damped step no longer holds the pose exactly on the way: from a start this close to a
+  singularity the return can end on another configuration with the same (x, p).
 
 **Continuity of B.**  Aligning to C alone would flip B (k = 1) if cos μ passed from above the
 threshold through 0 within a single step — a large step, or the null space turning fast near
@@ -219,6 +222,10 @@ class AnchorChain:
     def depth(self) -> int:
         """How many anchors the active one has below it (0: p = p₀(θ), the start's map)."""
         return len(self.passed)
+
+    def lost(self, detail: str) -> AnchorChain:
+        """This chain with ``branch_kept`` false for ``detail`` (the first reason is kept)."""
+        return replace(self, branch_kept=False, detail=detail) if self.branch_kept else self
 
 
 def _unwound(
@@ -391,14 +398,10 @@ class SelfMotionTracker:
         dtheta = th - self.theta
         q = self.q + 0.5 * (self.B[:k0] + B[:k0]) @ dtheta  # Eq. (26), trapezoidal
         p = p_anchor + C @ (th - theta_anchor)  # Eq. (28), exact
-        if k0 and ns.rank < J.shape[0] and chain.branch_kept:
-            chain = replace(
-                chain,
-                branch_kept=False,
-                detail=(
-                    f"J lost rank (r = {ns.rank} < m = {J.shape[0]}, ε = {ns.epsilon:.3g}): "
-                    "self-motion branches meet there, so (x, p) need not determine θ"
-                ),
+        if k0 and ns.rank < J.shape[0]:
+            chain = chain.lost(
+                f"J lost rank (r = {ns.rank} < m = {J.shape[0]}, ε = {ns.epsilon:.3g}): "
+                "self-motion branches meet there, so (x, p) need not determine θ"
             )
         anchors = self.anchors
         if turned:
@@ -454,6 +457,12 @@ class SelfMotionTracker:
     def k(self) -> int:
         """Current null-space dimension k = n − r (> k₀ where J has lost rank)."""
         return int(self.B.shape[0])
+
+    def with_branch_lost(self, detail: str) -> SelfMotionTracker:
+        """This tracker with ``branch_kept`` false for ``detail`` (a reason found outside the
+        tracker: the controller's damping of J, :mod:`selfmotion.control.controller`)."""
+        chain = self.chain.lost(detail)
+        return self if chain is self.chain else replace(self, chain=chain)
 
     @property
     def branch_kept(self) -> bool:

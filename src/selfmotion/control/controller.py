@@ -205,6 +205,15 @@ def _resolved_rate_matrix(ns: NullSpace, threshold: float) -> tuple[FloatArray, 
     return (ns.row_basis * g) @ ns.left[:, :r].T, int(np.count_nonzero(damped))
 
 
+def damped_detail(singular_values: FloatArray, threshold: float) -> str:
+    """Why a damped step costs the branch guarantee (coordinates module docstring)."""
+    ratio = float(singular_values[-1] / singular_values[0])
+    return (
+        f"J near singular (σ_min / σ_max = {ratio:.3g} < {threshold:g}, damped): (x, p) fixes θ "
+        "only to about the goal tolerance / ε, so the joints may return elsewhere"
+    )
+
+
 def _tracker_facts(tracker: SelfMotionTracker) -> dict[str, Any]:
     """The StepInfo fields that come straight from the tracker (the paper's aState)."""
     return {
@@ -344,6 +353,10 @@ class Controller:
         dp = goal.p - tracker.p  # Eq. 65
         null_motion = tracker.F[:, : tracker.k0] @ (opts.self_motion_gain * dp)
         E, damped = _resolved_rate_matrix(tracker.null, opts.singular_threshold)
+        if damped:
+            tracker = tracker.with_branch_lost(
+                damped_detail(tracker.null.singular_values, opts.singular_threshold)
+            )
         EQ = E @ Q
         correction = EQ + null_motion  # Eq. 25, the 1-second correction Δθ (gain 1)
         first = opts.gain * EQ + null_motion

@@ -455,6 +455,9 @@ class FastController:
         err = float(b[sl[k.O_ERR]][0])
         stale = int(b[sl[k.S_STALE]][0])
         damped = int(b[sl[k.O_DAMPED]][0])
+        if damped:
+            threshold = self.options.singular_threshold
+            tracker = tracker.with_branch_lost(reference.damped_detail(b[sl[k.O_SV]], threshold))
         status, detail = self.reference._status(err, stale, limited, damped, tracker)
         new_state = ControllerState(
             tracker=tracker,
@@ -539,8 +542,17 @@ class FastController:
             code = self._kernel(self._model, arrays.buffer, theta, hold if dt < hold else dt)
         if code < 10:
             arrays._detail = None
+            self._note_damping(arrays)
             return code
         return self._complete(arrays, code, theta, dt)
+
+    def _note_damping(self, arrays: StepArrays) -> None:
+        """A damped kernel step costs the branch guarantee, as in ``Controller.step``."""
+        if arrays.out[self._slot[self._k.O_DAMPED][0]] and arrays._chain.branch_kept:
+            detail = reference.damped_detail(
+                arrays.singular_values, self.options.singular_threshold
+            )
+            arrays._chain = arrays._chain.lost(detail)
 
     def _coerce(self, theta: Any, dt: Any) -> tuple[FloatArray, float]:
         """θ as a C-contiguous float64 vector and dt as a float, or the reference's errors."""
@@ -559,6 +571,7 @@ class FastController:
             raise InvalidInputError(f"theta: expected a finite ({self.robot.n},) vector")
         if code == k.LIMITS_BIND:
             self._resolve_limits(arrays.buffer, theta)
+            self._note_damping(arrays)
             return int(arrays.out[arrays._i_status])
         # OUTSIDE: the reference step on the equivalent reference state.
         state = self._arrays_to_state(arrays)
