@@ -68,7 +68,8 @@ map, at the price of that one jump.  Where the way back retraces the way out, no
 above, so ‖p(θ_{j+1}) − p(θ_j)‖ ≤ ‖θ_{j+1} − θ_j‖, the bound that holds between anchors.  What
 the active map would have read at θ_{j+1}, p_a(θ_{j+1}), differs from the unwound value
 p_{a−1}(θ_{j+1}) by |d_a(θ_{j+1})| ≤ ‖(C_a − C_{a−1})(θ_{j+1} − θ_j)‖ — how far the last step
-went past the crease; p itself does not jump.  p is exact (no integration) on either side.
+went past the crease; p itself does not jump (except at an unwind that waited, above).  p is
+exact (no integration) on either side.
 
 *k₀ > 1 (e.g. an 8-joint arm with a spatial task, k₀ = 2).*  Two affine maps ℝⁿ → ℝ^{k₀}
 agree across a hyperplane only when C₁ − C₀ has rank one, so a re-anchoring rotates only the
