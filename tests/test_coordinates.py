@@ -6,7 +6,8 @@ forms for the prismatic–revolute arm (Sec. 2.1) with the elliptic integral
 ∫ √(1 + 0.25 sin² θ₂) dθ₂ (scipy.special.ellipeinc) for its q, the joint-space arc length of a
 path for q (k = 1: B is the unit tangent of the self-motion curve), finite-difference tangents
 for cos μ, scipy.linalg.subspace_angles and orthogonal_procrustes for the k > 1 alignment.
-Run time: about 5 s (pytest start-up included), on one core.
+Run time: about 8 s (pytest start-up included), on one core; the anchor-chain tests (issue 16) walk
+the K-1207 self-motion manifold out past a re-anchoring and back.
 """
 
 from __future__ import annotations

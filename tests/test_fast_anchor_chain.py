@@ -5,7 +5,7 @@ and every step while anchors lie below the active one run the reference step
 (``PATH_REFERENCE``), and the chain travels with the workspace between the buffer and the
 ``ControllerState``.  Oracle: ``selfmotion.Controller.step`` at every step of issue 16's
 K-1207 loop (p 0 → 2 → 0 at a fixed pose, one re-anchoring, one unwind), to 1e-10 relative to
-max(1, |reference|).  Run time: about 5 s once the kernels are in numba's cache.
+max(1, |reference|).  Run time: about 35 s on the shared 2-core machine (kernels cached).
 """
 
 from __future__ import annotations
