@@ -66,10 +66,14 @@ def kernel_step(
     theta: np.ndarray,
     dt: float,
 ) -> tuple[int, np.ndarray]:
-    """Run the step kernel from a reference state (the object API's full outputs)."""
+    """Run the step kernel from a reference state (the object API's full outputs).  A state
+    with anchors passed is the reference's alone (FastController dispatches it there): OUTSIDE,
+    as the kernel itself answers for a re-anchoring."""
     buffer = np.zeros(cs.layout.buffer_size)
     state_to_buffer(cs, state, buffer[: cs.layout.state_size])
     k = cs.kernels
+    if state.tracker.chain.passed:
+        return int(k.OUTSIDE), buffer
     if goal is not None:
         buffer[cs.at[k.G_T]] = goal.target_pose(cs.robot).ravel()
         buffer[cs.at[k.G_P]] = goal.p

@@ -85,7 +85,7 @@ from ..kinematics import Chain
 from .codes import StatusName
 from .descent import descent_fraction
 from .finish import idle_step, joint_command, step_status
-from .law import control_law
+from .law import control_law, damped_detail
 from .limits import JointBounds, resolve_with_limits
 from .options import ControllerOptions
 from .progress import goal_error, goal_key, pose_errors, track_progress
@@ -164,6 +164,11 @@ class Controller:
         T_goal = goal.target_pose(robot)
         # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)
         law = control_law(tracker, T_goal, goal.p, opts, bounds.speed, dt)
+        if law.damped:
+            # A damped E: (x, p) no longer fixes θ to the branch (coordinates, anchor chain).
+            tracker = tracker.with_branch_lost(
+                damped_detail(tracker.null.singular_values, opts.singular_threshold)
+            )
         Q, dp, horizon = law.task_error, law.p_error, law.horizon
         # ---- limits: speed scaling, joints stopped at a position limit, re-solve
         theta_dot, limited = resolve_with_limits(

@@ -74,6 +74,15 @@ def resolved_rate_matrix(ns: NullSpace, threshold: float) -> tuple[FloatArray, i
     return (ns.row_basis * g) @ ns.left[:, :r].T, int(np.count_nonzero(damped))
 
 
+def damped_detail(singular_values: FloatArray, threshold: float) -> str:
+    """Why a damped step costs the branch guarantee (:mod:`selfmotion.coordinates`)."""
+    ratio = float(singular_values[-1] / singular_values[0])
+    return (
+        f"J near singular (σ_min / σ_max = {ratio:.3g} < {threshold:g}, damped): (x, p) fixes θ "
+        "only to about the goal tolerance / ε, so the joints may return elsewhere"
+    )
+
+
 def control_law(
     tracker: SelfMotionTracker,
     T_goal: FloatArray,
@@ -119,4 +128,4 @@ def control_law(
     )
 
 
-__all__ = ["Law", "control_law", "resolved_rate_matrix"]
+__all__ = ["Law", "control_law", "damped_detail", "resolved_rate_matrix"]

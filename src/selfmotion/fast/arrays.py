@@ -8,6 +8,7 @@ from .._validate import FloatArray
 from ..control import ArmGoal, ControllerState, StepInfo
 from ..control.codes import ModeName, StatusName
 from ..control.finish import step_status
+from ..coordinates import AnchorChain
 from ..errors import InvalidGoalError
 from .convert import MODE_NAMES, STATUS_NAMES, CompiledStep, buffer_to_state
 
@@ -38,6 +39,9 @@ class StepArrays:
         n, m, k0 = lay.n, lay.m, lay.k0
         self._goal_object: ArmGoal | None = None
         self.reference_detail: str | None = None
+        #: The anchors passed (beside the buffer, not in it: while the chain holds any, the
+        #: reference steps; :mod:`selfmotion.coordinates`, "The anchor chain").
+        self.chain = AnchorChain()
         out, st, sl = self.out, self.state, compiled.slot
         self.command = out[sl(k.O_VALUES)]
         self.theta_dot = out[sl(k.O_THETA_DOT)]
@@ -199,7 +203,7 @@ class StepArrays:
     # ------------------------------------------------------------------ conversions
     def to_state(self) -> ControllerState:
         """The reference ``ControllerState`` of this workspace (for ``Controller.step``)."""
-        return buffer_to_state(self.compiled, self.state)
+        return buffer_to_state(self.compiled, self.state, self.chain)
 
     def step_info(self) -> StepInfo:
         """The last step's diagnostics as a ``StepInfo`` (slow: for logging, not the loop)."""
@@ -242,6 +246,9 @@ class StepArrays:
             detail=detail,
             limited_joints=self.limited_joints,
             step_fraction=self.step_fraction,
+            anchor_depth=self.chain.depth,
+            branch_kept=self.chain.branch_kept,
+            branch_detail=self.chain.detail,
         )
 
 

@@ -22,8 +22,12 @@ well conditioned, and the kernel runs exactly there:
   reference does, and applies the same damping (``PATH_SVD``).
 
 Outside, the kernel returns before touching the state and Python runs ``Controller.step``
-(``PATH_REFERENCE``).  Where a position limit binds, the kernel hands θ̇ to the reference's
-own :func:`~selfmotion.control.limits.resolve_with_limits` and finishes the step after it
+(``PATH_REFERENCE``); so it does where a re-anchoring is due (cos μ below the threshold or B
+turning back) and while anchors lie below the active one — the anchor chain of
+:mod:`selfmotion.coordinates` lives in the ``ControllerState`` and beside the workspace's
+buffer (``StepArrays.chain``), not in the buffer.  Where a position limit binds, the kernel
+hands θ̇ to the reference's own :func:`~selfmotion.control.limits.resolve_with_limits` and
+finishes the step after it
 (``PATH_LIMITS``).  The stages of the two steps and their pairs are listed in
 :mod:`selfmotion.fast`.
 
@@ -58,6 +62,7 @@ from ..control import (
     JointCommand,
     StepInfo,
 )
+from ..control.law import damped_detail
 from ..control.limits import resolve_with_limits
 from ..control.state import check_state
 from ..errors import InvalidInputError
@@ -137,6 +142,9 @@ class FastController:
         if type(dt) not in (float, np.float64) or not (0.0 < dt < math.inf):
             return ref.step(state, goal, theta, dt)
         check_state(state, self.robot, self.options)
+        if state.tracker.chain.passed:
+            # Anchors below the active one: the reference unwinds them (coordinates.py).
+            return ref.step(state, goal, theta, dt)
         # The reference's joint check (the same errors, the same accepted values).
         th = np.ascontiguousarray(self.robot.check_joints(theta))
         if th.ndim != 1:
@@ -186,6 +194,7 @@ class FastController:
         check_state(state, self.robot, self.options)
         ws = StepArrays(self.compiled)
         state_to_buffer(self.compiled, state, ws.state)
+        ws.chain = state.tracker.chain
         return ws
 
     def step_arrays(self, arrays: StepArrays, theta: FloatArray, dt: float) -> int:
@@ -194,6 +203,8 @@ class FastController:
         Returns the status code (:data:`STATUS_NAMES`); the command is ``arrays.command`` in
         ``arrays.mode``.  Same results as ``Controller.step`` on ``arrays.to_state()``.
         """
+        if arrays.chain.passed:
+            return self._complete(arrays, self.compiled.kernels.OUTSIDE, theta, dt)
         hold = self._hold
         try:
             code: int = self._kernel(
@@ -204,8 +215,15 @@ class FastController:
             code = self._kernel(self._model, arrays.buffer, theta, hold if dt < hold else dt)
         if code < 10:
             arrays.reference_detail = None
+            self._note_damping(arrays)
             return code
         return self._complete(arrays, code, theta, dt)
+
+    def _note_damping(self, arrays: StepArrays) -> None:
+        """A damped kernel step costs the branch guarantee, as in ``Controller.step``."""
+        if arrays.damped and arrays.chain.branch_kept:
+            detail = damped_detail(arrays.singular_values, self.options.singular_threshold)
+            arrays.chain = arrays.chain.lost(detail)
 
     def _coerce(self, theta: Any, dt: Any) -> tuple[FloatArray, float]:
         """θ as a C-contiguous float64 vector and dt as a float, or the reference's errors."""
@@ -224,11 +242,13 @@ class FastController:
             raise InvalidInputError(f"theta: expected a finite ({self.robot.n},) vector")
         if code == k.LIMITS_BIND:
             self._resolve_limits(arrays.buffer, theta)
+            self._note_damping(arrays)
             return arrays.status_code
         # OUTSIDE: the reference step on the equivalent reference state.
-        state = buffer_to_state(self.compiled, arrays.state)
+        state = buffer_to_state(self.compiled, arrays.state, arrays.chain)
         command, new_state, info = self.reference.step(state, arrays.goal_object, theta, dt)
         state_to_buffer(self.compiled, new_state, arrays.state)
+        arrays.chain = new_state.tracker.chain
         reference_to_out(self.compiled, command, new_state, info, arrays.out)
         arrays.reference_detail = info.detail
         return STATUS_NAMES.index(info.status)

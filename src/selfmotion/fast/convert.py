@@ -19,7 +19,8 @@ from .._validate import FloatArray
 from ..control import ArmGoal, ControllerOptions, ControllerState, JointCommand, StepInfo
 from ..control.codes import ModeCode, StatusCode
 from ..control.finish import idle_step, step_status
-from ..coordinates import SelfMotionTracker, align_null_basis
+from ..control.law import damped_detail
+from ..coordinates import AnchorChain, SelfMotionTracker, align_null_basis
 from ..kinematics import Chain
 from ..nullspace import NullSpace, null_space_unchecked
 from .model import build_model
@@ -107,8 +108,12 @@ def state_to_buffer(cs: CompiledStep, state: ControllerState, buffer: FloatArray
     return buffer
 
 
-def buffer_to_state(cs: CompiledStep, state_part: FloatArray) -> ControllerState:
-    """The reference state equivalent to a state buffer (T, J and the SVD recomputed at θ)."""
+def buffer_to_state(
+    cs: CompiledStep, state_part: FloatArray, chain: AnchorChain | None = None
+) -> ControllerState:
+    """The reference state equivalent to a state buffer (T, J and the SVD recomputed at θ) and
+    the anchor chain kept beside it (not in the buffer: while it holds anchors, the reference
+    steps)."""
     k = cs.kernels
     n, k0 = cs.layout.n, cs.layout.k0
 
@@ -138,6 +143,7 @@ def buffer_to_state(cs: CompiledStep, state_part: FloatArray) -> ControllerState
         q=s(k.S_Q),
         alignment=eig,
         anchors=int(state_part[cs.index(k.S_ANCHORS)]),
+        chain=AnchorChain() if chain is None else chain,
     )
     has_key = state_part[cs.index(k.S_HAS_KEY)] != 0.0
     return ControllerState(
@@ -237,12 +243,15 @@ def buffer_to_objects(
         q=b[at[k.S_Q]],
         alignment=b[at[k.O_ALIGNMENT]],
         anchors=anchors,
+        chain=old.chain,
     )
     if goal is None:
         return idle_step(state, tracker)
     err = scalar(k.O_ERR)
     stale = int(scalar(k.S_STALE))
     damped = int(scalar(k.O_DAMPED))
+    if damped:
+        tracker = tracker.with_branch_lost(damped_detail(sv, cs.options.singular_threshold))
     status, detail = step_status(err, stale, limited, damped, tracker, cs.options)
     new_state = ControllerState(
         tracker=tracker,
@@ -276,6 +285,9 @@ def buffer_to_objects(
         detail=detail,
         limited_joints=limited,
         step_fraction=scalar(k.O_FRACTION),
+        anchor_depth=tracker.chain.depth,
+        branch_kept=tracker.chain.branch_kept,
+        branch_detail=tracker.chain.detail,
     )
     return JointCommand(mode, b[at[k.O_VALUES]]), new_state, info
 
