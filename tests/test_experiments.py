@@ -459,6 +459,8 @@ def test_custom_experiment_file_gets_a_generic_table_and_figures(tmp_path: Path)
     goal change and one at the end, and its figures include p (PNG > 1 kB)."""
     src = spec.builtin_path("experiment3").read_text()
     custom = tmp_path / "custom.toml"
+    # The shortened run ends before the third goal (t = 5.55 s), so that goal goes.
+    src = src[: src.rindex("[[goals]]")]
     custom.write_text(
         src.replace('name = "experiment3"', 'name = "my_cycle"').replace(
             "duration_s = 7.95", "duration_s = 3.0"

@@ -4,12 +4,19 @@ At every controller tick t_j = j / controller_rate_hz: the goal scheduled for t_
 the arm is read, :meth:`Controller.step` runs, its command is sent, and the arm advances to
 t_{j+1} (its host loop latches the command at its next 28 Hz tick).  Samples are recorded at
 ``record_rate_hz`` (20 Hz, like the paper's Capture module) or at every tick.  Deterministic.
+
+Each recorded row can also be handed to a ``sink`` as it is recorded (the run folder streams
+them to samples.csv, so an interrupted run keeps its rows), and ``progress(t, duration_s)`` is
+called after every controller tick.  The work of one run is bounded: at most
+:data:`MAX_CONTROLLER_TICKS` controller steps and :data:`MAX_SERVO_STEPS` servo steps of the
+simulated arm (about 10 minutes of wall time each on a 2-core machine), or
+:class:`~selfmotion.errors.InvalidInputError` before anything runs.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +27,11 @@ from .control import ArmGoal, Controller, ControllerOptions, ControllerState, St
 from .errors import InvalidInputError
 from .kinematics import Chain
 from .recording import Samples, sample_columns, sample_row
+
+#: The most controller steps (duration_s × controller_rate_hz) one lock-step run may take.
+MAX_CONTROLLER_TICKS = 1_000_000
+#: The most servo steps of the simulated arm (duration_s × servo_rate_hz) one run may take.
+MAX_SERVO_STEPS = 20_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,12 +78,16 @@ def run_lockstep(
     arm_options: ArmOptions | None = None,
     controller_rate_hz: float = 60.0,
     record_rate_hz: float | None = 20.0,
+    sink: Callable[[Sequence[float]], None] | None = None,
+    progress: Callable[[float, float], None] | None = None,
 ) -> LockstepResult:
     """Run the schedule for ``duration_s`` seconds (see the module docstring).
 
     The controller steps at t_j = j / ``controller_rate_hz`` for j = 0 … round(duration_s ·
     rate); ``record_rate_hz=None`` records every step.  Samples hold the measured θ the step
     used, the step's diagnostics and the goal in force (NaN before the first goal).
+    ``sink(row)`` receives each row (in :func:`~selfmotion.recording.sample_columns` order) as
+    it is recorded; ``progress(t_s, duration_s)`` is called after each tick.
     """
     if not (is_number(duration_s) and math.isfinite(duration_s) and duration_s > 0):
         raise InvalidInputError(f"duration_s must be > 0, got {duration_s}")
@@ -85,6 +101,17 @@ def run_lockstep(
         is_number(record_rate_hz) and math.isfinite(record_rate_hz) and record_rate_hz > 0
     ):
         raise InvalidInputError(f"record_rate_hz must be > 0 or None, got {record_rate_hz}")
+    servo_rate_hz = (arm_options or ArmOptions()).servo_rate_hz
+    for what, count, limit in (
+        (
+            "controller steps (duration_s × controller_rate_hz)",
+            duration_s * controller_rate_hz,
+            MAX_CONTROLLER_TICKS,
+        ),
+        ("servo steps (duration_s × servo_rate_hz)", duration_s * servo_rate_hz, MAX_SERVO_STEPS),
+    ):
+        if count > limit:
+            raise InvalidInputError(f"{count:.3g} {what}: more than the {limit:.0e} a run may take")
     times = [e.time_s for e in schedule]
     if times != sorted(times):
         raise InvalidInputError(f"goal times must be non-decreasing, got {times}")
@@ -110,33 +137,36 @@ def run_lockstep(
                 goal_x, goal_p = robot.task.coordinates(goal.target_pose(robot)), goal.p
             else:
                 goal_x, goal_p = np.full(robot.m, np.nan), np.full(k0, np.nan)
-            rows.append(
-                sample_row(
-                    t,
-                    reading.theta,
-                    info.x,
-                    goal_x,
-                    info.p,
-                    info.q,
-                    goal_p,
-                    info.theta_dot,
-                    reading.theta_dot,
-                    info.cos_mu,
-                    info.mu,
-                    info.epsilon,
-                    info.rank,
-                    info.anchors,
-                    info.goal_time,
-                    info.scale,
-                    info.mode,
-                    info.status,
-                )
+            row = sample_row(
+                t,
+                reading.theta,
+                info.x,
+                goal_x,
+                info.p,
+                info.q,
+                goal_p,
+                info.theta_dot,
+                reading.theta_dot,
+                info.cos_mu,
+                info.mu,
+                info.epsilon,
+                info.rank,
+                info.anchors,
+                info.goal_time,
+                info.scale,
+                info.mode,
+                info.status,
             )
+            rows.append(row)
+            if sink is not None:
+                sink(row)
             if record_rate_hz is not None:
                 next_record += 1.0 / record_rate_hz
         if j == steps:
             break
         arm.send(command)
         arm.advance((j + 1) * dt)
+        if progress is not None:
+            progress((j + 1) * dt, duration_s)
     assert info is not None
     return LockstepResult(Samples.from_rows(columns, rows), state, info, arm.read().theta, arm)
