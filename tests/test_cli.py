@@ -10,18 +10,23 @@ Run time: about 5 s.
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 import selfmotion
 from selfmotion import cli, experiments, runtime
 from selfmotion.experiment_file import ExperimentSpec, builtin_path
 from selfmotion.lockstep import run_lockstep
+from selfmotion.recording import Samples
 
 
 def test_experiment_command_writes_a_run_folder(
@@ -195,3 +200,120 @@ def test_console_entry_point_runs() -> None:
         timeout=60,
     )
     assert done.stdout.strip() == f"selfmotion {selfmotion.__version__}"
+
+
+def _long_experiment(tmp_path: Path) -> Path:
+    """Experiment 3's file run for 600 s simulated (minutes of wall time): long enough to be
+    interrupted while it runs."""
+    text = builtin_path("experiment3").read_text()
+    path = tmp_path / "long.toml"
+    path.write_text(text.replace("duration_s = 7.95", "duration_s = 600.0"))
+    return path
+
+
+def _rows(path: Path) -> int:
+    if not path.is_file():
+        return 0
+    return max(len(path.read_text().splitlines()) - 1, 0)
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupted_lockstep_run_keeps_its_samples_and_says_so(
+    tmp_path: Path, signum: int, code: int
+) -> None:
+    """A `selfmotion run` subprocess sent SIGINT / SIGTERM once samples.csv has rows exits
+    130 / 143.  It leaves a parseable samples.csv (every row up to the interrupt, 20 Hz from
+    t = 0) and a run.json with status "interrupted" naming the signal, and none of the previous
+    run's files that this run did not write."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "table3.md").write_text("an old table\n")
+    (out / "notes.txt").write_text("the user's own file\n")
+    (out / "run.json").write_text(json.dumps({"experiment": "old", "files": ["table3.md"]}))
+    env = {**os.environ, "PYTHONPATH": str(Path(selfmotion.__file__).parents[1])}
+    flags = ["--out", str(out), "--no-figures"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "selfmotion.cli", "run", str(_long_experiment(tmp_path)), *flags],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        # A child of a non-interactive shell may inherit SIGINT ignored; restore the default so
+        # Python installs its KeyboardInterrupt handler.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    try:
+        deadline = time.monotonic() + 60.0
+        while _rows(out / "samples.csv") < 3:
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "no samples within 60 s"
+            time.sleep(0.05)
+        seen = _rows(out / "samples.csv")
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=60.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and signal.Signals(signum).name in err
+    samples = Samples.read_csv(out / "samples.csv")
+    assert len(samples) >= seen
+    t = samples["time"]
+    np.testing.assert_allclose(t, np.arange(len(t)) / 20.0, atol=1e-9)
+    assert t[-1] < 600.0
+    doc = json.loads((out / "run.json").read_text())
+    assert doc["status"] == "interrupted" and doc["experiment"] == "experiment3"
+    assert doc["mode"] == "lockstep"
+    assert doc["interrupted"]["signal"] == signal.Signals(signum).name
+    assert doc["interrupted"]["samples_written"] >= seen
+    assert not (out / "table3.md").exists()
+    assert (out / "notes.txt").read_text() == "the user's own file\n"
+
+
+def test_a_rerun_clears_the_previous_runs_files(tmp_path: Path) -> None:
+    """Files a previous run wrote (listed in its run.json) are removed before the next run, so a
+    run with fewer outputs leaves none of the old ones; other files stay."""
+    assert cli.main(["experiment", "3", "--out", str(tmp_path), "--no-figures"]) == 0
+    assert (tmp_path / "table7.csv").is_file()
+    (tmp_path / "mine.txt").write_text("kept")
+    assert (
+        cli.main(["run", str(builtin_path("experiment1")), "--out", str(tmp_path), "--no-figures"])
+        == 0
+    )
+    assert not (tmp_path / "table7.csv").exists() and (tmp_path / "table1.csv").is_file()
+    assert (tmp_path / "mine.txt").read_text() == "kept"
+    doc = json.loads((tmp_path / "run.json").read_text())
+    assert doc["experiment"] == "experiment1" and doc["status"] == "completed"
+
+
+def test_interrupted_multiprocess_run_writes_run_json_and_exits_128_plus_signal(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """When the launcher reports an interrupt (exit code 128 + SIGTERM), `run --processes`
+    writes run.json with status "interrupted" and mode "processes" and exits 143, not 1."""
+
+    def interrupted_run_processes(spec: ExperimentSpec, out_dir: Path) -> _Outcome:
+        out = Path(out_dir)
+        result = run_lockstep(spec.robot, spec.theta0, spec.schedule, 1.0)
+        result.samples.write_csv(out / "samples.csv")
+        return _Interrupted(out / "samples.csv", out / "joints.csv")
+
+    monkeypatch.setattr(runtime, "run_processes", interrupted_run_processes)
+    toml = builtin_path("experiment1")
+    code = cli.main(["run", str(toml), "--out", str(tmp_path), "--processes", "--no-figures"])
+    assert code == 143
+    doc = json.loads((tmp_path / "run.json").read_text())
+    assert doc["status"] == "interrupted" and doc["mode"] == "processes"
+    assert doc["interrupted"]["signal"] == "SIGTERM"
+    assert doc["interrupted"]["samples_written"] == 21
+    assert doc["result"]["launcher"]["exit_code"] == 143
+
+
+@dataclass
+class _Interrupted(_Outcome):
+    ok: bool = False
+    reason: str = "interrupted by SIGTERM"
+
+    def to_json_dict(self) -> dict[str, Any]:
+        return {"exit_code": 143, "samples_path": str(self.samples_path)}

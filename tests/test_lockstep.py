@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ import selfmotion as sm
 from selfmotion.arm import ArmOptions
 from selfmotion.control.codes import ModeCode, StatusCode
 from selfmotion.lockstep import GoalEvent, LockstepResult, goal_at, run_lockstep
-from selfmotion.recording import sample_columns
+from selfmotion.recording import Samples, SampleWriter, sample_columns
 
 THETA0 = np.array([0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3])
 ROBOT = sm.models.rrc_k1207()
@@ -191,3 +192,26 @@ def test_run_lockstep_rejects_bad_arguments() -> None:
     wrong = sm.ArmGoal(x=X0, p=[0.0, 0.0])
     with pytest.raises(sm.InvalidGoalError, match=r"^p"):
         run_lockstep(ROBOT, THETA0, [GoalEvent(0.0, wrong)], 1.0)
+
+
+def test_sink_gets_each_row_as_recorded_and_progress_each_tick(tmp_path: Path) -> None:
+    """The sink receives exactly the recorded rows, in order (a SampleWriter streaming them
+    writes the same file as Samples.write_csv); progress is called once per controller tick,
+    ending at the run's duration."""
+    calls: list[tuple[float, float]] = []
+    path = tmp_path / "streamed.csv"
+    columns = sample_columns(ROBOT.n, ROBOT.m, ROBOT.n - ROBOT.m)
+    with SampleWriter(path, columns) as writer:
+        result = run_lockstep(
+            ROBOT,
+            THETA0,
+            SCHEDULE,
+            DURATION_S,
+            sink=writer.write,
+            progress=lambda t, d: calls.append((t, d)),
+        )
+    np.testing.assert_array_equal(result.samples.data, reference_run().samples.data)
+    assert writer.rows == len(result.samples)
+    np.testing.assert_array_equal(Samples.read_csv(path).data, result.samples.data)
+    assert len(calls) == round(DURATION_S * 60.0)
+    assert calls[-1] == pytest.approx((DURATION_S, DURATION_S))

@@ -8,9 +8,14 @@ selfmotion run my.toml --out runs/x --processes   # ... as the multi-process sys
 selfmotion report runs --out report.md       # our tables next to the paper's
 ```
 
-``--quick`` skips the GIF and draws smaller figures; ``--no-figures`` draws none (no
-matplotlib needed).  Exit status: 0 on success, 1 when the package reports an error or a file
-cannot be written (the message goes to stderr), 2 for bad command-line arguments (argparse).
+``--quick`` draws smaller figures; ``--no-figures`` draws none (no matplotlib needed);
+``--gif`` also writes experiment 3's arm animation (opt-in: it costs more than the rest of the
+run); ``--quiet`` hides the progress bar (shown on a terminal's stderr for lock-step runs that
+take more than a few seconds).  Each run clears its folder's previous run first and streams its
+samples to samples.csv; an interrupted run leaves them and a run.json with status
+"interrupted".  Exit status: 0 on success, 1 when the package reports an error or a file
+cannot be written (the message goes to stderr), 2 for bad command-line arguments (argparse),
+130 when interrupted by SIGINT (Ctrl-C) and 143 by SIGTERM.
 After each run the controller's final status is printed (``final status: reached (...)``); a
 status other than "reached" also prints a one-line warning to stderr, but the exit status stays
 0: the run itself succeeded.
@@ -19,7 +24,9 @@ status other than "reached" also prints a one-line warning to stderr, but the ex
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -66,29 +73,69 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _output_flags(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--quick", action="store_true", help="no GIF, smaller figures")
+    parser.add_argument("--quick", action="store_true", help="smaller figures")
     parser.add_argument("--no-figures", action="store_true", help="write no images")
+    parser.add_argument(
+        "--gif", action="store_true", help="also write experiment 3's arm animation (slow)"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _terminate(signum: int, frame: object) -> None:
+    from .experiments.run_folder import Interrupted
+
+    raise Interrupted(signum)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``); return the exit status."""
     args = _parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    # SIGTERM ends a run as Ctrl-C does: run.json says "interrupted" and the exit status is 143.
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    try:
+        return _command(args)
+    finally:
+        if main_thread and previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _command(args: argparse.Namespace) -> int:
     from . import experiments
 
     try:
+        if args.command in ("experiment", "run"):
+            output = {
+                "quick": args.quick,
+                "figures": not args.no_figures,
+                "gif": args.gif,
+            }
         if args.command == "experiment":
             numbers = range(1, 6) if args.which == "all" else [int(args.which)]
             for k in numbers:
                 out = args.out / f"experiment{k}" if args.which == "all" else args.out
-                result = experiments.run(k, out, quick=args.quick, figures=not args.no_figures)
+                result = experiments.run(k, out, progress=False if args.quiet else None, **output)
                 _print_run(result)
         elif args.command == "run":
-            runner = experiments.run_multiprocess if args.processes else experiments.run
-            _print_run(runner(args.file, args.out, quick=args.quick, figures=not args.no_figures))
+            if args.processes:
+                result = experiments.run_multiprocess(args.file, args.out, **output)
+            else:
+                result = experiments.run(
+                    args.file, args.out, progress=False if args.quiet else None, **output
+                )
+            _print_run(result)
         else:
             report = experiments.write_report(args.runs, args.out, baselines=not args.no_baselines)
             done = sum(s.run_dir is not None for s in report.sections)
             print(f"wrote {args.out} ({done} of 5 experiments)")
+    except KeyboardInterrupt as exc:
+        from .experiments.run_folder import Interrupted, signal_of
+
+        signum = signal_of(exc)
+        where = exc.out_dir if isinstance(exc, Interrupted) else None
+        kept = f"; samples so far and run.json (status interrupted) in {where}" if where else ""
+        print(f"selfmotion: interrupted by {signal.Signals(signum).name}{kept}", file=sys.stderr)
+        return 128 + signum
     except SelfMotionError as exc:
         print(f"selfmotion: error: {exc}", file=sys.stderr)
         return 1

@@ -12,6 +12,7 @@ import csv
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import TracebackType
 
 import numpy as np
 
@@ -96,6 +97,48 @@ class Samples:
         """Samples from row vectors."""
         data = np.array(list(rows), dtype=np.float64).reshape(-1, len(columns))
         return cls(tuple(columns), data)
+
+
+class SampleWriter:
+    """Stream rows to a CSV file as they are recorded: the header at once, then each row written
+    and flushed by :meth:`write`, so a run that is interrupted leaves every row so far (a row cut
+    short by a crash is skipped by :meth:`Samples.read_csv`).  A context manager.
+    """
+
+    def __init__(self, path: str | Path, columns: Sequence[str]) -> None:
+        self.path = Path(path)
+        self.columns = tuple(columns)
+        self.rows = 0
+        self._fh = open(self.path, "w", newline="")
+        self._writer = csv.writer(self._fh)
+        self._writer.writerow(self.columns)
+        self._fh.flush()
+
+    def write(self, row: Sequence[float]) -> None:
+        """Write one row (in :attr:`columns` order) and flush it."""
+        if len(row) != len(self.columns):
+            raise InvalidInputError(
+                f"{self.path}: a row of {len(row)} values for {len(self.columns)} columns"
+            )
+        self._writer.writerow([float(v) for v in row])
+        self._fh.flush()
+        self.rows += 1
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        if not self._fh.closed:
+            self._fh.close()
+
+    def __enter__(self) -> SampleWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
 
 
 def sample_row(

@@ -9,10 +9,15 @@ Both write the same folder:
 * ``table<N>.md``, ``table<N>.csv``: our values of the paper's Table N at its settled moments
   (:mod:`~selfmotion.experiments.tables`).
 * ``fig<NN>_<quantity>.png``: the paper's figures from our run
-  (:mod:`~selfmotion.experiments.figures`).  For experiment 3 there is also
-  ``experiment3_arm.gif``, the arm swinging its elbow while the hand stays still.
-* ``run.json``: software versions, every parameter of the run, timings [s] and a short
+  (:mod:`~selfmotion.experiments.figures`).  For experiment 3, with ``gif=True`` (the
+  command's ``--gif``), also ``experiment3_arm.gif``, the arm swinging its elbow while the hand
+  stays still (opt-in: it takes longer than the whole run and its figures).
+* ``run.json``: the ``mode`` ("lockstep" or "processes"), the ``status`` ("completed" or
+  "interrupted"), software versions, every parameter of the run, timings [s] and a short
   result (final status, joint return error, the arm's limit counters).
+
+The folder's previous run is cleared first, samples are streamed as they are recorded, and an
+interrupted run still writes run.json (:mod:`~selfmotion.experiments.run_folder`).
 
 Example::
 
@@ -26,7 +31,6 @@ Example::
 from __future__ import annotations
 
 import dataclasses
-import json
 import platform
 import sys
 import time
@@ -41,13 +45,20 @@ import numpy as np
 from ..errors import ExperimentError
 from ..experiment_file import ExperimentSpec, builtin_number, load_experiment
 from ..lockstep import LockstepResult, run_lockstep
-from ..recording import Samples
+from ..recording import Samples, SampleWriter, sample_columns
 from .figures import write_arm_animation, write_figures
+from .progress import ProgressBar
+from .run_folder import (
+    ANIMATION_FILE,
+    RUN_FILE,
+    SAMPLES_FILE,
+    Interrupted,
+    clear_run_folder,
+    signal_of,
+    utc_stamp,
+    write_run_json,
+)
 from .tables import RunTable, build_tables, write_tables
-
-SAMPLES_FILE = "samples.csv"
-RUN_FILE = "run.json"
-ANIMATION_FILE = "experiment3_arm.gif"
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,26 +95,57 @@ class RunResult:
 
 
 def run(
-    name_or_path: str | Path | int, out_dir: str | Path, quick: bool = False, figures: bool = True
+    name_or_path: str | Path | int,
+    out_dir: str | Path,
+    quick: bool = False,
+    figures: bool = True,
+    gif: bool = False,
+    progress: bool | None = None,
 ) -> RunResult:
     """Run an experiment lock-step and write its folder (module docstring).
 
     ``name_or_path``: a built-in name (``experiment3``), its number (``3``) or a TOML file.
-    ``quick`` skips the GIF and draws the figures at a lower resolution (for tests).
-    ``figures=False`` writes no images (no matplotlib needed).
+    ``quick`` draws the figures at a lower resolution (for tests); ``figures=False`` writes no
+    images (no matplotlib needed); ``gif=True`` also writes experiment 3's arm animation.
+    ``progress``: a progress bar on stderr once the run takes more than a few seconds
+    (:mod:`~selfmotion.experiments.progress`); None shows it when stderr is a terminal.
+
+    The folder's previous run is cleared first and the samples are streamed to samples.csv
+    (:mod:`~selfmotion.experiments.run_folder`).  On an interrupt (KeyboardInterrupt, or
+    :class:`~selfmotion.experiments.run_folder.Interrupted`) run.json is written with status
+    "interrupted" and :class:`Interrupted` is raised.
     """
     spec = load_experiment(name_or_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    clear_run_folder(out)
+    robot = spec.robot
+    columns = sample_columns(robot.n, robot.m, max(robot.n - robot.m, 0))
     started = time.perf_counter()
-    result = run_lockstep(
-        spec.robot,
-        spec.theta0,
-        spec.schedule,
-        spec.duration_s,
-        spec.controller_options,
-        spec.arm_options,
-        spec.controller_rate_hz,
-        spec.record_rate_hz,
-    )
+    writer: SampleWriter | None = None
+    bar = ProgressBar(spec.name, enabled=False if progress is False else None)
+    try:
+        writer = SampleWriter(out / SAMPLES_FILE, columns)
+        try:
+            result = run_lockstep(
+                spec.robot,
+                spec.theta0,
+                spec.schedule,
+                spec.duration_s,
+                spec.controller_options,
+                spec.arm_options,
+                spec.controller_rate_hz,
+                spec.record_rate_hz,
+                sink=writer.write,
+                progress=bar.update,
+            )
+        finally:
+            writer.close()
+            bar.close()
+    except KeyboardInterrupt as exc:
+        rows = 0 if writer is None else writer.rows
+        _write_interrupted(spec, out, "lockstep", signal_of(exc), "run", started, rows, {})
+        raise Interrupted(signal_of(exc), out) from exc
     simulated = time.perf_counter() - started
     arm = {
         "speed_saturations": result.arm.speed_saturations,
@@ -112,32 +154,43 @@ def run(
     }
     extra = {"final_status": result.info.status, "final_detail": result.info.detail, "arm": arm}
     return _finish(
-        spec,
-        result.samples,
-        Path(out_dir),
-        quick,
-        figures,
-        "lockstep",
-        simulated,
-        extra,
-        result,
-        None,
+        spec, result.samples, out, quick, figures, gif, "lockstep", simulated, extra, result, None
     )
 
 
 def run_multiprocess(
-    name_or_path: str | Path | int, out_dir: str | Path, quick: bool = False, figures: bool = True
+    name_or_path: str | Path | int,
+    out_dir: str | Path,
+    quick: bool = False,
+    figures: bool = True,
+    gif: bool = False,
 ) -> RunResult:
     """Run an experiment as the multi-process system (:func:`selfmotion.runtime.run_processes`),
-    then write the tables, figures and ``run.json`` from the ``samples.csv`` its recorder wrote."""
+    then write the tables, figures and ``run.json`` from the ``samples.csv`` its recorder wrote.
+    The folder is cleared first; a run the launcher reports as interrupted (exit code 128 +
+    signal) writes run.json with status "interrupted" and raises :class:`Interrupted`."""
     from ..runtime import run_processes
 
     spec = load_experiment(name_or_path)
     out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    clear_run_folder(out)
     started = time.perf_counter()
-    outcome = run_processes(spec, out)
+    try:
+        outcome = run_processes(spec, out)
+    except KeyboardInterrupt as exc:  # a signal before the launcher's own handlers took over
+        _write_interrupted(spec, out, "processes", signal_of(exc), "run", started, None, {})
+        raise Interrupted(signal_of(exc), out) from exc
     elapsed = time.perf_counter() - started
     data = outcome.to_json_dict()
+    code = int(data.get("exit_code", 0))
+    if code > 128:
+        rows = None
+        if Path(outcome.samples_path).is_file():
+            rows = len(Samples.read_csv(outcome.samples_path))
+        extra = {"launcher": data}
+        _write_interrupted(spec, out, "processes", code - 128, "run", started, rows, extra)
+        raise Interrupted(code - 128, out)
     if not outcome.ok:
         raise ExperimentError(f"{spec.name}: the multi-process run failed: {outcome.reason}")
     samples = Samples.read_csv(outcome.samples_path)
@@ -146,11 +199,50 @@ def run_multiprocess(
             f"{spec.name}: the recorder wrote no samples to {outcome.samples_path}"
         )
     extra = {"launcher": data}
-    result = _finish(spec, samples, out, quick, figures, "processes", elapsed, extra, None, data)
-    joints = Path(outcome.joints_path)
-    if joints.is_file():
-        result = dataclasses.replace(result, files=(*result.files, joints))
-    return result
+    files = [Path(outcome.joints_path)] if Path(outcome.joints_path).is_file() else []
+    return _finish(
+        spec, samples, out, quick, figures, gif, "processes", elapsed, extra, None, data, files
+    )
+
+
+def _document(spec: ExperimentSpec, mode: str, quick: bool, status: str) -> dict[str, Any]:
+    return {
+        "experiment": spec.name,
+        "description": spec.description,
+        "source": spec.source,
+        "builtin": builtin_number(spec) is not None,
+        "mode": mode,
+        "status": status,
+        "quick": quick,
+        "created_utc": utc_stamp(),
+        "versions": software_versions(),
+        "parameters": spec_parameters(spec),
+    }
+
+
+def _write_interrupted(
+    spec: ExperimentSpec,
+    out: Path,
+    mode: str,
+    signum: int,
+    phase: str,
+    started: float,
+    rows: int | None,
+    extra: Mapping[str, Any],
+) -> None:
+    import signal
+
+    document = _document(spec, mode, False, "interrupted")
+    document["interrupted"] = {
+        "signal": signal.Signals(signum).name,
+        "phase": phase,
+        "wall_time_s": time.perf_counter() - started,
+        "samples_written": rows,
+    }
+    document["result"] = dict(extra)
+    files = [SAMPLES_FILE] if (out / SAMPLES_FILE).is_file() else []
+    document["files"] = [*files, RUN_FILE]
+    write_run_json(out, document)
 
 
 def _finish(
@@ -159,31 +251,38 @@ def _finish(
     out: Path,
     quick: bool,
     figures: bool,
+    gif: bool,
     mode: str,
     simulated_s: float,
     extra: Mapping[str, Any],
     lockstep: LockstepResult | None,
     outcome: Mapping[str, Any] | None,
+    more_files: tuple[Path, ...] | list[Path] = (),
 ) -> RunResult:
-    out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {"run": simulated_s}
-    files: list[Path] = []
-    samples_path = out / SAMPLES_FILE
-    if mode == "lockstep":
-        samples.write_csv(samples_path)
-    files.append(samples_path)
-    t = time.perf_counter()
-    tables = build_tables(spec, samples)
-    files += write_tables(tables, out)
-    timings["tables"] = time.perf_counter() - t
-    if figures:
+    files: list[Path] = [out / SAMPLES_FILE, *more_files]
+    phase = "tables"
+    started = time.perf_counter()
+    try:
         t = time.perf_counter()
-        files += write_figures(spec, samples, out, dpi=60 if quick else 100)
-        timings["figures"] = time.perf_counter() - t
-        if builtin_number(spec) == 3 and not quick:
+        tables = build_tables(spec, samples)
+        files += write_tables(tables, out)
+        timings["tables"] = time.perf_counter() - t
+        if figures:
+            phase = "figures"
             t = time.perf_counter()
-            files.append(write_arm_animation(spec, samples, out / ANIMATION_FILE))
-            timings["animation"] = time.perf_counter() - t
+            files += write_figures(spec, samples, out, dpi=60 if quick else 100)
+            timings["figures"] = time.perf_counter() - t
+            if gif and builtin_number(spec) == 3:
+                phase = "animation"
+                t = time.perf_counter()
+                files.append(write_arm_animation(spec, samples, out / ANIMATION_FILE))
+                timings["animation"] = time.perf_counter() - t
+    except KeyboardInterrupt as exc:
+        _write_interrupted(
+            spec, out, mode, signal_of(exc), phase, started, len(samples), dict(extra)
+        )
+        raise Interrupted(signal_of(exc), out) from exc
     timings["total"] = sum(timings.values())
     run_path = out / RUN_FILE
     files.append(run_path)
@@ -195,21 +294,9 @@ def _finish(
         "joint_return_error_rad": float(np.max(np.abs(theta[-1] - spec.theta0))),
         **extra,
     }
-    document = {
-        "experiment": spec.name,
-        "description": spec.description,
-        "source": spec.source,
-        "builtin": builtin_number(spec) is not None,
-        "mode": mode,
-        "quick": quick,
-        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "versions": software_versions(),
-        "parameters": spec_parameters(spec),
-        "timings_s": timings,
-        "result": result,
-        "files": [p.name for p in files],
-    }
-    run_path.write_text(json.dumps(document, indent=2, default=_json_default) + "\n")
+    document = _document(spec, mode, quick, "completed")
+    document |= {"timings_s": timings, "result": result, "files": [p.name for p in files]}
+    write_run_json(out, document)
     return RunResult(spec, out, samples, tables, tuple(files), timings, mode, lockstep, outcome)
 
 
@@ -256,20 +343,11 @@ def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
     }
 
 
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
-
-
 __all__ = [
     "ANIMATION_FILE",
     "RUN_FILE",
     "SAMPLES_FILE",
+    "Interrupted",
     "RunResult",
     "run",
     "run_multiprocess",
