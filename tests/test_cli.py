@@ -317,3 +317,15 @@ class _Interrupted(_Outcome):
 
     def to_json_dict(self) -> dict[str, Any]:
         return {"exit_code": 143, "samples_path": str(self.samples_path)}
+
+
+def test_the_gif_is_opt_in(tmp_path: Path) -> None:
+    """`selfmotion experiment 3` writes its table and figures but no GIF; with --gif it also
+    writes experiment3_arm.gif (listed in run.json)."""
+    assert cli.main(["experiment", "3", "--out", str(tmp_path / "a"), "--quick"]) == 0
+    assert (tmp_path / "a" / "fig09_p.png").is_file()
+    assert not (tmp_path / "a" / "experiment3_arm.gif").exists()
+    assert cli.main(["experiment", "3", "--out", str(tmp_path / "b"), "--quick", "--gif"]) == 0
+    gif = tmp_path / "b" / "experiment3_arm.gif"
+    assert gif.read_bytes()[:6] == b"GIF89a"
+    assert "experiment3_arm.gif" in json.loads((tmp_path / "b" / "run.json").read_text())["files"]

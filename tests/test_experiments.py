@@ -559,3 +559,18 @@ def test_figures_without_matplotlib_say_how_to_install_it(monkeypatch: pytest.Mo
     monkeypatch.setitem(sys.modules, "matplotlib.backends.backend_agg", None)
     with pytest.raises(ExperimentError, match=r"selfmotion\[plots\]"):
         figures.matplotlib_modules()
+
+
+def test_figures_drawn_in_worker_processes_equal_those_drawn_here(
+    tmp_path: Path, lockstep_runs: dict[int, LockstepResult]
+) -> None:
+    """write_figures gives the same PNG bytes with worker processes as in this process."""
+    s = experiments.load_experiment(1)
+    samples = lockstep_runs[1].samples
+    serial = figures.write_figures(s, samples, tmp_path / "serial", dpi=40, workers=1)
+    parallel = figures.write_figures(s, samples, tmp_path / "parallel", dpi=40, workers=2)
+    assert (
+        [p.name for p in serial] == [p.name for p in parallel] == ["fig05_x5.png", "fig06_x6.png"]
+    )
+    for a, b in zip(serial, parallel, strict=True):
+        assert a.read_bytes() == b.read_bytes()

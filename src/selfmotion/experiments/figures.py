@@ -18,11 +18,23 @@ the paper's values are drawn as markers at their times, so each figure is also a
 matplotlib (the ``plots`` extra) is imported only when a figure is drawn; without it
 :class:`~selfmotion.errors.ExperimentError` says how to install it.  Figures are drawn on
 Agg canvases, not pyplot, so the caller's matplotlib backend and state are left alone.
+
+Speed (issue 15: a run's figures, not its control loop, used to take most of its wall time):
+the figures have fixed margins (no constrained layout, which drew each figure twice), and
+:func:`write_figures` draws them in parallel worker processes (forked, so they inherit the
+imported matplotlib; reused across runs in one process; serial where fork is not available
+or with ``workers=1``).  The GIF (:func:`write_arm_animation`) draws the 3-D axes once and
+then only the moving artists onto the saved background (blitting), and is opt-in.
 """
 
 from __future__ import annotations
 
+import atexit
 import math
+import multiprocessing
+import os
+import signal
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -165,8 +177,9 @@ def draw_figure(
 ) -> Path:
     """Draw one figure of the run and save it as a PNG at ``path``."""
     Figure, FigureCanvasAgg = matplotlib_modules()
-    fig = Figure(figsize=(6.4, 3.6), layout="constrained")
+    fig = Figure(figsize=(6.4, 3.6))
     FigureCanvasAgg(fig)
+    fig.subplots_adjust(left=0.11, right=0.98, bottom=0.13, top=0.91)
     ax = fig.add_subplot()
     t = samples["time"]
     for event in spec.schedule:
@@ -230,13 +243,73 @@ def draw_figure(
 
 
 def write_figures(
-    spec: ExperimentSpec, samples: Samples, out_dir: str | Path, dpi: int = 100
+    spec: ExperimentSpec,
+    samples: Samples,
+    out_dir: str | Path,
+    dpi: int = 100,
+    workers: int | None = None,
 ) -> list[Path]:
-    """Draw every figure of :func:`figure_specs` into ``out_dir``; return the paths."""
+    """Draw every figure of :func:`figure_specs` into ``out_dir``; return the paths.
+
+    ``workers``: processes drawing in parallel (None: one per CPU, at most 4; 1: in this
+    process).  The images are the same either way.
+    """
     out = Path(out_dir)
-    return [
-        draw_figure(spec, samples, f, out / f.filename, dpi) for f in figure_specs(spec, samples)
-    ]
+    out.mkdir(parents=True, exist_ok=True)
+    specs = figure_specs(spec, samples)
+    # Absolute paths: a worker keeps the working directory it was forked in.
+    jobs = [(spec, samples, f, out.absolute() / f.filename, dpi) for f in specs]
+    count = min(_default_workers() if workers is None else max(int(workers), 1), len(jobs))
+    pool = _figure_pool(count) if count > 1 else None
+    if pool is None:
+        for job in jobs:
+            draw_figure(*job)
+        return [out / f.filename for f in specs]
+    futures: list[Future[Path]] = [pool.submit(draw_figure, *job) for job in jobs]
+    try:
+        for future in futures:
+            future.result()
+        return [out / f.filename for f in specs]
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        raise
+
+
+_POOL: list[tuple[int, ProcessPoolExecutor]] = []
+
+
+def _default_workers() -> int:
+    return min(os.cpu_count() or 1, 4)
+
+
+def _worker_start() -> None:
+    # Ctrl-C and SIGTERM are the parent's to handle (it writes run.json and stops the pool).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _figure_pool(workers: int) -> ProcessPoolExecutor | None:
+    """A pool of ``workers`` forked processes, kept for the next run (None without fork)."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return None
+    if _POOL and _POOL[0][0] >= workers:
+        return _POOL[0][1]
+    matplotlib_modules()  # imported before the fork, so the workers start with it
+    shutdown_figure_workers()
+    context = multiprocessing.get_context("fork")
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_start)
+    _POOL.append((workers, pool))
+    return pool
+
+
+def shutdown_figure_workers() -> None:
+    """Stop the figure worker processes (also done at exit)."""
+    while _POOL:
+        _POOL.pop()[1].shutdown(wait=True, cancel_futures=True)
+
+
+atexit.register(shutdown_figure_workers)
 
 
 def arm_points(spec: ExperimentSpec, theta: FloatArray) -> FloatArray:
@@ -255,14 +328,19 @@ def write_arm_animation(
     dpi: int = 72,
     elbow_joint: int = 4,
 ) -> Path:
-    """A GIF of the arm through the run, one frame per ``frame_step`` recorded samples (matplotlib's
-    PillowWriter).  The trace of joint ``elbow_joint``'s origin shows the elbow's swing; in
-    experiment 3 the hand stays still while the elbow swings."""
+    """A GIF of the arm through the run, one frame per ``frame_step`` recorded samples.  The
+    trace of joint ``elbow_joint``'s origin shows the elbow's swing; in experiment 3 the hand
+    stays still while the elbow swings.
+
+    The axes, panes, labels and legend are drawn once; each frame restores that background and
+    draws only the arm, the trace, the hand and the title on it (blitting), and the frames are
+    written by Pillow.
+    """
     Figure, FigureCanvasAgg = matplotlib_modules()
     try:
-        from matplotlib.animation import PillowWriter
-    except ImportError as exc:  # pragma: no cover - PillowWriter ships with matplotlib
-        raise ExperimentError("the animation needs matplotlib's PillowWriter (pillow)") from exc
+        from PIL import Image
+    except ImportError as exc:  # pragma: no cover - pillow ships with matplotlib
+        raise ExperimentError("the animation needs pillow (a matplotlib dependency)") from exc
     if frame_step < 1:
         raise ExperimentError(f"frame_step must be >= 1, got {frame_step}")
     theta = samples.vector("theta")[::frame_step]
@@ -275,33 +353,62 @@ def write_arm_animation(
     points = np.stack([arm_points(spec, th) for th in theta])  # (F, n + 1, 3)
     lo, hi = points.reshape(-1, 3).min(axis=0), points.reshape(-1, 3).max(axis=0)
     centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) + 0.05
-    fig = Figure(figsize=(4.8, 4.8))
-    FigureCanvasAgg(fig)
+    fig = Figure(figsize=(4.8, 4.8), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
     for axis, setter in enumerate((ax.set_xlim, ax.set_ylim, ax.set_zlim)):
         setter(centre[axis] - half, centre[axis] + half)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    (arm_line,) = ax.plot([], [], [], "-o", color="tab:blue", markersize=4, linewidth=2)
-    (trace,) = ax.plot(
-        [], [], [], "-", color="tab:orange", linewidth=1, label=f"joint {elbow_joint} origin"
+    (arm_line,) = ax.plot(
+        [], [], [], "-o", color="tab:blue", markersize=4, linewidth=2, animated=True
     )
-    (hand,) = ax.plot([], [], [], "s", color="tab:red", markersize=6, label="hand")
+    (trace,) = ax.plot(
+        [],
+        [],
+        [],
+        "-",
+        color="tab:orange",
+        linewidth=1,
+        label=f"joint {elbow_joint} origin",
+        animated=True,
+    )
+    (hand,) = ax.plot([], [], [], "s", color="tab:red", markersize=6, label="hand", animated=True)
     ax.legend(fontsize=7, loc="upper left")
-    title = ax.set_title("", fontsize=9)
+    title = fig.text(0.5, 0.95, "", ha="center", fontsize=9, animated=True)
+    canvas.draw()  # everything but the animated artists; also sets the 3-D projection
+    background = canvas.copy_from_bbox(fig.bbox)
+    size = canvas.get_width_height()
+    frames = []
+    for f in range(points.shape[0]):
+        canvas.restore_region(background)
+        pts = points[f]
+        arm_line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+        e = points[: f + 1, elbow_joint - 1]
+        trace.set_data_3d(e[:, 0], e[:, 1], e[:, 2])
+        hand.set_data_3d(pts[-1:, 0], pts[-1:, 1], pts[-1:, 2])
+        title.set_text(f"{spec.name}: t = {times[f]:.2f} s, p = {p[f]:.3f} rad")
+        for artist in (trace, arm_line, hand):
+            ax.draw_artist(artist)
+        fig.draw_artist(title)
+        rgba = Image.frombuffer("RGBA", size, bytes(canvas.buffer_rgba()), "raw", "RGBA", 0, 1)
+        frames.append(rgba.convert("RGB"))
+    # One palette for all frames, from the first (it holds every colour: the arm, the trace's
+    # and the hand's colours are in it or in the legend); mapping onto it is ~40x faster than
+    # quantising each frame on its own, and the GIF's colours do not flicker.
+    palette = frames[0].quantize(colors=128, method=Image.Quantize.FASTOCTREE)
+    frames = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
     fps = max(1, round(spec.record_rate_hz / frame_step))
     out = Path(path)
-    writer = PillowWriter(fps=fps)
-    with writer.saving(fig, str(out), dpi):
-        for f in range(points.shape[0]):
-            pts = points[f]
-            arm_line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
-            e = points[: f + 1, elbow_joint - 1]
-            trace.set_data_3d(e[:, 0], e[:, 1], e[:, 2])
-            hand.set_data_3d(pts[-1:, 0], pts[-1:, 1], pts[-1:, 2])
-            title.set_text(f"{spec.name}: t = {times[f]:.2f} s, p = {p[f]:.3f} rad")
-            writer.grab_frame()
+    frames[0].save(
+        out,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=round(1000 / fps),
+        loop=0,
+    )
     return out
 
 
@@ -312,6 +419,7 @@ __all__ = [
     "figure_label",
     "figure_specs",
     "matplotlib_modules",
+    "shutdown_figure_workers",
     "write_arm_animation",
     "write_figures",
 ]
