@@ -9,15 +9,21 @@ Run time: about 5 s (five quick runs, no figures, one report).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
+import shutil
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from selfmotion import experiment_file, experiments
 from selfmotion.baselines import ElbowReference, elbow_angle
-from selfmotion.experiments import paper, report
+from selfmotion.experiments import paper, report, tables
+from selfmotion.lockstep import run_lockstep
 
 
 @pytest.fixture(scope="module")
@@ -140,3 +146,111 @@ def test_report_skips_runs_of_a_user_copy_that_keeps_a_builtin_name(tmp_path: Pa
     copy.write_text(experiment_file.builtin_path("experiment1").read_text())
     experiments.run(copy, tmp_path / "runs" / "mine", quick=True, figures=False)
     assert report.find_runs(tmp_path / "runs") == {}
+
+
+# ----------------------------------------------------------------------------- computed prose
+_NUMBER = re.compile(r"(?<![\w.])[-+]?\d+\.\d+(?:e[-+]?\d+)?")
+#: Decimal numbers that are references, not results: "Sec. 2.1".
+_REFERENCES = {"2.1"}
+
+
+def _perturb(value: Any, scale: float = 1.37, shift: float = 0.0731) -> Any:
+    """Every number of ``value`` moved (floats scaled and shifted, ints shifted), recursively
+    through tuples, mappings and dataclasses; a cell's paper value is moved otherwise than ours,
+    so that their difference moves too."""
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, int):
+        return value + 3
+    if isinstance(value, float):
+        return value * scale + shift
+    if isinstance(value, report.CellComparison):
+        return dataclasses.replace(
+            value,
+            time_s=_perturb(value.time_s),
+            ours=_perturb(value.ours),
+            paper=_perturb(value.paper, 1.29, 0.0173),
+        )
+    if isinstance(value, tuple):
+        return tuple(_perturb(v) for v in value)
+    if isinstance(value, Mapping):
+        return {_perturb(k): _perturb(v) for k, v in value.items()}
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        changes = {f.name: _perturb(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        keep = {"table", "row", "column", "number", "experiment", "caption", "columns"}
+        return dataclasses.replace(value, **{k: v for k, v in changes.items() if k not in keep})
+    return value
+
+
+def test_no_number_in_the_paragraphs_is_fixed(
+    built: report.Report, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each paragraph rebuilt from moved inputs (our cells and facts, the paper's cells, tables
+    and text facts all moved) shares no decimal number with the original: every number in the
+    prose comes from the run or the paper's data, none is written into the text."""
+    before = {}
+    for section in built.sections:
+        assert section.facts is not None
+        before[section.number] = report.experiment_paragraph(
+            section.number, section.cells, section.facts
+        )
+    moved_tables = {
+        k: dataclasses.replace(t, rows=_perturb(t.rows)) for k, t in paper.TABLES.items()
+    }
+    monkeypatch.setattr(paper, "TABLES", moved_tables)
+    monkeypatch.setattr(paper, "FACTS", _perturb(paper.FACTS))
+    for section in built.sections:
+        after = report.experiment_paragraph(
+            section.number, _perturb(tuple(section.cells)), _perturb(section.facts)
+        )
+        original = before[section.number]
+        shared = set(_NUMBER.findall(original)) & set(_NUMBER.findall(after)) - _REFERENCES
+        assert not shared, (section.number, sorted(shared))
+        assert len(_NUMBER.findall(original)) >= 5
+
+
+def test_report_prose_follows_a_run_with_another_outcome(tmp_path: Path) -> None:
+    """Experiment 5 rerun with a slow self-motion gain (0.1 /s) and velocity commands to the end
+    (no position mode): p has not settled at the end,
+    and the paragraph says so with the run's own numbers (not "has settled by 10.13 s")."""
+    folder = tmp_path / "e5"
+    experiments.run(5, folder, quick=True, figures=False)
+    spec = experiment_file.load_experiment(5)
+    slow = dataclasses.replace(
+        spec,
+        controller_options=dataclasses.replace(
+            spec.controller_options, self_motion_gain=0.1, position_mode_time=0.0
+        ),
+    )
+    result = run_lockstep(
+        slow.robot,
+        slow.theta0,
+        slow.schedule,
+        slow.duration_s,
+        slow.controller_options,
+        slow.arm_options,
+    )
+    result.samples.write_csv(folder / "samples.csv")
+    tables.write_tables(tables.build_tables(spec, result.samples), folder)
+    section = experiments.build_report(tmp_path, baselines=False).sections[4]
+    assert section.facts is not None
+    p_end = section.facts.p_end
+    assert abs(p_end) > 0.05
+    assert f"Our p has not settled by 10.13 s ({p_end:+.4f})" in section.markdown
+    assert "Our p has settled" not in section.markdown
+
+
+def test_report_header_names_each_runs_mode(runs_dir: Path, tmp_path: Path) -> None:
+    """The header says how the runs were made, from each run.json's mode: lock-step, the
+    multi-process system, or both with their experiments."""
+    for k in (1, 2):
+        shutil.copytree(runs_dir / f"e{k}", tmp_path / f"e{k}")
+    meta = tmp_path / "e2" / "run.json"
+    meta.write_text(meta.read_text().replace('"mode": "lockstep"', '"mode": "processes"'))
+    text = experiments.build_report(tmp_path, baselines=False).markdown
+    head = text.split("\n\n")[1]
+    assert "in lock-step (experiments 1) and as the multi-process system (experiments 2)" in head
+    assert "| 2 | processes |" in text
+    shutil.rmtree(tmp_path / "e1")
+    head = experiments.build_report(tmp_path, baselines=False).markdown.split("\n\n")[1]
+    assert "as the multi-process system," in head and "lock-step" not in head

@@ -247,6 +247,12 @@ class PaperFacts:
     mu_at_unit_p: float = 0.69
     #: Experiment 4: q goes 0 → 1.08 (p to 1), → 1.14 (x6 up), → −0.09 (p to 0), then stays.
     experiment4_q_path: tuple[float, float, float, float] = (0.0, 1.08, 1.14, -0.09)
+    #: Experiment 1: x5 is perturbed while x6 moves, near 1.0 s and 3.5 s (Fig. 5).
+    experiment1_perturbed_at_s: tuple[float, float] = (1.0, 3.5)
+    #: Experiment 2: x1 is perturbed when x2 changes a lot, near 2 s and 5 s (Figs. 7–8).
+    experiment2_perturbed_at_s: tuple[float, float] = (2.0, 5.0)
+    #: Experiment 3: the measured joint-1 speed alternates between 1.3 rad/s and 0 (Fig. 13).
+    joint1_measured_peak: float = 1.3
 
 
 FACTS = PaperFacts()
