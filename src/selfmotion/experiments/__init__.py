@@ -1,8 +1,11 @@
 """The paper's experiments (Sec. 3) as files, and what runs them, tabulates, plots and reports.
 
 ``run("experiment3", out_dir)`` runs one lock-step and writes its folder
-(:mod:`~selfmotion.experiments.run`); :func:`write_report` compares run folders with the
-paper's printed tables (:mod:`~selfmotion.experiments.report`).
+(:mod:`~selfmotion.experiments.run`, the folder's life in
+:mod:`~selfmotion.experiments.run_folder`); :func:`write_report` compares run folders with the
+paper's printed tables (:mod:`~selfmotion.experiments.report`, built from
+:mod:`~selfmotion.experiments.comparison`, :mod:`~selfmotion.experiments.prose` and
+:mod:`~selfmotion.experiments.baseline_section`).
 """
 
 from ..experiment_file import (
@@ -16,12 +19,14 @@ from .paper import TABLES as PAPER_TABLES
 from .paper import PaperTable
 from .report import Report, build_report, write_report
 from .run import RunResult, run, run_multiprocess
+from .run_folder import Interrupted
 from .tables import RunTable, build_tables
 
 __all__ = [
     "BUILTIN",
     "PAPER_TABLES",
     "ExperimentSpec",
+    "Interrupted",
     "PaperTable",
     "Report",
     "RunResult",
