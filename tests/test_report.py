@@ -10,6 +10,7 @@ Run time: about 5 s (five quick runs, no figures, one report).
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 import shutil
@@ -254,3 +255,15 @@ def test_report_header_names_each_runs_mode(runs_dir: Path, tmp_path: Path) -> N
     shutil.rmtree(tmp_path / "e1")
     head = experiments.build_report(tmp_path, baselines=False).markdown.split("\n\n")[1]
     assert "as the multi-process system," in head and "lock-step" not in head
+
+
+def test_report_skips_an_interrupted_run(runs_dir: Path, tmp_path: Path) -> None:
+    """A run folder whose run.json says "interrupted" is not reported (it has no tables); a
+    completed run of the same experiment elsewhere is."""
+    shutil.copytree(runs_dir / "e1", tmp_path / "done")
+    shutil.copytree(runs_dir / "e1", tmp_path / "cut")
+    meta = tmp_path / "cut" / "run.json"
+    doc = json.loads(meta.read_text())
+    doc |= {"status": "interrupted", "created_utc": "9999-01-01T00:00:00Z"}
+    meta.write_text(json.dumps(doc))
+    assert report.find_runs(tmp_path) == {1: tmp_path / "done"}

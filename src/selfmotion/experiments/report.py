@@ -70,7 +70,8 @@ class Report:
 def find_runs(runs_dir: str | Path) -> dict[int, Path]:
     """The run folders under ``runs_dir`` (itself or its subfolders, one level down) by
     experiment number; if several hold the same experiment, the one with the newest run.json.
-    Runs of a user's file that reuses a built-in name (run.json ``builtin`` false) are skipped."""
+    Runs of a user's file that reuses a built-in name (run.json ``builtin`` false) and runs that
+    did not complete (``status`` "interrupted") are skipped."""
     root = Path(runs_dir)
     if not root.is_dir():
         raise ExperimentError(f"no runs folder {str(root)!r}")
@@ -85,6 +86,8 @@ def find_runs(runs_dir: str | Path) -> dict[int, Path]:
             raise ExperimentError(f"{meta}: not valid JSON: {exc}") from exc
         number = experiment_number(str(doc.get("experiment", "")))
         if number is None or doc.get("builtin") is False:  # a user's file reusing the name
+            continue
+        if doc.get("status", "completed") != "completed":  # interrupted: no tables to compare
             continue
         stamp = str(doc.get("created_utc", ""))
         if number not in found or stamp > found[number][0]:
