@@ -329,3 +329,20 @@ def test_the_gif_is_opt_in(tmp_path: Path) -> None:
     gif = tmp_path / "b" / "experiment3_arm.gif"
     assert gif.read_bytes()[:6] == b"GIF89a"
     assert "experiment3_arm.gif" in json.loads((tmp_path / "b" / "run.json").read_text())["files"]
+
+
+def test_quiet_turns_the_progress_bar_off(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The command leaves the progress bar to the terminal test (progress=None) unless --quiet
+    turns it off (progress=False)."""
+    seen: list[object] = []
+    real_run = experiments.run
+
+    def spy(*args: Any, **kwargs: Any) -> experiments.RunResult:
+        seen.append(kwargs.get("progress"))
+        return real_run(*args, **kwargs)
+
+    monkeypatch.setattr(experiments, "run", spy)
+    flags = ["--out", str(tmp_path), "--no-figures"]
+    assert cli.main(["experiment", "1", *flags]) == 0
+    assert cli.main(["experiment", "1", *flags, "--quiet"]) == 0
+    assert seen == [None, False]

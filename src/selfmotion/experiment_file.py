@@ -325,7 +325,7 @@ def _nested_key(text: str) -> str:
         key, eq, rest = line.partition("=")
         if eq and rest.replace(" ", "").startswith("[" * 8):
             return key.strip()
-    return "an array"
+    return "a value"
 
 
 def _vector(value: Any, where: str) -> FloatArray:
