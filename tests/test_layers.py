@@ -38,6 +38,7 @@ RANKS: dict[str, int] = {
     "arm": 8,
     "mujoco_arm": 8,
     "lockstep": 9,
+    "tracking": 9,
     "experiment_file": 10,
     "runtime": 11,
     "experiments": 12,

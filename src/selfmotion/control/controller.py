@@ -78,6 +78,8 @@ import math
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from .._validate import as_finite_array, is_number
 from ..coordinates import SelfMotionTracker
 from ..errors import InvalidGoalError, InvalidInputError, OptionsError
@@ -163,18 +165,26 @@ class Controller:
         goal.check_for(robot)
         T_goal = goal.target_pose(robot)
         # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)
-        law = control_law(tracker, T_goal, goal.p, opts, bounds.speed, dt)
+        at = tracker
+        if goal.moving and opts.prediction_s > 0.0:
+            # A moving setpoint: the law at where the arm will be while it executes this
+            # command, θ̂ = θ + θ̇_measured · prediction_s (module docstring, "Tracking").
+            rate = (th - state.tracker.theta) / dt
+            at = tracker.update(np.clip(th + rate * opts.prediction_s, bounds.lower, bounds.upper))
+        law = control_law(at, T_goal, goal.p, opts, bounds.speed, dt, goal.twist, goal.p_rate)
         if law.damped:
             # A damped E: (x, p) no longer fixes θ to the branch (coordinates, anchor chain).
             tracker = tracker.with_branch_lost(
                 damped_detail(tracker.null.singular_values, opts.singular_threshold)
             )
         Q, dp, horizon = law.task_error, law.p_error, law.horizon
+        if at is not tracker:
+            Q, dp = robot.task.error(T_goal, tracker.T), goal.p - tracker.p
         # ---- limits: speed scaling, joints stopped at a position limit, re-solve
         theta_dot, limited = resolve_with_limits(
             th,
-            tracker.J,
-            opts.gain * Q,
+            at.J,
+            law.task_rate,
             law.null_motion,
             law.first,
             bounds.lower,
@@ -195,7 +205,7 @@ class Controller:
         status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
         # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
         fraction = 1.0
-        if status not in ("reached", "unreachable"):
+        if status not in ("reached", "unreachable") and not law.tracking:
             fraction = descent_fraction(
                 th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts.self_motion_gain
             )

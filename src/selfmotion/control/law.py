@@ -5,6 +5,13 @@
     Δθ = E Q + F q̇,  E = J⁺ (damped near singularities),  F = V = Bᵀ     (Eqs. 25, 37–38)
     θ̇  = gain · E Q + self_motion_gain · F q̇                (before speed scaling and limits)
 
+and, for a moving setpoint with feed-forward (the goal's ``twist`` Q_ff and ``p_rate`` ṗ_ff),
+
+    θ̇  = E (Q_ff + gain · Q) + F (ṗ_ff + self_motion_gain · q̇)
+
+— then the command stays in velocity mode (a position command toward a setpoint that moves
+would lag it) and the descent check is skipped (it judges a step against a fixed goal).
+
 with the goal time max_i |Δθ_i| / θ̇_max,i [s], the speed-limit factor s = max(1, max_i
 |θ̇_i| / θ̇_max,i), the command mode (position when the goal time is below
 ``position_mode_time``) and the look-ahead h of the limits and the command.  The fast kernel's
@@ -33,7 +40,8 @@ class Law:
     ``null_motion`` F q̇ at the command's rate (n,) [rad/s]; ``first`` the unconstrained rate
     θ̇ = gain E Q + F q̇ (n,) [rad/s]; ``goal_time`` [s]; ``scale`` max(1, s) [-]; ``mode``
     position or velocity; ``horizon`` [s] the look-ahead h (1/gain in position mode, else
-    max(dt, command_hold_s)).
+    max(dt, command_hold_s)); ``task_rate`` the task rate the limits stage re-solves for,
+    gain Q + Q_ff (m,); ``tracking`` whether the goal carries a nonzero feed-forward.
     """
 
     task_error: FloatArray
@@ -46,6 +54,8 @@ class Law:
     scale: float
     mode: CommandMode
     horizon: float
+    task_rate: FloatArray
+    tracking: bool = False
 
     @property
     def near(self) -> bool:
@@ -90,6 +100,8 @@ def control_law(
     options: ControllerOptions,
     speed: FloatArray,
     dt: float,
+    twist: FloatArray | None = None,
+    p_rate: FloatArray | None = None,
 ) -> Law:
     """The law at the tracker's configuration toward (T^G, p^G) (Eqs. 25, 59–65).
 
@@ -113,6 +125,21 @@ def control_law(
     if near and opts.self_motion_gain > 0.0 and opts.self_motion_gain != opts.gain:
         null_motion = F @ (opts.gain * dp)
         first = opts.gain * EQ + null_motion
+    task_rate = opts.gain * Q
+    tracking = bool(
+        (twist is not None and np.any(twist != 0.0))
+        or (p_rate is not None and np.any(p_rate != 0.0))
+    )
+    if tracking:
+        near = False
+        null_motion = F @ (opts.self_motion_gain * dp)
+        if twist is not None:
+            task_rate = task_rate + twist
+        if p_rate is not None:
+            null_motion = null_motion + F @ p_rate
+        E_ff = E @ twist if twist is not None else 0.0
+        first = opts.gain * EQ + E_ff + null_motion
+        scale = max(1.0, float(np.max(np.abs(first) / speed)))
     horizon = 1.0 / opts.gain if near else max(float(dt), opts.command_hold_s)
     return Law(
         task_error=Q,
@@ -125,6 +152,8 @@ def control_law(
         scale=scale,
         mode="position" if near else "velocity",
         horizon=horizon,
+        task_rate=task_rate,
+        tracking=tracking,
     )
 
 

@@ -8,6 +8,10 @@ from .._validate import check_integer, check_number
 from ..coordinates import TrackerOptions
 from ..errors import OptionsError
 
+#: Largest gain and self-motion gain accepted [1/s]: far above any loop a host interface
+#: closes (the paper's is 1/s); larger values only overflow the rates.
+MAX_GAIN = 1000.0
+
 
 @dataclass(frozen=True)
 class ControllerOptions:
@@ -25,6 +29,11 @@ class ControllerOptions:
     stall_steps: [steps] no 1 % improvement of the goal error for this many steps → unreachable.
     command_hold_s: [s] how long the arm may keep executing a velocity command (the look-ahead
         of the position-limit check); default two host periods of the paper's 28 Hz interface.
+    prediction_s: [s] for a goal with feed-forward (tracking a moving setpoint), evaluate the
+        law at the configuration the arm will have while it executes the command,
+        θ̂ = θ + θ̇_measured · prediction_s (θ̇ from the last two steps' joints); about the host
+        interface's latency plus half its period (0.035 s for the paper's 28 Hz host).  0 (the
+        default, the paper's controller) evaluates it at the measured θ.
     tracker: options of the self-motion tracker (re-anchoring threshold, rank tolerance).
     """
 
@@ -38,20 +47,23 @@ class ControllerOptions:
     singular_threshold: float = 0.01
     stall_steps: int = 180
     command_hold_s: float = 0.072
+    prediction_s: float = 0.0
     tracker: TrackerOptions = field(default_factory=TrackerOptions)
 
     def __post_init__(self) -> None:
-        positive = ("gain", "position_tolerance", "orientation_tolerance", "p_tolerance")
-        for name in positive:
+        check_number(self.gain, "gain", low=0.0, low_open=True, high=MAX_GAIN)
+        check_number(self.self_motion_gain, "self_motion_gain", low=0.0, high=MAX_GAIN)
+        for name in ("position_tolerance", "orientation_tolerance", "p_tolerance"):
             check_number(getattr(self, name), name, low=0.0, low_open=True)
-        for name in ("self_motion_gain", "position_mode_time", "limit_margin", "command_hold_s"):
+        for name in ("position_mode_time", "limit_margin", "command_hold_s"):
             check_number(getattr(self, name), name, low=0.0)
         check_number(
             self.singular_threshold, "singular_threshold", low=0.0, high=1.0, high_open=True
         )
         check_integer(self.stall_steps, "stall_steps", low=1)
+        check_number(self.prediction_s, "prediction_s", low=0.0, high=1.0)
         if not isinstance(self.tracker, TrackerOptions):
             raise OptionsError(f"tracker must be TrackerOptions, got {type(self.tracker).__name__}")
 
 
-__all__ = ["ControllerOptions"]
+__all__ = ["MAX_GAIN", "ControllerOptions"]

@@ -41,14 +41,28 @@ class ArmGoal:
     ``p`` (p^G [rad], k₀ = n − m values).  Any array-like is accepted and stored as a
     read-only float array copy (``goal.pose[:3, :3] *= 2`` raises ``ValueError``: build a new
     goal instead).  Invalid input raises :class:`InvalidGoalError` naming the field.
+
+    Feed-forward (tracking a moving setpoint, :mod:`selfmotion.paths`): ``twist`` the
+    setpoint's rate in the task's rows — for a spatial task the 6-vector [w; v] [rad/s, m/s]
+    in the Jacobian's convention (Eq. 44: v the velocity of the point at the base origin), for
+    a planar task (w_z, v_x, v_y), for a point task ḋ on its components — and ``p_rate`` ṗ^G
+    [rad/s] (k₀,).  Either may be None (no feed-forward); the controller then uses
+    θ̇ = E (twist + gain Q) + F (p_rate + self_motion_gain (p^G − p)).
     """
 
     pose: FloatArray | None
     x: FloatArray | None
     p: FloatArray
+    twist: FloatArray | None
+    p_rate: FloatArray | None
 
     def __init__(
-        self, pose: ArrayLike | None = None, x: ArrayLike | None = None, p: ArrayLike = ()
+        self,
+        pose: ArrayLike | None = None,
+        x: ArrayLike | None = None,
+        p: ArrayLike = (),
+        twist: ArrayLike | None = None,
+        p_rate: ArrayLike | None = None,
     ) -> None:
         if (pose is None) == (x is None):
             raise InvalidGoalError("give exactly one of pose (4x4) or x (task vector)")
@@ -72,9 +86,34 @@ class ArmGoal:
             raise InvalidGoalError(
                 f"p: expected a 1-D vector of self-motion coordinates, got shape {p_arr.shape}"
             )
+        twist_arr = None
+        if twist is not None:
+            twist_arr = _goal_array(twist, "twist")
+            if twist_arr.ndim != 1 or not 1 <= twist_arr.size <= 6:
+                raise InvalidGoalError(
+                    f"twist: expected a vector of 1 to 6 task rates, got shape {twist_arr.shape}"
+                )
+        p_rate_arr = None
+        if p_rate is not None:
+            p_rate_arr = _goal_array(p_rate, "p_rate")
+            if p_rate_arr.shape != p_arr.shape:
+                raise InvalidGoalError(
+                    f"p_rate: expected one rate per self-motion coordinate ({p_arr.size}), "
+                    f"got shape {p_rate_arr.shape}"
+                )
         object.__setattr__(self, "pose", None if pose_arr is None else _read_only(pose_arr))
         object.__setattr__(self, "x", None if x_arr is None else _read_only(x_arr))
         object.__setattr__(self, "p", _read_only(p_arr))
+        object.__setattr__(self, "twist", None if twist_arr is None else _read_only(twist_arr))
+        object.__setattr__(self, "p_rate", None if p_rate_arr is None else _read_only(p_rate_arr))
+
+    @property
+    def moving(self) -> bool:
+        """True when the goal carries a nonzero feed-forward (a moving setpoint)."""
+        return bool(
+            (self.twist is not None and np.any(self.twist != 0.0))
+            or (self.p_rate is not None and np.any(self.p_rate != 0.0))
+        )
 
     def target_pose(self, robot: Chain) -> FloatArray:
         """T^G for ``robot``: the pose, or the pose of x in the robot's task space."""
@@ -104,6 +143,10 @@ class ArmGoal:
         if self.p.size != k0:
             raise InvalidGoalError(
                 f"p: expected {k0} self-motion values for {robot.name!r}, got {self.p.size}"
+            )
+        if self.twist is not None and self.twist.size != robot.m:
+            raise InvalidGoalError(
+                f"twist: expected {robot.m} task rates for {robot.name!r}, got {self.twist.size}"
             )
         self.target_pose(robot)
 

@@ -42,6 +42,8 @@ class StepArrays:
         #: The anchors passed (beside the buffer, not in it: while the chain holds any, the
         #: reference steps; :mod:`selfmotion.coordinates`, "The anchor chain").
         self.chain = AnchorChain()
+        #: The goal carries a nonzero feed-forward: the reference's tracking law steps.
+        self.goal_moving = False
         out, st, sl = self.out, self.state, compiled.slot
         self.command = out[sl(k.O_VALUES)]
         self.theta_dot = out[sl(k.O_THETA_DOT)]
@@ -87,6 +89,7 @@ class StepArrays:
         if goal is None:
             self.goal[self._i_active] = 0.0
             self._goal_object = None
+            self.goal_moving = False
             return
         if not isinstance(goal, ArmGoal):
             raise InvalidGoalError(f"goal must be an ArmGoal, got {type(goal).__name__}")
@@ -96,6 +99,7 @@ class StepArrays:
         self._goal_p[:] = goal.p
         self.goal[self._i_active] = 1.0
         self._goal_object = goal
+        self.goal_moving = goal.moving
 
     @property
     def goal_object(self) -> ArmGoal | None:

@@ -22,8 +22,9 @@ well conditioned, and the kernel runs exactly there:
   reference does, and applies the same damping (``PATH_SVD``).
 
 Outside, the kernel returns before touching the state and Python runs ``Controller.step``
-(``PATH_REFERENCE``); so it does where a re-anchoring is due (cos μ below the threshold or B
-turning back) and while anchors lie below the active one — the anchor chain of
+(``PATH_REFERENCE``); so it does for a goal with feed-forward (``ArmGoal.moving``: the
+tracking law of :mod:`selfmotion.control.law`), where a re-anchoring is due (cos μ below
+the threshold or B turning back) and while anchors lie below the active one — the anchor chain of
 :mod:`selfmotion.coordinates` lives in the ``ControllerState`` and beside the workspace's
 buffer (``StepArrays.chain``), not in the buffer.  Where a position limit binds, the kernel
 hands θ̇ to the reference's own :func:`~selfmotion.control.limits.resolve_with_limits` and
@@ -142,8 +143,9 @@ class FastController:
         if type(dt) not in (float, np.float64) or not (0.0 < dt < math.inf):
             return ref.step(state, goal, theta, dt)
         check_state(state, self.robot, self.options)
-        if state.tracker.chain.passed:
-            # Anchors below the active one: the reference unwinds them (coordinates.py).
+        if state.tracker.chain.passed or (isinstance(goal, ArmGoal) and goal.moving):
+            # Anchors below the active one (the reference unwinds them, coordinates.py) or a
+            # goal with feed-forward (the reference's tracking law): the reference steps.
             return ref.step(state, goal, theta, dt)
         # The reference's joint check (the same errors, the same accepted values).
         th = np.ascontiguousarray(self.robot.check_joints(theta))
@@ -203,7 +205,7 @@ class FastController:
         Returns the status code (:data:`STATUS_NAMES`); the command is ``arrays.command`` in
         ``arrays.mode``.  Same results as ``Controller.step`` on ``arrays.to_state()``.
         """
-        if arrays.chain.passed:
+        if arrays.chain.passed or arrays.goal_moving:
             return self._complete(arrays, self.compiled.kernels.OUTSIDE, theta, dt)
         hold = self._hold
         try:

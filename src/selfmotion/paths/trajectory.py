@@ -26,6 +26,7 @@ import numpy as np
 from .._validate import FloatArray, check_number
 from ..control import ArmGoal
 from ..errors import InvalidInputError
+from ..kinematics import TaskSpace
 from .timing import TimingLaw
 
 #: Largest gap [m or rad] between one segment's end and the next one's start in a Sequence.
@@ -45,9 +46,19 @@ class Setpoint:
     p_rate: FloatArray
     s: float
 
-    def goal(self) -> ArmGoal:
-        """The controller goal of this setpoint (pose and p)."""
-        return ArmGoal(pose=self.pose, p=self.p)
+    def goal(self, task: TaskSpace | None = None) -> ArmGoal:
+        """The controller goal of this setpoint: pose, p and the feed-forward (twist, ṗ).
+
+        The twist is given in the rows of ``task`` (default spatial: [w; v]); planar: (w_z,
+        v_x, v_y); point: ḋ = v + w × d on the task's components.
+        """
+        twist = self.twist
+        if task is not None and task.kind == "planar":
+            twist = twist[[2, 3, 4]]
+        elif task is not None and task.kind == "point":
+            d_dot = twist[3:] + np.cross(twist[:3], self.pose[:3, 3])
+            twist = d_dot[list(task.components)]
+        return ArmGoal(pose=self.pose, p=self.p, twist=twist, p_rate=self.p_rate)
 
 
 class Geometry(Protocol):
@@ -84,9 +95,9 @@ class Trajectory(ABC):
     def sample(self, t: float) -> Setpoint:
         """The setpoint at t [s] (held at the start before 0 and at the end after duration)."""
 
-    def goal_at(self, t: float) -> ArmGoal:
-        """The goal at t [s] (:meth:`Setpoint.goal`)."""
-        return self.sample(t).goal()
+    def goal_at(self, t: float, task: TaskSpace | None = None) -> ArmGoal:
+        """The goal at t [s], feed-forward in the rows of ``task`` (:meth:`Setpoint.goal`)."""
+        return self.sample(t).goal(task)
 
     def then(self, other: Trajectory) -> Sequence:
         """This trajectory followed by ``other`` (which must start where this one ends)."""
