@@ -1,7 +1,7 @@
 """Shared-memory records, the sequence lock and fixed-rate loop accounting (selfmotion.runtime).
 
-Run time: about 5 s (the cross-process stress test takes 3–6 s of it, depending on load; the
-rest is in-process, the loop tests on fake clocks).
+Run time: a few seconds (the cross-process stress test takes most of it: process start-up and
+as many writes as its readers need; the rest is in-process, the loop tests on fake clocks).
 """
 
 from __future__ import annotations
@@ -302,7 +302,14 @@ def test_only_the_creator_unlinks_and_unlink_removes_the_segment() -> None:
 # seqlock: cross-process stress
 
 
-def _stress_reader(name: str, ready: Any, results: Any) -> None:
+#: Each stress reader reads until it has seen this many versions (and made STRESS_READS reads).
+STRESS_VERSIONS = 200
+STRESS_READS = 1000
+#: The writer's bound: it stops after this many writes even if the readers are not satisfied.
+STRESS_MAX_WRITES = 2_000_000
+
+
+def _stress_reader(name: str, ready: Any, satisfied: Any, results: Any) -> None:
     rec = SeqlockRecord.attach(name, STRESS)
     reads = torn = backwards = retries = 0
     seen: set[int] = set()
@@ -322,6 +329,8 @@ def _stress_reader(name: str, ready: Any, results: Any) -> None:
             backwards += 1
         last = c
         seen.add(c)
+        if reads >= STRESS_READS and len(seen) >= STRESS_VERSIONS:
+            satisfied.set()
         if int(got["done"]):
             break
     rec.close()
@@ -336,7 +345,7 @@ def _stress_reader(name: str, ready: Any, results: Any) -> None:
     )
 
 
-def _stress_writer(name: str, duration_s: float, results: Any) -> None:
+def _stress_writer(name: str, satisfied: list[Any], results: Any) -> None:
     rec = SeqlockRecord.attach(name, STRESS, writer="writer")
     buf = STRESS.empty()
     ramp = np.arange(STRESS_N, dtype=np.float64)
@@ -348,23 +357,25 @@ def _stress_writer(name: str, duration_s: float, results: Any) -> None:
         buf["values"] = writes + ramp
         buf["neg"] = -(writes + ramp)
         buf["tail"] = writes
-        elapsed = time.monotonic() - start
-        if elapsed >= duration_s:
+        done = writes >= STRESS_MAX_WRITES or (
+            writes % 256 == 0 and all(e.is_set() for e in satisfied)
+        )
+        if done:
             buf["done"] = 1
         rec.write(buf)
-        if elapsed >= duration_s:
+        if done:
             break
     rec.close()
-    results.put({"writes": writes, "elapsed": elapsed})
+    results.put({"writes": writes, "elapsed": time.monotonic() - start})
 
 
 def test_seqlock_readers_never_see_a_torn_record_under_a_fast_writer() -> None:
-    """One writer process rewrites a 8 KB record (values = c + i, neg = −values, tail = c)
-    as fast as it can for 2 s — which must be at least 10 kHz for the scenario to count —
-    while two reader processes check the cross-field invariant on every consistent read:
-    zero torn reads and counts never go backwards; each reader made ≥ 1000 reads and saw ≥ 10
-    different versions, so it really read while the writer was writing (on an idle machine
-    it sees thousands of versions and tens of thousands of retried reads)."""
+    """One writer process rewrites a 8 KB record (values = c + i, neg = −values, tail = c) as
+    fast as it can while two reader processes check the cross-field invariant on every
+    consistent read: zero torn reads and counts never go backwards.  The writer keeps writing
+    until each reader has made ≥ 1000 reads and seen ≥ 200 different versions (so every reader
+    really read while the writer was writing), bounded at 2·10⁶ writes.  How fast it writes is
+    the machine's business (benchmarks/bench_runtime.py --seqlock reports the rate)."""
     ctx = mp.get_context("spawn")
     rec = SeqlockRecord.create(_name("stress"), STRESS, writer="writer")
     try:
@@ -374,17 +385,20 @@ def test_seqlock_readers_never_see_a_torn_record_under_a_fast_writer() -> None:
         rec.write(initial)
         results = ctx.Queue()
         readies = [ctx.Event() for _ in range(2)]
+        satisfied = [ctx.Event() for _ in range(2)]
         readers = [
-            ctx.Process(target=_stress_reader, args=(rec.name, r, results), daemon=True)
-            for r in readies
+            ctx.Process(target=_stress_reader, args=(rec.name, r, ok, results), daemon=True)
+            for r, ok in zip(readies, satisfied, strict=True)
         ]
         for p in readers:
             p.start()
         for r in readies:
             assert r.wait(60), "reader did not start"
-        writer = ctx.Process(target=_stress_writer, args=(rec.name, 2.0, results), daemon=True)
+        writer = ctx.Process(
+            target=_stress_writer, args=(rec.name, satisfied, results), daemon=True
+        )
         writer.start()
-        got = [results.get(timeout=60) for _ in range(3)]
+        got = [results.get(timeout=120) for _ in range(3)]
         for p in [*readers, writer]:
             p.join(10)
             assert p.exitcode == 0
@@ -393,12 +407,11 @@ def test_seqlock_readers_never_see_a_torn_record_under_a_fast_writer() -> None:
         rec.unlink()
     (w,) = [g for g in got if "writes" in g]
     rs = [g for g in got if "reads" in g]
-    assert w["elapsed"] >= 2.0
-    assert w["writes"] / w["elapsed"] >= 10_000, w
+    assert w["writes"] < STRESS_MAX_WRITES, w  # the readers were satisfied before the bound
     for r in rs:
         assert r["torn"] == 0, r
         assert r["backwards"] == 0, r
-        assert r["reads"] >= 1000 and r["distinct"] >= 10, r
+        assert r["reads"] >= STRESS_READS and r["distinct"] >= STRESS_VERSIONS, r
 
 
 # ----------------------------------------------------------------------------------------------
@@ -431,7 +444,7 @@ def test_loop_deadlines_are_absolute_so_sleep_overshoot_does_not_accumulate() ->
     loop = FixedRateLoop(100.0, 100.5, clock=t.clock, sleep=t.sleep)
     for k in range(5000):
         tick = loop.wait()
-        assert tick.index == k
+        assert tick is not None and tick.index == k
         assert tick.deadline_s == pytest.approx(100.5 + k / 100.0, abs=1e-12)
         assert tick.woke_s == pytest.approx(tick.deadline_s + 3e-4, abs=1e-9)
         t.work(0.002)
@@ -456,6 +469,7 @@ def test_loop_counts_overruns_and_skipped_ticks_as_missed_deadlines() -> None:
     woke = []
     while len(ran) < 10:
         tick = loop.wait()
+        assert tick is not None
         ran.append(tick.index)
         woke.append(tick.woke_s)
         t.work(work.get(tick.index, 0.001))
@@ -472,6 +486,59 @@ def test_loop_counts_overruns_and_skipped_ticks_as_missed_deadlines() -> None:
     assert report.missed_fraction == pytest.approx(4 / 12)
 
 
+@settings(max_examples=200, deadline=None)
+@given(
+    rate_hz=st.sampled_from([20.0, 60.0, 250.0, 1000.0]),
+    duration_s=st.floats(0.0, 2.0),
+    start_s=st.floats(-0.05, 0.05),
+    stalls=st.lists(st.tuples(st.integers(0, 2000), st.floats(0.0, 0.5)), max_size=6),
+)
+def test_loop_with_a_last_index_accounts_for_every_scheduled_tick(
+    rate_hz: float, duration_s: float, start_s: float, stalls: list[tuple[int, float]]
+) -> None:
+    """A loop with last_index L, whatever stalls its ticks suffer (up to 0.5 s, also at or past
+    the end), returns increasing indices ending exactly at L, then None: ticks + skipped = L + 1
+    (no tick lost at the end and none counted beyond it)."""
+    t = FakeTime(start=start_s)
+    last = math.floor(duration_s * rate_hz + 1e-9)
+    loop = FixedRateLoop(rate_hz, 0.0, clock=t.clock, sleep=t.sleep, last_index=last)
+    stall_at = dict(stalls)
+    ran = []
+    while (tick := loop.wait()) is not None:
+        ran.append(tick.index)
+        t.work(1e-5 + stall_at.get(tick.index, 0.0))
+    assert ran == sorted(set(ran)) and ran[-1] == last
+    assert loop.ticks + loop.skipped == last + 1
+    assert loop.wait() is None
+
+
+def test_loop_spins_the_last_part_of_its_wait() -> None:
+    """With spin_s = 100 µs the loop asks the sleep for 100 µs less than the time to the
+    release and polls the clock for the rest: it wakes within one clock read (10 µs here) of
+    every deadline, whatever the sleep's 60 µs overshoot."""
+
+    class SpinTime(FakeTime):
+        def clock(self) -> float:
+            self.now += 1e-5
+            return self.now
+
+    t = SpinTime(start=0.0, overshoot_s=6e-5)
+    asked: list[float] = []
+
+    def sleep(seconds: float) -> None:
+        asked.append(seconds)
+        t.sleep(seconds)
+
+    loop = FixedRateLoop(1000.0, 0.0, clock=t.clock, sleep=sleep, spin_s=1e-4)
+    for _ in range(200):
+        tick = loop.wait()
+        assert tick is not None
+        assert 0.0 <= tick.woke_s - tick.deadline_s <= 1e-5 + 1e-12
+        t.work(3e-4)
+    assert asked and max(asked) <= 1e-3 - 1e-4 + 1e-12
+    assert loop.report().missed == 0
+
+
 def test_loop_state_record_round_trips_the_report() -> None:
     """fill() into a module-state record and LoopReport.from_state() give the loop's report."""
     t = FakeTime(start=0.0, overshoot_s=1e-4)
@@ -485,10 +552,15 @@ def test_loop_state_record_round_trips_the_report() -> None:
 
 
 def test_loop_rejects_non_positive_rates() -> None:
-    """A rate must be finite and > 0."""
+    """A rate must be finite and > 0, a last index ≥ 0, the spin shorter than a period."""
     for bad in (0.0, -1.0, math.inf, math.nan):
         with pytest.raises(InvalidInputError, match="rate_hz"):
             FixedRateLoop(bad, 0.0)
+    with pytest.raises(InvalidInputError, match="last_index"):
+        FixedRateLoop(10.0, 0.0, last_index=-1)
+    for spin in (-1e-4, 0.1, math.nan):
+        with pytest.raises(InvalidInputError, match="spin_s"):
+            FixedRateLoop(10.0, 0.0, spin_s=spin)
 
 
 def test_histogram_bins_follow_the_edges() -> None:
@@ -521,3 +593,52 @@ def test_histogram_quantile_bounds_the_exact_quantile_within_one_bin(
 def test_histogram_quantile_of_nothing_is_nan() -> None:
     """No samples: NaN, not a number pretending to be a measurement."""
     assert math.isnan(histogram_quantile(np.zeros(PERIOD_ERROR_BINS), 0.5))
+
+
+# ----------------------------------------------------------------------------------------------
+# layering
+
+
+def test_importing_the_runtime_loads_no_experiment_code_and_its_modules_form_no_cycle() -> None:
+    """`import selfmotion.runtime` in a fresh interpreter leaves `selfmotion.experiments` (the
+    layer above: tables, figures, reports) unloaded; and the imports between the runtime's own
+    modules (read from their source) form no cycle."""
+    import ast
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = "import selfmotion.runtime, sys; assert 'selfmotion.experiments' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+    import selfmotion.runtime
+
+    root = Path(selfmotion.runtime.__file__).parent
+    names = {
+        ".".join(f.relative_to(root).with_suffix("").parts).removesuffix(".__init__") or "": f
+        for f in root.rglob("*.py")
+    }
+    edges: dict[str, set[str]] = {name: set() for name in names}
+    for name, path in names.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level > 0:
+                base = package.split(".") if package else []
+                base = base[: len(base) - (node.level - 1)] if node.level > 1 else base
+                target = ".".join([*base, *(node.module or "").split(".")]).strip(".")
+                if target in names and target != name:
+                    edges[name].add(target)
+    state: dict[str, int] = {}
+
+    def visit(node: str, path: list[str]) -> None:
+        state[node] = 1
+        for nxt in edges[node]:
+            assert state.get(nxt) != 1, f"import cycle: {' -> '.join([*path, node, nxt])}"
+            if nxt not in state:
+                visit(nxt, [*path, node])
+        state[node] = 2
+
+    for node in edges:
+        if node not in state:
+            visit(node, [])
+    assert "modules.arm" in edges and "process" in edges["modules.arm"]

@@ -18,11 +18,22 @@ ended (the next call of :meth:`FixedRateLoop.wait`):
   (i the latest release ≤ f_j), the loop runs tick i at once and counts the i − j − 1 ticks
   it never ran as skipped.
 
+A loop with a ``last_index`` L ends after tick L: a late wake-up skips at most up to L (tick L
+itself runs, late, so a module's final tick is never lost), and :meth:`FixedRateLoop.wait`
+returns None once tick L has been returned.  So a loop that ran to its end accounts for every
+scheduled tick: ticks + skipped = L + 1.
+
 Missed deadlines = overruns + skipped.  Every executed tick after the first adds its period
 error to a histogram over :data:`~selfmotion.runtime.layout.PERIOD_ERROR_EDGES_S` (20 bins per
 decade from 1 µs to 1 s), so percentiles are available in shared memory at any time
 (:func:`histogram_quantile`).  The clock and the sleep are injectable for tests; the default
 clock is ``time.monotonic`` (CLOCK_MONOTONIC on Linux: one clock for all processes).
+
+**Spinning the last part of the wait** (``spin_s`` > 0): the loop sleeps until d_k − spin_s
+and then polls the clock until d_k.  A sleeping thread is woken by a timer with some latency
+(the kernel's timer slack, 50 µs for time-shared threads, plus the wake-up itself); spinning
+the last ~100 µs takes that out of the period error of a fast loop, at the cost of that much
+CPU per tick.
 """
 
 from __future__ import annotations
@@ -138,17 +149,30 @@ class FixedRateLoop:
     """Ticks at ``rate_hz`` from ``start_s`` on absolute deadlines (module docstring).
 
     Call :meth:`wait` at the top of each iteration; it sleeps until the next release and
-    returns the :class:`Tick` to run.  :meth:`fill` copies the statistics into a module-state
-    record buffer; :meth:`report` returns them as a :class:`LoopReport`.
+    returns the :class:`Tick` to run (None after tick ``last_index``, if one is given).
+    :meth:`fill` copies the statistics into a module-state record buffer; :meth:`report`
+    returns them as a :class:`LoopReport`.
     """
 
     def __init__(
-        self, rate_hz: float, start_s: float, clock: Clock = time.monotonic, sleep: Sleep = _sleep
+        self,
+        rate_hz: float,
+        start_s: float,
+        clock: Clock = time.monotonic,
+        sleep: Sleep = _sleep,
+        last_index: int | None = None,
+        spin_s: float = 0.0,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise InvalidInputError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
         if not math.isfinite(start_s):
             raise InvalidInputError(f"start_s must be finite, got {start_s!r}")
+        if last_index is not None and last_index < 0:
+            raise InvalidInputError(f"last_index must be >= 0 or None, got {last_index!r}")
+        if not (math.isfinite(spin_s) and 0.0 <= spin_s < 1.0 / rate_hz):
+            raise InvalidInputError(f"spin_s must be in [0, one period), got {spin_s!r}")
+        self.last = last_index
+        self.spin_s = float(spin_s)
         self.rate_hz = float(rate_hz)
         self.period_s = 1.0 / self.rate_hz
         self.start_s = float(start_s)
@@ -168,22 +192,34 @@ class FixedRateLoop:
         """d_k = t₀ + k·T [s on the clock]."""
         return self.start_s + index * self.period_s
 
-    def wait(self) -> Tick:
-        """Sleep until the next release (skipping releases already past) and account for it."""
+    @property
+    def finished(self) -> bool:
+        """True once tick ``last_index`` has been returned."""
+        return self.last is not None and self.last_index >= self.last
+
+    def wait(self) -> Tick | None:
+        """Sleep until the next release (skipping releases already past) and account for it;
+        None if the loop has returned its last tick."""
+        if self.finished:
+            return None
         now = self._clock()
         k = self.last_index + 1
         if self.last_index >= 0 and now > self.deadline(k):
             self.overruns += 1
         latest = math.floor((now - self.start_s) * self.rate_hz)
+        if self.last is not None:
+            latest = min(latest, self.last)
         if latest > k and now >= self.deadline(latest):
             self.skipped += latest - k
             k = latest
         d = self.deadline(k)
         if now < d:
-            self._sleep(d - now)
+            if d - now > self.spin_s:
+                self._sleep(d - now - self.spin_s)
             woke = self._clock()
-            while woke < d:  # a sleep may return a hair early on some platforms
-                self._sleep(d - woke)
+            while woke < d:  # spin_s, or a sleep that returned a hair early
+                if d - woke > self.spin_s:
+                    self._sleep(d - woke - self.spin_s)
                 woke = self._clock()
         else:
             woke = now

@@ -68,6 +68,12 @@ class ModuleBody(abc.ABC):
     def rate_hz(self) -> float:
         """The module's loop rate [Hz]."""
 
+    @property
+    def wake_spin_s(self) -> float:
+        """How long before each release the loop stops sleeping and spins [s] (see
+        :mod:`.loops`); 0 by default."""
+        return 0.0
+
     def setup(self) -> None:  # noqa: B027 - optional hook
         """Work before the module reports ready (no clock yet: experiment time is 0)."""
 
@@ -176,17 +182,16 @@ def run_module(
         def clock() -> float:
             return time.monotonic() - t0
 
-        loop = FixedRateLoop(body.rate_hz, 0.0, clock)
         last = int(np.floor(float(ctl["duration_s"]) * body.rate_hz + 1e-9))
+        loop = FixedRateLoop(body.rate_hz, 0.0, clock, last_index=last, spin_s=body.wake_spin_s)
         memory_every = max(int(body.rate_hz), 1)
         state["phase"] = PHASE_RUNNING
         phase = PHASE_FINISHED
-        while True:
-            tick = loop.wait()
+        while (tick := loop.wait()) is not None:
             if _stop_requested(control, ctl, config, stop):
+                # The tick woken for stays counted (its lateness was measured); its work is
+                # not done.  Only a loop that ran to its end accounts for all its ticks.
                 phase = PHASE_STOPPED
-                break
-            if tick.index > last:
                 break
             body.tick(tick, clock)
             loop.fill(state)
@@ -195,8 +200,7 @@ def run_module(
             if loop.ticks % memory_every == 1:
                 state["rss_bytes"], state["peak_rss_bytes"] = _memory_bytes()
             status.write(state)
-            if tick.index == last:
-                break
+        loop.fill(state)
         if config.options.realtime_priority is not None:
             # Tear down at ordinary priority: an exiting SCHED_FIFO process would hold a core
             # against the modules still ticking.

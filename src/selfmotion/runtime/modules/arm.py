@@ -1,0 +1,86 @@
+"""The host interface module (``arm``): :class:`~selfmotion.arm.SimulatedArm` in real time.
+
+Each tick: apply the newest host command to the simulated arm, advance it to the current time,
+publish the joint readings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...arm import SimulatedArm
+from ...control import JointCommand
+from ...control.codes import ModeCode
+from ...errors import JointLimitError
+from ..layout import HOST_COMMAND, JOINTS
+from ..loops import Clock, Tick
+from ..options import ModuleConfig
+from ..process import ModuleBody
+from ..seqlock import RecordReader, SeqlockRecord
+
+
+class ArmModule(ModuleBody):
+    """The simulated host interface: :class:`~selfmotion.arm.SimulatedArm` in real time."""
+
+    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+        super().__init__(config, records)
+        self.arm = SimulatedArm(self.spec.robot, self.spec.theta0, self.spec.arm_options)
+        self.host = RecordReader(records[HOST_COMMAND])
+        self.joints = records[JOINTS]
+        self.buf = self.joints.layout.empty()
+        self.received = 0
+        self.rejected = 0
+
+    @property
+    def rate_hz(self) -> float:
+        return self.options.arm_rate_hz
+
+    def setup(self) -> None:
+        self._publish(0.0)
+
+    def tick(self, tick: Tick, clock: Clock) -> None:
+        if self.host.refresh():
+            hc = self.host.value
+            if int(hc["count"]) != int(self.buf["received_count"]):
+                self._receive(hc)
+        self.arm.advance(max(clock(), self.arm.time_s))
+        self._publish(clock())
+
+    def _receive(self, hc: NDArray[np.void]) -> None:
+        command = JointCommand(ModeCode(int(hc["mode"])).label, np.array(hc["values"]))
+        try:
+            self.arm.send(command)
+        except JointLimitError:
+            # The host interface rejects a position command beyond a limit and holds still.
+            self.rejected += 1
+            self.arm.send(JointCommand.stop(self.spec.robot.n))
+        self.received += 1
+        buf = self.buf
+        buf["received_count"] = hc["count"]
+        buf["received_mode"] = hc["mode"]
+        buf["received_time_s"] = hc["time_s"]
+        buf["received_source_time_s"] = hc["source_time_s"]
+        buf["received_stale"] = hc["stale"]
+
+    def _publish(self, wall_s: float) -> None:
+        reading = self.arm.read()
+        buf = self.buf
+        buf["count"] = int(buf["count"]) + 1
+        buf["time_s"] = reading.time_s
+        buf["wall_s"] = wall_s
+        buf["theta"] = reading.theta
+        buf["theta_dot"] = reading.theta_dot
+        buf["active_mode"] = ModeCode.of(self.arm.active_command.mode)
+        self.joints.write(buf)
+
+    def extras(self, state: NDArray[np.void]) -> None:
+        state["sim_time_s"] = self.arm.time_s
+        state["commands_received"] = self.received
+        state["commands_rejected"] = self.rejected
+        state["commands_latched"] = self.arm.commands_latched
+        state["speed_saturations"] = self.arm.speed_saturations
+        state["limit_stops"] = self.arm.limit_stops
+        state["read_failures"] = self.host.failures

@@ -1,0 +1,123 @@
+"""The paper's Control_x (``controller``): one controller step per tick (Sec. 2.4, Eqs. 25,
+37–38, 59–65) on the newest goal and measured θ; writes the JointCommand and ArmState records."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...control import ArmGoal, Controller, ControllerState, StepInfo
+from ...control.codes import ModeCode, StatusCode
+from ...errors import RuntimeSystemError
+from ..layout import COMMAND, GOAL, JOINTS, STATE
+from ..loops import Clock, Tick
+from ..options import ModuleConfig
+from ..process import ModuleBody
+from ..seqlock import RecordReader, SeqlockRecord
+from .common import write_command
+
+if TYPE_CHECKING:
+    from ...fast import FastController
+
+
+class ControllerModule(ModuleBody):
+    """The paper's Control_x: one :meth:`Controller.step` per tick on the newest goal and θ."""
+
+    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+        super().__init__(config, records)
+        self.robot = self.spec.robot
+        self.controller: Controller | FastController = Controller(
+            self.robot, self.spec.controller_options
+        )
+        if self.options.fast_controller:
+            from ...fast import FastController as _FastController
+
+            self.controller = _FastController(self.robot, self.spec.controller_options)
+        self.goal = RecordReader(records[GOAL])
+        self.joints = RecordReader(records[JOINTS])
+        self.command = records[COMMAND]
+        self.state_record = records[STATE]
+        self.cbuf = self.command.layout.empty()
+        self.sbuf = self.state_record.layout.empty()
+        self.dt = 1.0 / self.spec.controller_rate_hz
+        self._goal_count = 0
+        self._goal: ArmGoal | None = None
+        self._goal_index = -1
+        self._state: ControllerState | None = None
+        self.status = StatusCode.IDLE
+
+    @property
+    def rate_hz(self) -> float:
+        return self.spec.controller_rate_hz
+
+    def setup(self) -> None:
+        deadline = time.monotonic() + self.options.startup_timeout_s
+        while not (self.joints.refresh() and int(self.joints.value["count"]) > 0):
+            if time.monotonic() > deadline:
+                raise RuntimeSystemError("controller: no joint reading from the arm")
+            time.sleep(0.002)
+        theta = np.array(self.joints.value["theta"])
+        self._state = self.controller.start(theta)
+        _, self._state, info = self.controller.step(self._state, None, theta, self.dt)
+        self._write_state(0.0, theta, np.array(self.joints.value["theta_dot"]), info)
+
+    def _current_goal(self) -> ArmGoal | None:
+        if self.goal.refresh():
+            g = self.goal.value
+            count = int(g["count"])
+            if count != self._goal_count:
+                self._goal_count = count
+                self._goal_index = int(g["index"])
+                self._goal = ArmGoal(pose=np.array(g["pose"]), p=np.array(g["p"]))
+        return self._goal
+
+    def tick(self, tick: Tick, clock: Clock) -> None:
+        goal = self._current_goal()
+        if not self.joints.refresh():
+            return  # no consistent reading: send nothing; the relay's watchdog acts if this lasts
+        theta = np.array(self.joints.value["theta"])
+        assert self._state is not None
+        command, self._state, info = self.controller.step(self._state, goal, theta, self.dt)
+        cbuf = self.cbuf
+        cbuf["count"] = int(cbuf["count"]) + 1
+        cbuf["time_s"] = clock()
+        write_command(self.command, cbuf, command)
+        self._write_state(tick.woke_s, theta, np.array(self.joints.value["theta_dot"]), info)
+
+    def _write_state(
+        self,
+        time_s: float,
+        theta: NDArray[np.float64],
+        theta_dot: NDArray[np.float64],
+        info: StepInfo,
+    ) -> None:
+        s = self.sbuf
+        s["count"] = int(s["count"]) + 1
+        s["time_s"] = time_s
+        s["goal_index"] = self._goal_index if info.status != "idle" else -1
+        s["theta"] = theta
+        s["theta_dot_meas"] = theta_dot
+        s["theta_dot_cmd"] = info.theta_dot
+        s["x"] = info.x
+        s["p"] = info.p
+        s["q"] = info.q
+        s["cos_mu"] = info.cos_mu
+        s["mu"] = info.mu
+        s["epsilon"] = info.epsilon
+        s["rank"] = info.rank
+        s["anchors"] = info.anchors
+        s["goal_time"] = info.goal_time
+        s["scale"] = info.scale
+        s["mode"] = ModeCode.of(info.mode)
+        s["status"] = StatusCode.of(info.status)
+        self.status = StatusCode.of(info.status)
+        self.state_record.write(s)
+
+    def extras(self, state: NDArray[np.void]) -> None:
+        state["steps"] = int(self.sbuf["count"])
+        state["status"] = self.status
+        state["read_failures"] = self.goal.failures + self.joints.failures
