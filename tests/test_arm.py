@@ -231,6 +231,88 @@ def test_measurement_noise_has_the_requested_statistics() -> None:
     assert all(np.all(reading.theta_dot == 0.0) for reading in readings)
 
 
+# ---------------------------------------------------------------- command validity
+VALIDITY_S = 0.1
+
+
+def test_a_time_stamped_command_stops_the_arm_when_it_expires() -> None:
+    """A 0.4 rad/s command stamped at t = 0.02 s, never renewed, is executed until 0.12 s (its
+    validity 0.1 s) and no longer, even when one advance() covers a whole second (as when the
+    host interface catches up after a stall): from the first servo tick at or after 0.12 s
+    the joint decays to rest like the first-order response to a stop, so it travels exactly
+    the closed-form distance from its state at the deadline plus v·τ(1 − e^{−h/τ}) and no
+    more; the expiry is counted once and the arm reports the stop as its active command."""
+    arm = SimulatedArm(ROBOT, THETA0)
+    arm.advance(0.02)
+    arm.send(velocity([0.4]), sent_s=0.02)
+    deadline = servo_tick_at_or_after(0.02 + VALIDITY_S)
+    arm.advance(deadline)
+    at_deadline = arm.read()
+    assert not arm.expired and arm.active_command.mode == "velocity"
+    arm.advance(1.02)
+    end = arm.read()
+    assert arm.expired and arm.active_command.mode == "stop" and arm.command_expiries == 1
+    tau = ArmOptions().velocity_time_constant_s
+    decay = at_deadline.theta_dot[0] * tau * (1 - math.exp(-(1.02 - deadline) / tau))
+    assert end.theta[0] - at_deadline.theta[0] == pytest.approx(decay, rel=1e-9)
+    assert end.theta[0] - THETA0[0] < 0.4 * (VALIDITY_S + tau)
+    assert abs(end.theta_dot[0]) < 1e-9
+    np.testing.assert_array_equal(end.theta[1:], THETA0[1:])
+
+
+def test_a_renewed_stream_of_commands_never_expires() -> None:
+    """Commands re-sent at 60 Hz with fresh time stamps keep the arm moving for 3 s: no expiry,
+    the joint at its commanded 0.3 rad/s."""
+    arm = SimulatedArm(ROBOT, THETA0)
+    for k in range(180):
+        arm.send(velocity([0.3]), sent_s=k / 60)
+        arm.advance((k + 1) / 60)
+        assert not arm.expired
+    assert arm.command_expiries == 0
+    assert arm.read().theta_dot[0] == pytest.approx(0.3, rel=1e-9)
+
+
+def test_a_command_without_a_time_stamp_is_held_until_replaced() -> None:
+    """The lock-step runner's commands carry no time stamp: one velocity command keeps acting for
+    5 s (50 validity periods), as before command validity existed."""
+    arm = SimulatedArm(ROBOT, THETA0)
+    arm.send(velocity([0.2]))
+    arm.advance(5.0)
+    assert arm.command_expiries == 0 and not arm.expired
+    assert arm.read().theta_dot[0] == pytest.approx(0.2, rel=1e-9)
+
+
+def test_a_newer_command_after_an_expiry_moves_the_arm_again() -> None:
+    """After its command expired, the arm executes the next time-stamped command from the host
+    tick that latches it (the interface does not latch a fault)."""
+    arm = SimulatedArm(ROBOT, THETA0)
+    arm.send(velocity([0.4]), sent_s=0.0)
+    arm.advance(0.5)
+    assert arm.expired
+    arm.send(velocity([-0.2]), sent_s=0.5)
+    arm.advance(0.6)
+    assert not arm.expired and arm.active_command.mode == "velocity"
+    assert arm.read().theta_dot[0] == pytest.approx(-0.2, rel=1e-3)
+    assert arm.command_expiries == 1
+
+
+def test_halt_stops_the_arm_from_the_next_servo_tick_without_the_host_latency() -> None:
+    """halt() between two host ticks: the velocity starts decaying at the next servo tick (not at
+    the next host tick, up to 36 ms later) and the arm stays stopped while no newer command is
+    sent, even across host ticks."""
+    arm = SimulatedArm(ROBOT, THETA0)
+    arm.send(velocity([0.5]))
+    arm.advance(0.2)
+    v0 = arm.read().theta_dot[0]
+    arm.halt()
+    step_servo(arm)
+    tau = ArmOptions().velocity_time_constant_s
+    assert arm.read().theta_dot[0] == pytest.approx(v0 * math.exp(-SERVO_S / tau), rel=1e-9)
+    arm.advance(0.5)
+    assert arm.active_command.mode == "stop" and abs(arm.read().theta_dot[0]) < 1e-9
+    assert arm.halts == 1
+
+
 # ---------------------------------------------------------------- validation
 @pytest.mark.parametrize(
     ("field", "value"),
@@ -242,6 +324,9 @@ def test_measurement_noise_has_the_requested_statistics() -> None:
         ("noise_std_rad", -1e-3),
         ("seed", -1),
         ("seed", 1.5),
+        ("command_validity_s", 0.0),
+        ("command_validity_s", 2.0),
+        ("command_validity_s", math.nan),
     ],
 )
 def test_arm_options_reject_invalid_fields(field: str, value: object) -> None:
@@ -268,6 +353,8 @@ def test_arm_rejects_bad_inputs() -> None:
         arm.send(sm.JointCommand("velocity", np.zeros(6)))
     with pytest.raises(sm.InvalidInputError):
         arm.send(np.zeros(7))  # type: ignore[arg-type]
+    with pytest.raises(sm.InvalidInputError, match="sent_s"):
+        arm.send(velocity([0.1]), sent_s=math.nan)
     arm.advance(0.1)
     with pytest.raises(sm.InvalidInputError, match="backwards"):
         arm.advance(0.05)

@@ -18,6 +18,17 @@ structure, deterministic given its options:
   with :class:`JointLimitError` when it is sent.
 * measurements: θ and θ̇ at the last servo tick at or before the read, θ with optional
   independent Gaussian noise per joint and read (``noise_std_rad``, drawn from ``seed``).
+* command validity, as industrial host interfaces have it (a streaming interface that stops the
+  arm when its commands stop coming): a command sent with its time stamp,
+  ``send(command, sent_s=t)``, is executed only until t + ``command_validity_s`` on the arm's
+  own clock.  From the first servo tick at or after that deadline the servo loop executes stop
+  (target velocity 0, so the arm comes to rest with the time constant τ) until a newer command
+  is latched; ``command_expiries`` counts the commands that expired.  A command sent without a
+  time stamp is held until it is replaced (the lock-step runner's: its one simulated clock
+  drives controller and arm together, so no command can age).
+* :meth:`SimulatedArm.halt`: the stop input a supervisor has on a real controller — stop from
+  the next servo tick, without waiting for the host loop, and hold until a newer command is
+  sent and latched.
 """
 
 from __future__ import annotations
@@ -41,7 +52,9 @@ class ArmOptions:
     servo loop, at least the host rate (512 Hz, the paper's position loop);
     velocity_time_constant_s: τ of the first-order velocity response; position_gain_per_s: the
     position loop's gain; noise_std_rad: standard deviation of the measurement noise on θ;
-    seed: seed (an integer >= 0) of the noise generator.
+    seed: seed (an integer >= 0) of the noise generator; command_validity_s: how long a
+    time-stamped command is executed after its time stamp (0.1 s by default; at most 1 s; see
+    the module docstring).
     """
 
     host_rate_hz: float = 1.0 / 0.036
@@ -50,6 +63,10 @@ class ArmOptions:
     position_gain_per_s: float = 20.0
     noise_std_rad: float = 0.0
     seed: int = 0
+    command_validity_s: float = 0.1
+
+    #: Upper bound of ``command_validity_s`` [s]: a longer hold is no guard.
+    MAX_COMMAND_VALIDITY_S = 1.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -61,6 +78,13 @@ class ArmOptions:
             check_number(getattr(self, name), name, low=0.0, low_open=True)
         check_number(self.noise_std_rad, "noise_std_rad", low=0.0)
         check_integer(self.seed, "seed", low=0)
+        check_number(
+            self.command_validity_s,
+            "command_validity_s",
+            low=0.0,
+            low_open=True,
+            high=self.MAX_COMMAND_VALIDITY_S,
+        )
         if self.servo_rate_hz < self.host_rate_hz:
             raise OptionsError("servo_rate_hz must not be below host_rate_hz")
 
@@ -78,7 +102,8 @@ class SimulatedArm:
     """The simulated host interface: :meth:`send` a command, :meth:`advance` time, :meth:`read`.
 
     Counters: ``commands_latched`` (host ticks so far), ``speed_saturations`` and
-    ``limit_stops`` (servo steps; see the module docstring).
+    ``limit_stops`` (servo steps), ``command_expiries`` (commands that outlived their validity)
+    and ``halts`` (see the module docstring).
     """
 
     def __init__(self, robot: Chain, theta0: FloatArray, options: ArmOptions | None = None) -> None:
@@ -99,12 +124,20 @@ class SimulatedArm:
         self._host_period = 1.0 / self.options.host_rate_hz
         self._servo_period = 1.0 / self.options.servo_rate_hz
         self._next_host = 0.0
-        self._pending: JointCommand = JointCommand.stop(robot.n)
+        self._stop = JointCommand.stop(robot.n)
+        self._pending: JointCommand = self._stop
         self._active: JointCommand = self._pending
+        self._pending_expires = math.inf
+        self._active_expires = math.inf
+        self._expired = False
+        self._sent = 0  # commands sent so far; the latched one is number self._latched
+        self._latched = 0
         self._rng = np.random.default_rng(self.options.seed)
         self.speed_saturations = 0
         self.limit_stops = 0
         self.commands_latched = 0
+        self.command_expiries = 0
+        self.halts = 0
 
     @property
     def time_s(self) -> float:
@@ -113,14 +146,25 @@ class SimulatedArm:
 
     @property
     def active_command(self) -> JointCommand:
-        """The command the servo loop is executing (latched at the last host tick)."""
-        return self._active
+        """The command the servo loop is executing: the one latched at the last host tick, or
+        stop once that one has expired (or after :meth:`halt`)."""
+        return self._stop if self._expired else self._active
 
-    def send(self, command: JointCommand) -> None:
+    @property
+    def expired(self) -> bool:
+        """True while the latched command has outlived its validity (the arm is stopping or
+        stopped by itself)."""
+        return self._expired
+
+    def send(self, command: JointCommand, sent_s: float | None = None) -> None:
         """Queue a command; it takes effect at the next host tick (the first at or after now).
 
+        ``sent_s``: the command's time stamp [s, on the arm's clock]; it is then executed only
+        until ``sent_s + command_validity_s`` (module docstring).  None: held until replaced.
         A position command beyond a position limit raises :class:`JointLimitError`.
         """
+        if sent_s is not None and not (is_number(sent_s) and math.isfinite(sent_s)):
+            raise InvalidInputError(f"sent_s: expected a finite time [s] or None, got {sent_s!r}")
         if not isinstance(command, JointCommand):
             raise InvalidInputError(
                 f"command: expected a JointCommand, got {type(command).__name__}"
@@ -135,6 +179,18 @@ class SimulatedArm:
                 joints = [int(i) + 1 for i in np.flatnonzero(bad)]
                 raise JointLimitError(f"position command beyond the limits on joints {joints}")
         self._pending = command
+        self._sent += 1
+        self._pending_expires = (
+            math.inf if sent_s is None else float(sent_s) + self.options.command_validity_s
+        )
+
+    def halt(self) -> None:
+        """Stop from the next servo tick, bypassing the host loop, until a newer command is
+        sent and latched (the stop input of a supervisor; counted in ``halts``)."""
+        self._pending = self._active = self._stop
+        self._pending_expires = self._active_expires = math.inf
+        self._expired = False
+        self.halts += 1
 
     def advance(self, until_s: float) -> None:
         """Run host and servo loops up to simulated time ``until_s`` [s] (the last servo tick
@@ -148,15 +204,22 @@ class SimulatedArm:
             if t_next > until_s + 1e-12:
                 break
             if self._time + 1e-12 >= self._next_host:
-                self._active = self._pending
+                if self._latched != self._sent:  # a newer command: its own validity
+                    self._active = self._pending
+                    self._active_expires = self._pending_expires
+                    self._expired = False
+                    self._latched = self._sent
                 self.commands_latched += 1
                 self._next_host += self._host_period
+            if not self._expired and self._time + 1e-12 >= self._active_expires:
+                self._expired = True
+                self.command_expiries += 1
             self._servo(t_next - self._time)
             self._servo_step += 1
             self._time = t_next
 
     def _servo(self, h: float) -> None:
-        cmd = self._active
+        cmd = self.active_command
         if cmd.mode == "velocity":
             target = cmd.values
         elif cmd.mode == "position":
