@@ -10,6 +10,7 @@ and widened by the jitter the modules themselves report.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -85,6 +86,26 @@ def _run_prefix(outcome: RunOutcome) -> str:
     return first[: first.rindex("_control")]
 
 
+def _gaps(outcome: RunOutcome) -> list[dict[str, float]]:
+    with open(outcome.gaps_path, newline="") as fh:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def _row_indices(times: np.ndarray, rate_hz: float) -> list[int]:
+    return [round(t * rate_hz) for t in times]
+
+
+def _gap_indices(gaps: list[dict[str, float]]) -> list[int]:
+    out: list[int] = []
+    for g in gaps:
+        first = round(g["first_time"] * RECORD_HZ)
+        out += range(first, first + int(g["rows"]))
+    return out
+
+
+RECORD_HZ = 20.0
+
+
 def _at_time(start_s: float, action: Callable[[], None]) -> threading.Thread:
     def run() -> None:
         time.sleep(max(start_s - time.monotonic(), 0.0))
@@ -101,11 +122,14 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
     expected 20 Hz rows; at the end of each goal's interval the status is 'reached', the
     recorded x equals FK(θ) (independent oracle) and matches the goal within 1e-3, p likewise;
     every module's state accounts for every scheduled tick (executed + skipped =
-    ⌊duration·rate⌋ + 1) and holds one period error per executed tick after the first.  The
-    sequencer is frozen (SIGSTOP) for 0.3 s mid-run: its state must report that as missed
-    deadlines (≥ 10 skipped ticks of 18, at least one overrun).  No segment is left in /dev/shm."""
+    ⌊duration·rate⌋ + 1) and holds one period error per executed tick after the first; the
+    recorder's rows plus the rows gaps.csv logs as missing are exactly the 81 scheduled.  The
+    sequencer is frozen (SIGSTOP) for 0.3 s mid-run, with the stall tolerance raised to 60
+    periods (1 s) so that the run goes on: its state must report that as missed deadlines
+    (≥ 10 skipped ticks of 18, at least one overrun).  No segment is left in /dev/shm."""
     spec = _spec(tmp_path, TWO_GOALS, "two_goals")
     out_dir = tmp_path / "run"
+    options = RuntimeOptions(stall_periods=60)
 
     def freeze_sequencer(started: StartedSystem) -> None:
         pid = started.pids["sequencer"]
@@ -119,7 +143,7 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
 
         _at_time(started.t0_s + 0.5, freeze)
 
-    outcome = run_processes(spec, out_dir, on_started=freeze_sequencer)
+    outcome = run_processes(spec, out_dir, options, on_started=freeze_sequencer)
     assert outcome.ok, outcome.reason
     assert outcome.failed_module is None and outcome.exit_code == 0
     assert _leftover_segments(_run_prefix(outcome)) == []
@@ -129,8 +153,11 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
     assert header == sample_columns(robot.n, robot.m, robot.n - robot.m)
     samples = Samples.read_csv(outcome.samples_path)
     expected_rows = math.floor(spec.duration_s * spec.record_rate_hz) + 1
-    assert len(samples) >= 0.95 * expected_rows
-    assert len(samples) <= expected_rows
+    gaps = _gaps(outcome)
+    assert len(samples) + sum(int(g["rows"]) for g in gaps) == expected_rows
+    assert sorted(_row_indices(samples["time"], spec.record_rate_hz) + _gap_indices(gaps)) == list(
+        range(expected_rows)
+    )
 
     for i, event in enumerate(spec.schedule):
         end = spec.schedule[i + 1].time_s if i + 1 < len(spec.schedule) else spec.duration_s + 1.0
@@ -245,7 +272,7 @@ def test_killing_the_controller_makes_the_relay_stop_the_arm(tmp_path: Path) -> 
         (joints["received_stale"] == 1) & (joints["received_mode"] == ModeCode.STOP) & (t >= t_kill)
     )
     first = int(np.flatnonzero(stopped)[0])
-    sent_s = joints["received_time"][first]
+    sent_s = joints["received_stale_since"][first]
     last_command_s = joints["received_source_time"][first]
     period = 1.0 / options.relay_rate_hz
     bound = (

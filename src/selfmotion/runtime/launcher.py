@@ -8,16 +8,31 @@
    children; SIGINT blocked while starting so that a Ctrl-C cannot hit a half-started child);
 3. wait until every module is ready, publish t₀ (experiment time 0) a little later;
 4. supervise: the run ends when every module has finished its last tick (experiment time
-   ``duration_s``); a module that dies or exits early fails the run — the others keep running
-   for ``failure_grace_s`` (the relay's watchdog stops the arm, the recorder records it), then
-   everything is stopped; SIGINT or SIGTERM stops everything at once;
+   ``duration_s``).  A module fails the run when it dies or exits early, or when its
+   **heartbeat** (the time of its last tick, published in its state record every tick) goes
+   stale: older than ``stall_periods`` of its own periods while its process is not runnable
+   (stopped — SIGSTOP — or blocked), or older than ``starvation_timeout_s`` while it is
+   runnable but not getting a CPU (Linux tells these apart through ``/proc/<pid>/stat``).  The
+   launcher polls often enough to see it within that bound (a quarter of the smallest
+   tolerance, 1–20 ms) and, the moment a module fails, **halts the arm** (the control record's
+   ``halt``: the arm module stops the arm from its next servo tick and executes nothing more);
+   the others keep running for ``failure_grace_s`` (the recorder records the stop), then
+   everything is stopped.  SIGINT or SIGTERM stops everything at once;
 5. stop: set the stop flag, wait ``stop_timeout_s``, then SIGTERM, then SIGKILL stragglers;
-6. in a ``finally`` block, read every module's final state and unlink every segment — also
-   after a crash of a module or of the supervision itself.  The SIGINT/SIGTERM handlers only
-   set a flag, so a signal leads to step 5 and 6 instead of killing the launcher mid-run.
+6. in a ``finally`` block, read every module's final state, log the rows the recorder did not
+   write before the end as a trailing gap in ``gaps.csv`` (:mod:`.modules.recorder`), and
+   unlink every segment — also after a crash of a module or of the supervision itself.  The
+   SIGINT/SIGTERM handlers only set a flag, so a signal leads to step 5 and 6 instead of
+   killing the launcher mid-run.
 
-Exit codes (:attr:`RunOutcome.exit_code`): 0 success, 1 a module failed
-(:attr:`RunOutcome.failed_module` names it), 128 + signal number when interrupted.
+The stop path has three layers, each enough on its own to stop the arm: the arm's own command
+validity (it stops when the relay's commands stop coming), the relay's watchdog (it commands
+stop when the controller's commands stop coming), and the launcher's halt (any module failed
+or stale).
+
+Exit codes (:attr:`RunOutcome.exit_code`): 0 success, 1 a module failed or went stale
+(:attr:`RunOutcome.failed_module` names it, :attr:`RunOutcome.reason` says what went stale),
+128 + signal number when interrupted.
 """
 
 from __future__ import annotations
@@ -54,13 +69,15 @@ from .layout import (
     PHASE_FINISHED,
     PHASE_NAMES,
     PHASE_READY,
+    PHASE_RUNNING,
+    RECORDER,
     field_text,
     status_record,
     system_layouts,
 )
 from .loops import LoopReport
-from .modules import JOINTS_FILE, SAMPLES_FILE, module_main
-from .options import ModuleConfig, RuntimeOptions
+from .modules import GAP_COLUMNS, GAPS_FILE, JOINTS_FILE, SAMPLES_FILE, append_gap, module_main
+from .options import ModuleConfig, RuntimeOptions, module_rates, stall_tolerances_s
 from .seqlock import RecordReader, SeqlockRecord
 
 EXIT_OK = 0
@@ -76,13 +93,40 @@ CHILD_ENVIRONMENT = {
 }
 
 _POLL_S = 0.02
+_MIN_POLL_S = 0.001
+
+#: What the state letter of ``/proc/<pid>/stat`` says about a process whose heartbeat is late.
+_PROCESS_STATES = {
+    "R": "runnable but not running",
+    "S": "sleeping (blocked in a call)",
+    "D": "blocked in uninterruptible I/O",
+    "T": "stopped by a signal (SIGSTOP?)",
+    "t": "stopped by a tracer",
+    "Z": "a zombie",
+    "X": "dead",
+}
+
+
+def process_state(pid: int) -> str | None:
+    """The state letter of process ``pid`` from ``/proc/<pid>/stat`` (``R`` runnable, ``S``
+    sleeping, ``D`` in I/O, ``T`` stopped, …), or None where there is no /proc or no such
+    process."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            text = fh.read()
+    except OSError:
+        return None
+    end = text.rfind(")")
+    return text[end + 2] if 0 <= end < len(text) - 2 else None
 
 
 @dataclass(frozen=True)
 class ModuleReport:
     """A module's final state: its process ``pid`` and ``exit_code`` (negative: killed by that
     signal; None: never started), ``phase``, loop statistics, memory [bytes], error text, and
-    its module-specific counters (``extras``, see :data:`~.layout.MODULE_EXTRAS`)."""
+    its module-specific counters (``extras``, see :data:`~.layout.MODULE_EXTRAS`), and the
+    oldest its heartbeat was when the launcher looked (``max_heartbeat_age_s``, NaN if it never
+    looked)."""
 
     name: str
     pid: int
@@ -93,6 +137,7 @@ class ModuleReport:
     peak_rss_bytes: int
     error: str
     extras: Mapping[str, float]
+    max_heartbeat_age_s: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -100,9 +145,12 @@ class RunOutcome:
     """What :func:`run_processes` returns.
 
     ``exit_code`` (0 / 1 / 128 + signal), the ``failed_module`` (None if none) and a
-    human-readable ``reason``; per-module :class:`ModuleReport`; the files the recorder wrote;
-    the shared-memory ``segments`` used (all unlinked by now); t₀ on ``time.monotonic``
-    (NaN if the run never started) and the launcher's wall time [s].
+    human-readable ``reason``, with ``failed_at_s`` the experiment time the launcher noticed it
+    (NaN if nothing failed); per-module :class:`ModuleReport`; the files the recorder wrote
+    (``gaps_path``: the rows it could not write); the shared-memory ``segments`` used (all
+    unlinked by now); t₀ on ``time.monotonic`` (NaN if the run never started), the launcher's
+    wall time [s], and ``supervision_max_gap_s``, the longest the launcher went between two
+    looks at the modules (its own lateness, which widens every detection time).
     """
 
     exit_code: int
@@ -112,9 +160,12 @@ class RunOutcome:
     out_dir: Path
     samples_path: Path
     joints_path: Path
+    gaps_path: Path
     segments: tuple[str, ...]
     t0_s: float
     wall_time_s: float
+    failed_at_s: float = math.nan
+    supervision_max_gap_s: float = math.nan
 
     @property
     def ok(self) -> bool:
@@ -125,7 +176,7 @@ class RunOutcome:
         """The outcome as JSON-ready data (paths as strings; each module's loop report with its
         ``missed`` count), e.g. for a run's ``run.json``."""
         data = dataclasses.asdict(self)
-        for key in ("out_dir", "samples_path", "joints_path"):
+        for key in ("out_dir", "samples_path", "joints_path", "gaps_path"):
             data[key] = str(data[key])
         data["segments"] = list(self.segments)
         for name, report in self.modules.items():
@@ -216,8 +267,19 @@ class _Run:
         self.guard = _SignalGuard()
         self.failed: str | None = None
         self.reason = ""
+        self.failed_at = math.nan
         self.t0 = math.nan
+        self.stopped_at = math.nan
         self.control_buf = self.layouts[CONTROL].empty()
+        self.rates = module_rates(spec, options)
+        self.tolerances = stall_tolerances_s(spec, options)
+        self.last_index = {
+            m: math.floor(spec.duration_s * rate + 1e-9) for m, rate in self.rates.items()
+        }
+        self.max_age: dict[str, float] = {}
+        self.poll_s = min(_POLL_S, max(_MIN_POLL_S, min(self.tolerances.values()) / 4))
+        self.max_gap = math.nan
+        self.released = False
 
     # -- set-up -------------------------------------------------------------------------------
     def create_records(self) -> None:
@@ -261,6 +323,57 @@ class _Run:
         if self.failed is None:
             self.failed = module
             self.reason = f"{module} {why}"
+            if not math.isnan(self.t0):
+                self.failed_at = time.monotonic() - self.t0
+                self.halt()
+
+    def halt(self) -> None:
+        """Tell the arm to stop now and hold (the control record's ``halt``)."""
+        control = self.records.get(CONTROL)
+        if control is not None and not self.released:
+            self.control_buf["halt"] = 1
+            control.write(self.control_buf)
+
+    def check_heartbeats(self, now: float) -> None:
+        """Fail the first running module whose heartbeat is stale (module docstring, step 4)."""
+        t = now - self.t0
+        for module, proc in self.procs.items():
+            if proc.exitcode is not None or proc.pid is None:
+                continue
+            age = self._heartbeat_age(module, t)
+            if age is None or age <= self.tolerances[module]:
+                continue
+            letter = process_state(proc.pid)
+            if letter == "R" and age <= self.options.starvation_timeout_s:
+                continue  # waiting for a CPU: late, not (yet) stale
+            age = self._heartbeat_age(module, time.monotonic() - self.t0)  # it may just have ticked
+            if age is None or age <= self.tolerances[module]:
+                continue
+            what = _PROCESS_STATES.get(letter or "", "in an unknown state")
+            self._fail(
+                module,
+                f"went stale: no heartbeat for {age * 1e3:.0f} ms, more than "
+                f"{self.options.stall_periods} of its periods ({self.tolerances[module] * 1e3:.1f}"
+                f" ms); its process is {what}",
+            )
+            return
+
+    def _heartbeat_age(self, module: str, t: float) -> float | None:
+        """How long ago [s] ``module`` last ticked, at experiment time ``t``; None if it is not
+        expected to tick (not started or past its last tick)."""
+        reader = self.status[module]
+        reader.refresh()
+        state = reader.value
+        phase = int(state["phase"])
+        if phase == PHASE_READY:
+            beat = 0.0  # its first tick is due at experiment time 0
+        elif phase == PHASE_RUNNING and int(state["last_index"]) < self.last_index[module]:
+            beat = float(state["heartbeat_s"])
+        else:
+            return None
+        age = t - beat
+        self.max_age[module] = max(self.max_age.get(module, 0.0), age)
+        return age
 
     def _check_exits(self, finished_ok: bool) -> None:
         """Record the first module that exited abnormally (or early, unless ``finished_ok``)."""
@@ -314,12 +427,19 @@ class _Run:
     def supervise(self) -> None:
         end = self.t0 + self.spec.duration_s + self.options.stop_timeout_s
         failed_at = math.inf
+        last_look = math.nan
+        self.max_gap = 0.0
         while True:
             if self.guard.signum:
                 return
             now = time.monotonic()
+            if now >= self.t0 and not math.isnan(last_look):
+                self.max_gap = max(self.max_gap, now - last_look)
+            last_look = now
             if self.failed is None:
                 self._check_exits(finished_ok=False)
+                if self.failed is None and now >= self.t0:
+                    self.check_heartbeats(now)
                 if self.failed is not None:
                     failed_at = now
             if now - failed_at >= self.options.failure_grace_s:
@@ -333,12 +453,13 @@ class _Run:
                     f"did not finish within {self.options.stop_timeout_s} s of the end",
                 )
                 return
-            self._wait(min(_POLL_S, failed_at + self.options.failure_grace_s - now))
+            self._wait(min(self.poll_s, failed_at + self.options.failure_grace_s - now))
 
     # -- tear-down ----------------------------------------------------------------------------
     def stop(self) -> None:
         control = self.records.get(CONTROL)
         if control is not None:
+            self.stopped_at = time.monotonic()
             self.control_buf["stop"] = 1
             control.write(self.control_buf)
         deadline = time.monotonic() + self.options.stop_timeout_s
@@ -375,11 +496,35 @@ class _Run:
                 peak_rss_bytes=int(state["peak_rss_bytes"]),
                 error=field_text(state, "error"),
                 extras={name: float(state[name]) for name, _ in MODULE_EXTRAS[module]},
+                max_heartbeat_age_s=self.max_age.get(module, math.nan),
             )
         return out
 
+    def log_trailing_gap(self) -> None:
+        """Append to ``gaps.csv`` the rows the recorder did not write between its last tick and
+        the run's end (the experiment's end, or when the stop flag was set)."""
+        reader = self.status.get(RECORDER)
+        if reader is None or math.isnan(self.t0):
+            return
+        reader.refresh()
+        written_to = int(reader.value["last_index"])
+        end_s = self.spec.duration_s
+        if not math.isnan(self.stopped_at):
+            end_s = min(end_s, self.stopped_at - self.t0)
+        rate = self.rates[RECORDER]
+        due_to = min(math.floor(end_s * rate + 1e-9), self.last_index[RECORDER])
+        if due_to <= written_to:
+            return
+        path = self.out_dir / GAPS_FILE
+        new = not path.exists()
+        with open(path, "a", newline="") as fh:
+            if new:
+                fh.write(",".join(GAP_COLUMNS) + "\n")
+            append_gap(fh, written_to + 1, due_to, rate, trailing=True)
+
     def release(self) -> None:
         """Unlink every segment (closing this process's mapping first, if it can)."""
+        self.released = True
         for rec in self.records.values():
             with contextlib.suppress(BufferError):
                 rec.close()
@@ -395,14 +540,18 @@ def run_processes(
     """Run ``spec`` as the multi-process system (module docstring) and write ``out_dir``.
 
     ``out_dir`` gets ``samples.csv`` (the layout of :func:`selfmotion.recording.sample_columns`,
-    as the lock-step runner writes) and ``joints.csv`` (:func:`~.modules.joint_columns`).
+    as the lock-step runner writes), ``joints.csv`` (:func:`~.modules.joint_columns`) and
+    ``gaps.csv`` (the rows the recorder could not write; :mod:`.modules.recorder`).
     ``on_started`` is called once with the :class:`StartedSystem` when t₀ is published (from
     this thread; the run's supervision waits for it).  Returns a :class:`RunOutcome`; raises
-    only for invalid arguments (and re-raises what ``on_started`` raises, after cleaning up).
+    only for invalid arguments — :class:`OptionsError` for rates outside
+    :data:`~.options.RATE_LIMITS_HZ` — (and re-raises what ``on_started`` raises, after
+    cleaning up).
     """
     if not isinstance(spec, ExperimentSpec):
         raise InvalidInputError(f"spec must be an ExperimentSpec, got {type(spec).__name__}")
     options = options or RuntimeOptions()
+    module_rates(spec, options)  # bounded rates, and a relay fast enough for the arm's validity
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     run = _Run(spec, out, options)
@@ -421,6 +570,7 @@ def run_processes(
         try:
             run.stop()
             modules = run.reports()
+            run.log_trailing_gap()
         finally:
             run.release()
             run.guard.restore()
@@ -448,9 +598,12 @@ def run_processes(
         out_dir=out,
         samples_path=out / SAMPLES_FILE,
         joints_path=out / JOINTS_FILE,
+        gaps_path=out / GAPS_FILE,
         segments=tuple(f"{run.prefix}_{name}" for name in run.layouts),
         t0_s=run.t0,
         wall_time_s=time.monotonic() - started,
+        failed_at_s=run.failed_at,
+        supervision_max_gap_s=run.max_gap,
     )
 
 
@@ -461,5 +614,6 @@ __all__ = [
     "ModuleReport",
     "RunOutcome",
     "StartedSystem",
+    "process_state",
     "run_processes",
 ]

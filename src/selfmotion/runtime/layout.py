@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from ..errors import RuntimeSystemError
 
 #: Bump when any record's fields change meaning (the dtype digest catches changed shapes).
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 
 #: Module names (the paper's Fig. 4: Control = relay, Control_x = controller,
 #: Monitor_x = sequencer, Capture = recorder; arm = the host interface).
@@ -117,8 +117,9 @@ def _dtype(fields: list[tuple[Any, ...]]) -> np.dtype[np.void]:
 
 def control_dtype() -> np.dtype[np.void]:
     """The launcher's record: ``t0_s`` (monotonic epoch of experiment time 0; 0 before the
-    start), ``duration_s`` and ``stop`` (1 = every module must stop now)."""
-    return _dtype([("t0_s", "f8"), ("duration_s", "f8"), ("stop", "u4")])
+    start), ``duration_s``, ``stop`` (1 = every module must stop now) and ``halt`` (1 = the
+    arm must stop now and hold, whatever it is sent: a module failed or went stale)."""
+    return _dtype([("t0_s", "f8"), ("duration_s", "f8"), ("stop", "u4"), ("halt", "u4")])
 
 
 def goal_dtype(n: int, m: int, k: int) -> np.dtype[np.void]:
@@ -151,7 +152,9 @@ def host_command_dtype(n: int) -> np.dtype[np.void]:
     ``count`` (1, 2, … per send), ``time_s`` (when the relay wrote it), ``deadline_s`` (the
     relay tick's scheduled time), ``source_count`` / ``source_time_s`` (the controller command
     forwarded — for a watchdog stop, the last one seen, −inf if none), ``stale`` (1: this is
-    the watchdog's zero-velocity command), ``mode`` and ``values``.
+    the watchdog's zero-velocity command) with ``stale_since_s`` (when the watchdog first sent
+    it: the relay repeats it every tick; NaN while the commands are fresh), ``mode`` and
+    ``values``.
     """
     return _dtype(
         [
@@ -161,6 +164,7 @@ def host_command_dtype(n: int) -> np.dtype[np.void]:
             ("source_count", "u8"),
             ("source_time_s", "f8"),
             ("stale", "u1"),
+            ("stale_since_s", "f8"),
             ("mode", "i4"),
             ("values", "f8", (n,)),
         ]
@@ -170,7 +174,10 @@ def host_command_dtype(n: int) -> np.dtype[np.void]:
 def joints_dtype(n: int) -> np.dtype[np.void]:
     """The arm's joint readings: θ [rad] and θ̇ [rad/s] at simulated time ``time_s`` (read at
     ``wall_s``), and the host command the interface holds (``received_*``: its count, mode,
-    relay write time, controller source time and stale flag) and executes (``active_mode``)."""
+    relay write time, controller source time, stale flag and stale-since time) and executes
+    (``active_mode``);
+    ``expired`` = 1 while the held command has outlived its validity (the arm stops by
+    itself), ``halted`` = 1 once the arm obeyed the launcher's halt."""
     return _dtype(
         [
             ("count", "u8"),
@@ -183,7 +190,10 @@ def joints_dtype(n: int) -> np.dtype[np.void]:
             ("received_time_s", "f8"),
             ("received_source_time_s", "f8"),
             ("received_stale", "u1"),
+            ("received_stale_since_s", "f8"),
             ("active_mode", "i4"),
+            ("expired", "u1"),
+            ("halted", "u1"),
         ]
     )
 
@@ -249,19 +259,33 @@ MODULE_EXTRAS: dict[str, list[tuple[str, str]]] = {
         ("commands_latched", "u8"),
         ("speed_saturations", "u8"),
         ("limit_stops", "u8"),
+        ("command_expiries", "u8"),
+        ("halted", "u1"),
         ("read_failures", "u8"),
     ],
     RELAY: [
         ("stale", "u1"),
         ("stale_events", "u8"),
         ("commands_forwarded", "u8"),
+        ("commands_renewed", "u8"),
         ("stops_sent", "u8"),
         ("last_source_time_s", "f8"),
         ("read_failures", "u8"),
     ],
-    CONTROLLER: [("steps", "u8"), ("status", "i4"), ("read_failures", "u8")],
+    CONTROLLER: [
+        ("steps", "u8"),
+        ("status", "i4"),
+        ("stale_inputs", "u8"),
+        ("max_input_age_s", "f8"),
+        ("read_failures", "u8"),
+    ],
     SEQUENCER: [("goals_written", "u8"), ("goal_index", "i8")],
-    RECORDER: [("rows_written", "u8"), ("read_failures", "u8")],
+    RECORDER: [
+        ("rows_written", "u8"),
+        ("gaps", "u8"),
+        ("rows_missing", "u8"),
+        ("read_failures", "u8"),
+    ],
 }
 
 

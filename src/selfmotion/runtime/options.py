@@ -4,11 +4,40 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Literal
 
 from .._validate import check_bool, check_integer, check_number
 from ..errors import OptionsError
 from ..experiment_file import ExperimentSpec
+from .layout import ARM, CONTROLLER, MODULES, RECORDER, RELAY, SEQUENCER
+
+#: Accepted rates [Hz]: (lowest, highest) of each module's loop (the controller's and the
+#: recorder's come from the experiment file and are checked by :func:`module_rates`).
+RATE_LIMITS_HZ: Mapping[str, tuple[float, float]] = MappingProxyType(
+    {
+        "arm_rate_hz": (1.0, 5000.0),
+        "relay_rate_hz": (1.0, 1000.0),
+        "sequencer_rate_hz": (1.0, 1000.0),
+        "controller_rate_hz": (1.0, 10000.0),
+        "record_rate_hz": (1.0, 1000.0),
+    }
+)
+#: Accepted times [s]: (lowest, highest); a lowest of 0 is excluded for the names in
+#: ``_OPEN_AT_ZERO``.
+TIME_LIMITS_S: Mapping[str, tuple[float, float]] = MappingProxyType(
+    {
+        "starvation_timeout_s": (0.0, 10.0),
+        "start_lead_s": (0.0, 60.0),
+        "startup_timeout_s": (0.0, 3600.0),
+        "stop_timeout_s": (0.0, 600.0),
+        "failure_grace_s": (0.0, 60.0),
+        "controller_spin_s": (0.0, 1e-3),
+    }
+)
+_OPEN_AT_ZERO = ("starvation_timeout_s", "startup_timeout_s", "stop_timeout_s")
+#: The highest ``realtime_priority``: the fastest of up to five rates gets it + 4.
+MAX_BASE_PRIORITY = 95
 
 
 @dataclass(frozen=True)
@@ -20,59 +49,131 @@ class RuntimeOptions:
 
     arm_rate_hz: the arm process advances the simulated arm and publishes joint readings at
         this rate (its host loop still latches commands at ``ArmOptions.host_rate_hz``).
-    relay_rate_hz: the relay (the paper's Control module; 60 Hz in the paper).
+    relay_rate_hz: the relay (the paper's Control module; 60 Hz in the paper).  It sends the
+        arm one host command per tick, so its period must be shorter than the arm's
+        ``ArmOptions.command_validity_s`` (checked by :func:`module_rates`).
     sequencer_rate_hz: the sequencer (Monitor_x) checks the goal list at this rate.
     stale_periods: the relay's watchdog: a command older than this many relay periods is stale
         and the relay commands zero velocity (so the arm is commanded to stop at most
         stale_periods + 1 relay periods after the last command was written).
+    stall_periods: every module's heartbeat (the time of its last tick, in its state record)
+        is stale when it is older than this many of the module's own periods while the
+        module's process is not runnable (stopped, e.g. by SIGSTOP, or blocked in a call);
+        the launcher then halts the arm and fails the run naming the module.  The controller
+        skips its step (sends nothing) while the arm's joint reading is older than this many
+        arm periods.
+    starvation_timeout_s: a module whose heartbeat is overdue while its process is runnable
+        (waiting for a CPU: time sharing on a loaded machine, or a loop that spins) is stale
+        only after this long.  Linux tells the two apart (/proc); elsewhere every overdue
+        heartbeat counts as stopped.
     start_lead_s: time between "every module ready" and experiment time 0.
     startup_timeout_s: every module must be ready within this time of being started.
     stop_timeout_s: after the experiment's end (or a stop request) a module has this long to
         exit before it is terminated, then killed.
-    failure_grace_s: after a module fails the others keep running this long (the relay's
-        watchdog stops the arm, the recorder captures it), then all are stopped.
+    failure_grace_s: after a module fails or goes stale the launcher halts the arm at once;
+        the others keep running this long (the recorder captures the stop), then all are
+        stopped.
     start_method: ``spawn`` or ``forkserver`` (never ``fork``: the parent may hold BLAS
         threads and locks that a forked child would inherit in an undefined state).
-    realtime_priority: None (the default: ordinary time sharing) or a SCHED_FIFO priority
-        1–99 for every module process (Linux; needs CAP_SYS_NICE or an rtprio limit — a
-        module that is refused fails the run, saying so).  The launcher keeps its own policy.
+    realtime_priority: None (the default: ordinary time sharing) or the lowest SCHED_FIFO
+        priority, 1–95: the modules get priorities by rate (rate-monotonic), the slowest this
+        one and each faster rate one more (:func:`module_priorities`), so the fastest loop
+        is never kept waiting by a slower one (Linux; needs CAP_SYS_NICE or an rtprio limit —
+        a module that is refused fails the run, saying so).  The launcher keeps its own policy.
+    controller_spin_s: the controller's loop sleeps until this long before each release and
+        spins for the rest (:mod:`.loops`), taking the timer's wake-up latency out of its
+        period [s]; 0 to sleep all the way.
     fast_controller: run the controller process on :class:`selfmotion.fast.FastController`
         (numba, the ``fast`` extra; same results as the reference to 1e-10) instead of
         :class:`selfmotion.Controller`.  It compiles or loads its kernels while the module
         starts (before the ready signal), never inside the control loop.
+
+    Every rate and time is bounded (:data:`RATE_LIMITS_HZ`, :data:`TIME_LIMITS_S`): a run is
+    sized by them, and a value outside is a typing slip, not a wish.
     """
 
     arm_rate_hz: float = 250.0
     relay_rate_hz: float = 60.0
     sequencer_rate_hz: float = 60.0
     stale_periods: int = 2
+    stall_periods: int = 3
+    starvation_timeout_s: float = 0.5
     start_lead_s: float = 0.2
     startup_timeout_s: float = 60.0
     stop_timeout_s: float = 5.0
     failure_grace_s: float = 0.5
     start_method: Literal["spawn", "forkserver"] = "spawn"
     realtime_priority: int | None = None
+    controller_spin_s: float = 1e-4
     fast_controller: bool = False
 
     def __post_init__(self) -> None:
-        for name in (
-            "arm_rate_hz",
-            "relay_rate_hz",
-            "sequencer_rate_hz",
-            "startup_timeout_s",
-            "stop_timeout_s",
-        ):
-            check_number(getattr(self, name), name, low=0.0, low_open=True)
-        for name in ("start_lead_s", "failure_grace_s"):
-            check_number(getattr(self, name), name, low=0.0)
-        check_integer(self.stale_periods, "stale_periods", low=1)
+        for name in ("arm_rate_hz", "relay_rate_hz", "sequencer_rate_hz"):
+            low, high = RATE_LIMITS_HZ[name]
+            check_number(getattr(self, name), name, low=low, high=high)
+        for name, (low, high) in TIME_LIMITS_S.items():
+            open_low = name in _OPEN_AT_ZERO
+            check_number(getattr(self, name), name, low=low, high=high, low_open=open_low)
+        check_integer(self.stale_periods, "stale_periods", low=1, high=1000)
+        check_integer(self.stall_periods, "stall_periods", low=1, high=1000)
         if self.realtime_priority is not None:
-            check_integer(self.realtime_priority, "realtime_priority (None or)", low=1, high=99)
+            check_integer(
+                self.realtime_priority,
+                "realtime_priority (None or)",
+                low=1,
+                high=MAX_BASE_PRIORITY,
+            )
         check_bool(self.fast_controller, "fast_controller")
         if self.start_method not in ("spawn", "forkserver"):
             raise OptionsError(
                 f"start_method must be 'spawn' or 'forkserver', got {self.start_method!r}"
             )
+
+
+def module_rates(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str, float]:
+    """Every module's loop rate [Hz] (the controller's and recorder's from ``spec``), checked
+    against :data:`RATE_LIMITS_HZ`; and the relay must renew the arm's command
+    within its validity (relay period < ``spec.arm_options.command_validity_s``).  Raises
+    :class:`OptionsError`."""
+    for name, value in (
+        ("controller_rate_hz", spec.controller_rate_hz),
+        ("record_rate_hz", spec.record_rate_hz),
+    ):
+        low, high = RATE_LIMITS_HZ[name]
+        check_number(value, f"{spec.name}: {name}", low=low, high=high)
+    validity = spec.arm_options.command_validity_s
+    if 1.0 / options.relay_rate_hz >= validity:
+        raise OptionsError(
+            f"relay_rate_hz = {options.relay_rate_hz:g}: the relay's period must be shorter than "
+            f"the arm's command_validity_s = {validity:g} s, or every command expires before "
+            "the next one"
+        )
+    return {
+        ARM: float(options.arm_rate_hz),
+        RELAY: float(options.relay_rate_hz),
+        CONTROLLER: float(spec.controller_rate_hz),
+        SEQUENCER: float(options.sequencer_rate_hz),
+        RECORDER: float(spec.record_rate_hz),
+    }
+
+
+def module_priorities(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str, int] | None:
+    """SCHED_FIFO priorities by rate (rate-monotonic): ``options.realtime_priority`` for the
+    slowest rate and one more for each faster one, so modules of equal rate share a priority
+    and the fastest loop (the 1 kHz controller, or the arm) preempts every slower one.  None
+    under time sharing."""
+    base = options.realtime_priority
+    if base is None:
+        return None
+    rates = module_rates(spec, options)
+    levels = sorted(set(rates.values()))
+    return {module: base + levels.index(rates[module]) for module in MODULES}
+
+
+def stall_tolerances_s(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str, float]:
+    """How old each module's heartbeat may grow before it is stale (its process not runnable):
+    ``stall_periods`` of the module's own periods [s]."""
+    return {m: options.stall_periods / f for m, f in module_rates(spec, options).items()}
 
 
 @dataclass(frozen=True, eq=False)

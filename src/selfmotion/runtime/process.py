@@ -11,7 +11,8 @@ Life of a module (one OS process, started by the launcher)::
 
 Real time: before reporting ready a module runs a full garbage collection and freezes what
 survives (``gc.freeze``); with ``RuntimeOptions.realtime_priority`` it ticks under SCHED_FIFO
-and returns to ordinary scheduling before it tears down.
+at its priority by rate (:func:`~.options.module_priorities`: the faster loop preempts the
+slower) and returns to ordinary scheduling before it tears down.
 
 Signals: SIGINT is ignored (a terminal's Ctrl-C reaches the whole process group; only the
 launcher acts on it, and stops the modules in order); SIGTERM requests a clean stop.  Modules
@@ -48,7 +49,7 @@ from .layout import (
     system_layouts,
 )
 from .loops import Clock, FixedRateLoop, Tick
-from .options import ModuleConfig
+from .options import ModuleConfig, module_priorities
 from .seqlock import SeqlockRecord
 
 _GO_POLL_S = 0.002
@@ -161,8 +162,9 @@ def run_module(
 
     try:
         publish(PHASE_STARTING)
-        if config.options.realtime_priority is not None:
-            _set_realtime(config.options.realtime_priority)
+        priorities = module_priorities(config.spec, config.options)
+        if priorities is not None:
+            _set_realtime(priorities[config.module])
         body = make_body(config, records)
         body.setup()
         body.extras(state)

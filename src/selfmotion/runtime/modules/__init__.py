@@ -2,18 +2,21 @@
 
 Each tick (paper's name → ours):
 
-* host interface → ``arm``: apply the newest host command to :class:`SimulatedArm`, advance it
-  to the current time, publish the joint readings.
-* Control → ``relay``: forward a new controller command to the host interface; if the newest
-  one is older than ``stale_periods`` relay periods, command zero velocity and flag ``stale``
-  (the watchdog).
+* host interface → ``arm``: advance :class:`SimulatedArm` to the current time, hand it the
+  newest host command with its time stamp (it executes each only for its validity and stops by
+  itself when the stream stops), obey the launcher's halt, publish the joint readings.
+* Control → ``relay``: send the host interface one command per tick — a new controller command,
+  or the held one renewed; if the newest is older than ``stale_periods`` relay periods,
+  command zero velocity and flag ``stale`` (the watchdog).
 * Control_x → ``controller``: read goal and measured θ, run :meth:`Controller.step` (Sec. 2.4,
-  Eqs. 25, 37–38, 59–65), write the JointCommand and ArmState records.
+  Eqs. 25, 37–38, 59–65), write the JointCommand and ArmState records; a joint reading that is
+  not new (the arm stalled) is not stepped on.
 * Monitor_x → ``sequencer``: write each goal of the experiment into the goal record at its time.
 * Capture → ``recorder``: sample goal and state into ``samples.csv`` (the layout of
   :func:`selfmotion.recording.sample_columns`, as the lock-step runner writes) and the joint
   readings into ``joints.csv`` (:func:`joint_columns`), flushed after every row, so a killed
-  recorder loses at most the row in progress.
+  recorder loses at most the row in progress; rows it could not write are logged in
+  ``gaps.csv``.
 
 Rates: controller and recorder from the experiment file, the others from
 :class:`~.options.RuntimeOptions`.  :func:`module_main` is the target of every module process.
@@ -28,7 +31,15 @@ from ..process import ModuleBody, run_module
 from .arm import ArmModule
 from .common import write_command
 from .controller import ControllerModule
-from .recorder import JOINTS_FILE, SAMPLES_FILE, RecorderModule, joint_columns
+from .recorder import (
+    GAP_COLUMNS,
+    GAPS_FILE,
+    JOINTS_FILE,
+    SAMPLES_FILE,
+    RecorderModule,
+    append_gap,
+    joint_columns,
+)
 from .relay import RelayModule
 from .sequencer import SequencerModule
 
@@ -53,6 +64,8 @@ _write_command = write_command
 
 __all__ = [
     "BODIES",
+    "GAPS_FILE",
+    "GAP_COLUMNS",
     "JOINTS_FILE",
     "SAMPLES_FILE",
     "ArmModule",
@@ -60,6 +73,7 @@ __all__ = [
     "RecorderModule",
     "RelayModule",
     "SequencerModule",
+    "append_gap",
     "joint_columns",
     "module_main",
     "write_command",

@@ -1,7 +1,16 @@
 """The host interface module (``arm``): :class:`~selfmotion.arm.SimulatedArm` in real time.
 
-Each tick: apply the newest host command to the simulated arm, advance it to the current time,
-publish the joint readings.
+Each tick, in this order:
+
+1. advance the simulated arm to the current time under the command it holds — after a stall of
+   this process that is the whole stall, during which the arm's own command validity
+   (``ArmOptions.command_validity_s``) stops it, as a real arm's interface would have while
+   nobody was looking;
+2. take the newest host command from the relay, time-stamped with the relay's write time, so
+   the arm executes it only for its validity (:meth:`SimulatedArm.send`);
+3. obey the launcher's halt (control record): :meth:`SimulatedArm.halt` once, and from then on
+   record the host commands that arrive without executing them;
+4. publish the joint readings (with ``expired`` and ``halted`` flags).
 """
 
 from __future__ import annotations
@@ -15,7 +24,7 @@ from ...arm import SimulatedArm
 from ...control import JointCommand
 from ...control.codes import ModeCode
 from ...errors import JointLimitError
-from ..layout import HOST_COMMAND, JOINTS
+from ..layout import CONTROL, HOST_COMMAND, JOINTS
 from ..loops import Clock, Tick
 from ..options import ModuleConfig
 from ..process import ModuleBody
@@ -29,10 +38,12 @@ class ArmModule(ModuleBody):
         super().__init__(config, records)
         self.arm = SimulatedArm(self.spec.robot, self.spec.theta0, self.spec.arm_options)
         self.host = RecordReader(records[HOST_COMMAND])
+        self.control = RecordReader(records[CONTROL])
         self.joints = records[JOINTS]
         self.buf = self.joints.layout.empty()
         self.received = 0
         self.rejected = 0
+        self.halted = False
 
     @property
     def rate_hz(self) -> float:
@@ -42,21 +53,26 @@ class ArmModule(ModuleBody):
         self._publish(0.0)
 
     def tick(self, tick: Tick, clock: Clock) -> None:
+        self.arm.advance(max(clock(), self.arm.time_s))
         if self.host.refresh():
             hc = self.host.value
             if int(hc["count"]) != int(self.buf["received_count"]):
                 self._receive(hc)
-        self.arm.advance(max(clock(), self.arm.time_s))
+        if not self.halted and self.control.refresh() and int(self.control.value["halt"]):
+            self.arm.halt()
+            self.halted = True
         self._publish(clock())
 
     def _receive(self, hc: NDArray[np.void]) -> None:
-        command = JointCommand(ModeCode(int(hc["mode"])).label, np.array(hc["values"]))
-        try:
-            self.arm.send(command)
-        except JointLimitError:
-            # The host interface rejects a position command beyond a limit and holds still.
-            self.rejected += 1
-            self.arm.send(JointCommand.stop(self.spec.robot.n))
+        if not self.halted:
+            command = JointCommand(ModeCode(int(hc["mode"])).label, np.array(hc["values"]))
+            sent_s = float(hc["time_s"])
+            try:
+                self.arm.send(command, sent_s=sent_s)
+            except JointLimitError:
+                # The host interface rejects a position command beyond a limit and holds still.
+                self.rejected += 1
+                self.arm.send(JointCommand.stop(self.spec.robot.n), sent_s=sent_s)
         self.received += 1
         buf = self.buf
         buf["received_count"] = hc["count"]
@@ -64,6 +80,7 @@ class ArmModule(ModuleBody):
         buf["received_time_s"] = hc["time_s"]
         buf["received_source_time_s"] = hc["source_time_s"]
         buf["received_stale"] = hc["stale"]
+        buf["received_stale_since_s"] = hc["stale_since_s"]
 
     def _publish(self, wall_s: float) -> None:
         reading = self.arm.read()
@@ -74,6 +91,8 @@ class ArmModule(ModuleBody):
         buf["theta"] = reading.theta
         buf["theta_dot"] = reading.theta_dot
         buf["active_mode"] = ModeCode.of(self.arm.active_command.mode)
+        buf["expired"] = int(self.arm.expired)
+        buf["halted"] = int(self.halted)
         self.joints.write(buf)
 
     def extras(self, state: NDArray[np.void]) -> None:
@@ -83,4 +102,6 @@ class ArmModule(ModuleBody):
         state["commands_latched"] = self.arm.commands_latched
         state["speed_saturations"] = self.arm.speed_saturations
         state["limit_stops"] = self.arm.limit_stops
-        state["read_failures"] = self.host.failures
+        state["command_expiries"] = self.arm.command_expiries
+        state["halted"] = int(self.halted)
+        state["read_failures"] = self.host.failures + self.control.failures

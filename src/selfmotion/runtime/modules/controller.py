@@ -25,7 +25,14 @@ if TYPE_CHECKING:
 
 
 class ControllerModule(ModuleBody):
-    """The paper's Control_x: one :meth:`Controller.step` per tick on the newest goal and θ."""
+    """The paper's Control_x: one :meth:`Controller.step` per tick on the newest goal and θ.
+
+    It steps only on a fresh joint reading: one the arm published at most ``stall_periods``
+    arm periods ago (on the shared clock).  On an older one — the arm stalled, and stepping on
+    frozen readings would keep commanding a motion nobody measures — it skips the step and
+    sends nothing (counted in ``stale_inputs``), so the relay's watchdog stops the arm if this
+    lasts, and the arm's own command validity if the relay cannot.
+    """
 
     def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
         super().__init__(config, records)
@@ -44,6 +51,9 @@ class ControllerModule(ModuleBody):
         self.cbuf = self.command.layout.empty()
         self.sbuf = self.state_record.layout.empty()
         self.dt = 1.0 / self.spec.controller_rate_hz
+        self.input_tolerance_s = self.options.stall_periods / self.options.arm_rate_hz
+        self.stale_inputs = 0
+        self.max_input_age_s = 0.0
         self._goal_count = 0
         self._goal: ArmGoal | None = None
         self._goal_index = -1
@@ -53,6 +63,10 @@ class ControllerModule(ModuleBody):
     @property
     def rate_hz(self) -> float:
         return self.spec.controller_rate_hz
+
+    @property
+    def wake_spin_s(self) -> float:
+        return min(self.options.controller_spin_s, 0.5 / self.rate_hz)
 
     def setup(self) -> None:
         deadline = time.monotonic() + self.options.startup_timeout_s
@@ -79,6 +93,11 @@ class ControllerModule(ModuleBody):
         goal = self._current_goal()
         if not self.joints.refresh():
             return  # no consistent reading: send nothing; the relay's watchdog acts if this lasts
+        age = clock() - float(self.joints.value["wall_s"])
+        self.max_input_age_s = max(self.max_input_age_s, age)
+        if age > self.input_tolerance_s:
+            self.stale_inputs += 1
+            return  # a reading that is not new: send nothing (class docstring)
         theta = np.array(self.joints.value["theta"])
         assert self._state is not None
         command, self._state, info = self.controller.step(self._state, goal, theta, self.dt)
@@ -120,4 +139,6 @@ class ControllerModule(ModuleBody):
     def extras(self, state: NDArray[np.void]) -> None:
         state["steps"] = int(self.sbuf["count"])
         state["status"] = self.status
+        state["stale_inputs"] = self.stale_inputs
+        state["max_input_age_s"] = self.max_input_age_s
         state["read_failures"] = self.goal.failures + self.joints.failures

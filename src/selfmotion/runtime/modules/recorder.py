@@ -1,7 +1,19 @@
 """The paper's Capture (``recorder``): samples goal and state into ``samples.csv`` (the layout
 of :func:`selfmotion.recording.sample_columns`, as the lock-step runner writes) and the joint
 readings into ``joints.csv`` (:func:`joint_columns`), flushed after every row, so a killed
-recorder loses at most the row in progress."""
+recorder loses at most the row in progress.
+
+**Gaps are logged, never silent.**  Row k belongs to tick k at time k·T (T = 1/record_hz).
+A tick the recorder could not run (its loop skipped it: the process was late, stopped or
+starved) leaves a row missing from both files; it cannot be filled afterwards (the records
+hold only their newest value), so it is logged as a gap in ``gaps.csv``
+(:data:`GAP_COLUMNS`: ``first_time`` and ``last_time`` of the missing rows [s], ``rows``
+missing, ``trailing`` = 0) when the recorder runs again, and the next ``joints.csv`` row
+carries the count in its ``gap_rows`` column.  Rows missing at the end — the recorder stopped,
+stalled or was killed before the run's end — are appended with ``trailing`` = 1 by the launcher
+once the recorder has exited (:func:`append_gap`).  So samples + missing rows = ticks
+scheduled, always.
+"""
 
 from __future__ import annotations
 
@@ -24,15 +36,36 @@ from ..seqlock import RecordReader, SeqlockRecord
 #: File names the recorder writes in the output folder.
 SAMPLES_FILE = "samples.csv"
 JOINTS_FILE = "joints.csv"
+GAPS_FILE = "gaps.csv"
+
+#: Columns of ``gaps.csv`` (module docstring).
+GAP_COLUMNS = ("first_time", "last_time", "rows", "trailing")
+
+
+def append_gap(
+    fh: IO[str], first_index: int, last_index: int, rate_hz: float, trailing: bool
+) -> None:
+    """Append the gap of rows ``first_index`` … ``last_index`` (ticks of a loop at ``rate_hz``)
+    to an open ``gaps.csv`` and flush it."""
+    csv.writer(fh).writerow(
+        [first_index / rate_hz, last_index / rate_hz, last_index - first_index + 1, int(trailing)]
+    )
+    fh.flush()
 
 
 def joint_columns(n: int) -> list[str]:
-    """Columns of ``joints.csv``: the recorder's sample ``time``, the arm's reading (``arm_time``,
-    θ_1..θ_n [rad], θ̇_1..θ̇_n [rad/s]), the host command it holds (``received_count``, ``_mode``,
-    ``_time`` the relay wrote it, ``_source_time`` of the controller command behind it,
-    ``_stale``), the mode it executes (``active_mode``), and the newest controller command
-    (``command_count``, ``command_time``, ``command_mode``).  Modes are
-    :class:`~selfmotion.control.codes.ModeCode` values."""
+    """Columns of ``joints.csv``.
+
+    The recorder's sample ``time``; the arm's reading (``arm_time``, θ_1..θ_n [rad],
+    θ̇_1..θ̇_n [rad/s]); the host command it holds (``received_count``, ``_mode``, ``_time``
+    the relay wrote it, ``_source_time`` of the controller command behind it, ``_stale`` and
+    ``_stale_since``: when the relay's watchdog first sent its stop); the mode it executes
+    (``active_mode``), whether that command has ``expired`` (the arm stops by itself) and
+    whether the arm is ``halted`` (by the launcher); the newest controller command
+    (``command_count``, ``command_time``, ``command_mode``); ``gap_rows``, the rows missing
+    just before this one (module docstring).  Modes are
+    :class:`~selfmotion.control.codes.ModeCode` values.
+    """
     return (
         ["time", "arm_time"]
         + [f"theta_{i + 1}" for i in range(n)]
@@ -43,13 +76,15 @@ def joint_columns(n: int) -> list[str]:
             "received_time",
             "received_source_time",
             "received_stale",
+            "received_stale_since",
         ]
-        + ["active_mode", "command_count", "command_time", "command_mode"]
+        + ["active_mode", "expired", "halted", "command_count", "command_time", "command_mode"]
+        + ["gap_rows"]
     )
 
 
 class RecorderModule(ModuleBody):
-    """The paper's Capture: one row per tick into each file, flushed at once."""
+    """The paper's Capture: one row per tick into each file, flushed at once; a gap logged."""
 
     def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
         super().__init__(config, records)
@@ -60,6 +95,9 @@ class RecorderModule(ModuleBody):
         self.joints = RecordReader(records[JOINTS])
         self.command = RecordReader(records[COMMAND])
         self.rows = 0
+        self.gaps = 0
+        self.rows_missing = 0
+        self._last_index = -1
         self._files: list[IO[str]] = []
 
     @property
@@ -73,6 +111,9 @@ class RecorderModule(ModuleBody):
         self._files.append(self._samples_fh)
         self._joints_fh = open(out / JOINTS_FILE, "w", newline="")
         self._files.append(self._joints_fh)
+        self._gaps_fh = open(out / GAPS_FILE, "w", newline="")
+        self._files.append(self._gaps_fh)
+        csv.writer(self._gaps_fh).writerow(GAP_COLUMNS)
         self._samples = csv.writer(self._samples_fh)
         self._joints = csv.writer(self._joints_fh)
         self._samples.writerow(sample_columns(self.n, self.m, self.k))
@@ -81,6 +122,12 @@ class RecorderModule(ModuleBody):
             fh.flush()
 
     def tick(self, tick: Tick, clock: Clock) -> None:
+        missing = tick.index - self._last_index - 1
+        if missing > 0:
+            append_gap(self._gaps_fh, self._last_index + 1, tick.index - 1, self.rate_hz, False)
+            self.gaps += 1
+            self.rows_missing += missing
+        self._last_index = tick.index
         for reader in (self.state, self.goal, self.joints, self.command):
             reader.refresh()
         t = tick.deadline_s
@@ -120,9 +167,12 @@ class RecorderModule(ModuleBody):
         row += [
             float(j["received_source_time_s"]),
             float(j["received_stale"]),
+            float(j["received_stale_since_s"]),
             float(j["active_mode"]),
+            float(j["expired"]),
+            float(j["halted"]),
         ]
-        row += [float(c["count"]), float(c["time_s"]), float(c["mode"])]
+        row += [float(c["count"]), float(c["time_s"]), float(c["mode"]), float(missing)]
         self._joints.writerow(row)
         self._joints_fh.flush()
 
@@ -133,6 +183,8 @@ class RecorderModule(ModuleBody):
 
     def extras(self, state: NDArray[np.void]) -> None:
         state["rows_written"] = self.rows
+        state["gaps"] = self.gaps
+        state["rows_missing"] = self.rows_missing
         state["read_failures"] = sum(
             r.failures for r in (self.state, self.goal, self.joints, self.command)
         )

@@ -21,11 +21,16 @@ from .common import write_command
 class RelayModule(ModuleBody):
     """The paper's Control module: forwards commands, and is the watchdog on their age.
 
+    The relay sends the arm exactly one host command per tick, time-stamped with the time it
+    writes it: the arm executes each only for its validity (``ArmOptions.command_validity_s``),
+    so the stream must not pause.  It is a new controller command if there is one; else the
+    held one, renewed (``commands_renewed``), while it is fresh; else stop.
+
     A command is stale when, at a relay tick at time t, the newest controller command was
     written before t − N·T_r (N = ``stale_periods``, T_r the relay period).  Then the relay
-    sends zero velocity once and sets ``stale`` until a new command arrives.  Since ticks are
-    T_r apart, the stop is sent at most (N + 1)·T_r (plus that tick's period error) after the
-    last command was written.
+    sends zero velocity, sets ``stale`` (counting one ``stale_events``) and keeps sending stop
+    until a new command arrives.  Since ticks are T_r apart, the stop is sent at most
+    (N + 1)·T_r (plus that tick's period error) after the last command was written.
     """
 
     def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
@@ -37,8 +42,10 @@ class RelayModule(ModuleBody):
         self.source_count = 0
         self.source_time_s = -math.inf
         self.stale = True
+        self.stale_since_s = 0.0  # stale from the start until the first command
         self.stale_events = 0
         self.forwarded = 0
+        self.renewed = 0
         self.stops = 0
         self._clock: Clock | None = None
 
@@ -63,8 +70,20 @@ class RelayModule(ModuleBody):
                 return
         if not self.stale and now - self.source_time_s > self.stale_after_s:
             self.stale = True
+            self.stale_since_s = now
             self.stale_events += 1
+        if self.stale:
             self._send_stop(now, tick.deadline_s, stale=True)
+        else:
+            self._renew(now, tick.deadline_s)
+
+    def _renew(self, now: float, deadline: float) -> None:
+        buf = self.buf  # still holds the last command forwarded
+        buf["count"] = int(buf["count"]) + 1
+        buf["time_s"] = now
+        buf["deadline_s"] = deadline
+        self.host.write(buf)
+        self.renewed += 1
 
     def _send(self, cmd: NDArray[np.void], now: float, deadline: float) -> None:
         buf = self.buf
@@ -74,6 +93,7 @@ class RelayModule(ModuleBody):
         buf["source_count"] = self.source_count
         buf["source_time_s"] = self.source_time_s
         buf["stale"] = 0
+        buf["stale_since_s"] = math.nan
         buf["mode"] = cmd["mode"]
         buf["values"] = cmd["values"]
         self.host.write(buf)
@@ -87,6 +107,7 @@ class RelayModule(ModuleBody):
         buf["source_count"] = self.source_count
         buf["source_time_s"] = self.source_time_s
         buf["stale"] = int(stale)
+        buf["stale_since_s"] = self.stale_since_s if stale else math.nan
         write_command(self.host, buf, JointCommand.stop(self.spec.robot.n))
         self.stops += 1
 
@@ -99,6 +120,7 @@ class RelayModule(ModuleBody):
         state["stale"] = int(self.stale)
         state["stale_events"] = self.stale_events
         state["commands_forwarded"] = self.forwarded
+        state["commands_renewed"] = self.renewed
         state["stops_sent"] = self.stops
         state["last_source_time_s"] = self.source_time_s
         state["read_failures"] = self.command.failures
