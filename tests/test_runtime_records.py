@@ -512,6 +512,38 @@ def test_loop_with_a_last_index_accounts_for_every_scheduled_tick(
     assert loop.wait() is None
 
 
+def test_a_sleep_that_ends_past_later_releases_runs_the_latest_of_them() -> None:
+    """At 20 Hz, a sleep towards tick 21 (1.05 s) that returns at 2.01 s (the process was
+    stopped while asleep) runs tick 40 (2.00 s), the latest release, not tick 21 with data of
+    2.01 s: ticks 21–39 count as skipped and the lateness is 10 ms."""
+    t = FakeTime(start=0.0)
+    loop = FixedRateLoop(20.0, 0.0, clock=t.clock, sleep=t.sleep, last_index=100)
+    for _ in range(21):
+        tick = loop.wait()
+        t.work(1e-3)
+    t.overshoot_s = 2.01 - 1.05
+    tick = loop.wait()
+    assert tick is not None and tick.index == 40 and tick.woke_s == pytest.approx(2.01)
+    assert loop.skipped == 19
+    assert loop.max_lateness_s == pytest.approx(0.01)
+
+
+def test_a_stop_seen_on_waking_ends_the_loop_without_counting_that_tick() -> None:
+    """wait(stop) asks stop() after the sleep: once it says yes the loop returns None and the
+    tick it woke for is not counted, so ticks are the ticks run (7 here)."""
+    t = FakeTime(start=0.0)
+    loop = FixedRateLoop(100.0, 0.0, clock=t.clock, sleep=t.sleep, last_index=50)
+    ran: list[int] = []
+
+    def stop() -> bool:
+        return len(ran) >= 7
+
+    while (tick := loop.wait(stop)) is not None:
+        ran.append(tick.index)
+        t.work(1e-3)
+    assert ran == list(range(7)) and loop.ticks == 7 and loop.last_index == 6 and not loop.finished
+
+
 def test_loop_spins_the_last_part_of_its_wait() -> None:
     """With spin_s = 100 µs the loop asks the sleep for 100 µs less than the time to the
     release and polls the clock for the rest: it wakes within one clock read (10 µs here) of

@@ -319,12 +319,14 @@ class _Run:
         reader.refresh()
         return int(reader.value["phase"])
 
-    def _fail(self, module: str, why: str) -> None:
+    def _fail(self, module: str, why: str, seen_s: float | None = None) -> None:
+        """Record the run's first failure (``seen_s``: the monotonic time of the look that
+        found it, default now) and halt the arm."""
         if self.failed is None:
             self.failed = module
             self.reason = f"{module} {why}"
             if not math.isnan(self.t0):
-                self.failed_at = time.monotonic() - self.t0
+                self.failed_at = (time.monotonic() if seen_s is None else seen_s) - self.t0
                 self.halt()
 
     def halt(self) -> None:
@@ -355,6 +357,7 @@ class _Run:
                 f"went stale: no heartbeat for {age * 1e3:.0f} ms, more than "
                 f"{self.options.stall_periods} of its periods ({self.tolerances[module] * 1e3:.1f}"
                 f" ms); its process is {what}",
+                seen_s=now,
             )
             return
 

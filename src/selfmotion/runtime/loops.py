@@ -16,7 +16,8 @@ ended (the next call of :meth:`FixedRateLoop.wait`):
   deadline (the period);
 * **skipped**: if, when tick j's work ends, releases d_{j+1} … d_{i−1} all lie in the past
   (i the latest release ≤ f_j), the loop runs tick i at once and counts the i − j − 1 ticks
-  it never ran as skipped.
+  it never ran as skipped; likewise when a sleep ends past later releases (the process was
+  stopped or starved while asleep), so no tick's work is labelled with a time long gone.
 
 A loop with a ``last_index`` L ends after tick L: a late wake-up skips at most up to L (tick L
 itself runs, late, so a module's final tick is never lost), and :meth:`FixedRateLoop.wait`
@@ -197,9 +198,10 @@ class FixedRateLoop:
         """True once tick ``last_index`` has been returned."""
         return self.last is not None and self.last_index >= self.last
 
-    def wait(self) -> Tick | None:
+    def wait(self, stop: Callable[[], bool] | None = None) -> Tick | None:
         """Sleep until the next release (skipping releases already past) and account for it;
-        None if the loop has returned its last tick."""
+        None if the loop has returned its last tick, or if ``stop()`` (asked on waking) is true:
+        then the tick woken for is not counted, so ``ticks`` are the ticks run."""
         if self.finished:
             return None
         now = self._clock()
@@ -221,8 +223,19 @@ class FixedRateLoop:
                 if d - woke > self.spin_s:
                     self._sleep(d - woke - self.spin_s)
                 woke = self._clock()
+            # A sleep that ended past later releases (the process was stopped or starved while
+            # asleep): run the latest one, so a tick's work is never labelled with an old time.
+            latest = math.floor((woke - self.start_s) * self.rate_hz)
+            if self.last is not None:
+                latest = min(latest, self.last)
+            if latest > k and woke >= self.deadline(latest):
+                self.skipped += latest - k
+                k = latest
+                d = self.deadline(k)
         else:
             woke = now
+        if stop is not None and stop():
+            return None
         self.max_lateness_s = max(self.max_lateness_s, woke - d)
         if self.last_index >= 0:
             err = abs((woke - self._last_woke) - (k - self.last_index) * self.period_s)

@@ -188,13 +188,11 @@ def run_module(
         loop = FixedRateLoop(body.rate_hz, 0.0, clock, last_index=last, spin_s=body.wake_spin_s)
         memory_every = max(int(body.rate_hz), 1)
         state["phase"] = PHASE_RUNNING
-        phase = PHASE_FINISHED
-        while (tick := loop.wait()) is not None:
-            if _stop_requested(control, ctl, config, stop):
-                # The tick woken for stays counted (its lateness was measured); its work is
-                # not done.  Only a loop that ran to its end accounts for all its ticks.
-                phase = PHASE_STOPPED
-                break
+
+        def stop_now() -> bool:
+            return _stop_requested(control, ctl, config, stop)
+
+        while (tick := loop.wait(stop_now)) is not None:
             body.tick(tick, clock)
             loop.fill(state)
             body.extras(state)
@@ -202,6 +200,7 @@ def run_module(
             if loop.ticks % memory_every == 1:
                 state["rss_bytes"], state["peak_rss_bytes"] = _memory_bytes()
             status.write(state)
+        phase = PHASE_FINISHED if loop.finished else PHASE_STOPPED  # stopped: before its end
         loop.fill(state)
         if config.options.realtime_priority is not None:
             # Tear down at ordinary priority: an exiting SCHED_FIFO process would hold a core
