@@ -231,7 +231,7 @@ def test_a_stalled_module_is_named_within_three_of_its_periods_and_the_arm_stops
 def test_a_stalled_recorder_logs_its_hole_as_a_gap(tmp_path: Path) -> None:
     """Recorder frozen 1 s with the launcher's detection out of the way (stall_periods 1000,
     starvation_timeout_s 10 s), so the run completes: samples.csv misses the rows of the
-    freeze, and gaps.csv logs them — one gap starting at the first missing row after the
+    freeze, and gaps.csv logs them — one gap starting at the first row missed around the
     stall, ≥ 18 rows long (the 20 that fall inside the second, less the scheduling slack of one
     row at each end), with the next joints.csv row carrying the same count in gap_rows; the
     rows written and the rows logged missing are exactly the ⌊duration·20 Hz⌋ + 1 scheduled,
@@ -248,7 +248,9 @@ def test_a_stalled_recorder_logs_its_hole_as_a_gap(tmp_path: Path) -> None:
     assert len(big) == 1, gaps
     gap = big[0]
     assert gap["trailing"] == 0
-    assert stall.stopped_s - 1e-9 <= gap["first_time"] <= stall.stopped_s + 1.0 / rate + 1e-9
+    # The first missing row: due at most one period after the SIGSTOP, or just before it if
+    # the recorder had not run that tick yet when it was stopped.
+    assert stall.stopped_s - 2.0 / rate <= gap["first_time"] <= stall.stopped_s + 1.0 / rate
     assert gap["last_time"] >= stall.resumed_s - 2.0 / rate
     joints = Samples.read_csv(outcome.joints_path)
     after = int(np.flatnonzero(joints["time"] > gap["last_time"])[0])

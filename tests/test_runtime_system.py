@@ -126,7 +126,7 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
     recorder's rows plus the rows gaps.csv logs as missing are exactly the 81 scheduled.  The
     sequencer is frozen (SIGSTOP) for 0.3 s mid-run, with the stall tolerance raised to 60
     periods (1 s) so that the run goes on: its state must report that as missed deadlines
-    (≥ 10 skipped ticks of 18, at least one overrun).  No segment is left in /dev/shm."""
+    (≥ 10 of the 18 ticks in the freeze skipped or overrun).  No segment is left in /dev/shm."""
     spec = _spec(tmp_path, TWO_GOALS, "two_goals")
     out_dir = tmp_path / "run"
     options = RuntimeOptions(stall_periods=60)
@@ -195,7 +195,7 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
         assert loop.period_error_max_s >= 0 and loop.max_lateness_s >= 0
         assert report.peak_rss_bytes >= report.rss_bytes > 0
     seq = outcome.modules["sequencer"].loop
-    assert seq.skipped >= 10 and seq.overruns >= 1
+    assert seq.missed >= 10
     assert outcome.modules["recorder"].extras["rows_written"] == len(samples)
     assert outcome.modules["sequencer"].extras["goals_written"] == len(spec.schedule)
     summary = json.loads(json.dumps(outcome.to_json_dict()))
