@@ -240,7 +240,8 @@ def test_killing_the_controller_makes_the_relay_stop_the_arm(tmp_path: Path) -> 
     period error and skipped ticks — and that last command predates the kill; once the host
     loop has latched the stop (one host period) and the velocity has decayed (10 τ), the
     measured joint rates are below 1e-3 rad/s and the joints hold still.  The launcher exits
-    non-zero naming the controller, and no segment is left in /dev/shm."""
+    non-zero naming the controller and halted the arm (which still records the host commands
+    it no longer executes), and no segment is left in /dev/shm."""
     spec = _spec(tmp_path, LONG_SWING.format(duration=3.0), "long_swing")
     options = RuntimeOptions(failure_grace_s=0.6)
     killed: dict[str, float] = {}
@@ -257,9 +258,11 @@ def test_killing_the_controller_makes_the_relay_stop_the_arm(tmp_path: Path) -> 
     assert outcome.failed_module == "controller"
     assert "SIGKILL" in outcome.reason
     assert outcome.modules["controller"].exit_code == -signal.SIGKILL
+    assert outcome.modules["arm"].extras["halted"] == 1
     assert _leftover_segments(_run_prefix(outcome)) == []
     relay = outcome.modules["relay"]
-    assert relay.extras["stale"] == 1 and relay.extras["stale_events"] == 1
+    # ≥ 1: on a loaded machine the controller may also be starved past the watchdog before it.
+    assert relay.extras["stale"] == 1 and relay.extras["stale_events"] >= 1
 
     t_kill = killed["t"]
     joints = Samples.read_csv(outcome.joints_path)

@@ -10,9 +10,11 @@
 4. supervise: the run ends when every module has finished its last tick (experiment time
    ``duration_s``).  A module fails the run when it dies or exits early, or when its
    **heartbeat** (the time of its last tick, published in its state record every tick) goes
-   stale: older than ``stall_periods`` of its own periods while its process is not runnable
-   (stopped — SIGSTOP — or blocked), or older than ``starvation_timeout_s`` while it is
-   runnable but not getting a CPU (Linux tells these apart through ``/proc/<pid>/stat``).  The
+   stale: older than ``stall_periods`` of its own periods while its process is stopped
+   (SIGSTOP, a debugger) or gone, or older than ``starvation_timeout_s`` while it is alive and
+   not stopped — runnable, sleeping or in I/O: kept from its tick by a loaded machine, or hung
+   (Linux tells these apart through ``/proc/<pid>/stat``; elsewhere every overdue heartbeat
+   counts as stopped).  The
    launcher polls often enough to see it within that bound (a quarter of the smallest
    tolerance, 1–20 ms) and, the moment a module fails, **halts the arm** (the control record's
    ``halt``: the arm module stops the arm from its next servo tick and executes nothing more);
@@ -105,6 +107,13 @@ _PROCESS_STATES = {
     "Z": "a zombie",
     "X": "dead",
 }
+
+
+#: States of a process that is alive and not stopped: an overdue heartbeat then means the
+#: machine kept it from its tick (a CPU it waits for; a wake-up delayed on a loaded or virtual
+#: machine — measured here as "sleeping" 17 ms past its release at load 11 on 2 cores) or a
+#: hang, told apart only by how long it lasts.
+_NOT_STOPPED = frozenset("RSDI")
 
 
 def process_state(pid: int) -> str | None:
@@ -346,8 +355,8 @@ class _Run:
             if age is None or age <= self.tolerances[module]:
                 continue
             letter = process_state(proc.pid)
-            if letter == "R" and age <= self.options.starvation_timeout_s:
-                continue  # waiting for a CPU: late, not (yet) stale
+            if letter in _NOT_STOPPED and age <= self.options.starvation_timeout_s:
+                continue  # kept from its tick by the machine: late, not (yet) stale
             age = self._heartbeat_age(module, time.monotonic() - self.t0)  # it may just have ticked
             if age is None or age <= self.tolerances[module]:
                 continue

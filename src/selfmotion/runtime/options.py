@@ -58,13 +58,13 @@ class RuntimeOptions:
         stale_periods + 1 relay periods after the last command was written).
     stall_periods: every module's heartbeat (the time of its last tick, in its state record)
         is stale when it is older than this many of the module's own periods while the
-        module's process is not runnable (stopped, e.g. by SIGSTOP, or blocked in a call);
-        the launcher then halts the arm and fails the run naming the module.  The controller
-        skips its step (sends nothing) while the arm's joint reading is older than this many
-        arm periods.
-    starvation_timeout_s: a module whose heartbeat is overdue while its process is runnable
-        (waiting for a CPU: time sharing on a loaded machine, or a loop that spins) is stale
-        only after this long.  Linux tells the two apart (/proc); elsewhere every overdue
+        module's process is stopped (SIGSTOP, a debugger) or gone; the launcher then halts the
+        arm and fails the run naming the module.  The controller skips its step (sends
+        nothing) while the arm's joint reading is older than this many arm periods.
+    starvation_timeout_s: a module whose heartbeat is overdue while its process is alive and
+        not stopped (runnable, sleeping or in I/O: on a loaded machine a time-shared process
+        can be kept from its tick for tens of milliseconds; or it hangs) is stale only after
+        this long [s].  Linux tells the two cases apart (/proc); elsewhere every overdue
         heartbeat counts as stopped.
     start_lead_s: time between "every module ready" and experiment time 0.
     startup_timeout_s: every module must be ready within this time of being started.
