@@ -11,8 +11,16 @@ Targets on the project's 2-core machine: at 60 Hz the p99 period error < 2 ms; a
 < 0.1 % missed deadlines (the controller); no process above 150 MB resident; memory flat
 over a 10-minute run (``--duration 600``).
 
+Timing depends on what else the machine runs, so ``--repeat N`` runs each rate N times and
+prints the spread (min / median / max) of the controller's missed deadlines and p99 period
+error; the load average before each run is printed with it.  ``--realtime PRIO`` runs the
+modules SCHED_FIFO with priorities by rate from PRIO up (the fastest loop highest).
+``--seqlock`` also measures how fast one process can rewrite a record while two read it (the
+rate the seqlock stress test used to assert).
+
     python benchmarks/bench_runtime.py                  # 20 s per rate
     python benchmarks/bench_runtime.py --duration 600   # the 10-minute memory run
+    python benchmarks/bench_runtime.py --rates 1000 --fast --duration 15 --repeat 3 --realtime 10
     python benchmarks/bench_runtime.py --rates 1000 --out runs/bench
 """
 
@@ -20,14 +28,22 @@ from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing as mp
 import os
+import statistics
 import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from selfmotion.experiment_file import ExperimentSpec, parse_experiment
 from selfmotion.runtime import RunOutcome, RuntimeOptions, StartedSystem, run_processes
+from selfmotion.runtime.layout import RecordLayout, command_dtype
+from selfmotion.runtime.options import module_priorities
+from selfmotion.runtime.seqlock import SeqlockRecord
 
 THETA0 = [0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3]
 GOAL_PERIOD_S = 3.0
@@ -137,6 +153,58 @@ def report(rate_hz: float, outcome: RunOutcome, memory: MemorySampler) -> dict[s
     }
 
 
+SEQLOCK = RecordLayout("joint_command", command_dtype(512), "controller")
+
+
+def _seqlock_reader(name: str, stop: Any) -> None:
+    rec = SeqlockRecord.attach(name, SEQLOCK)
+    out = SEQLOCK.empty()
+    while not stop.is_set():
+        rec.try_read(out, max_attempts=1)
+    rec.close()
+
+
+def _seqlock_writer(name: str, duration_s: float, results: Any) -> None:
+    rec = SeqlockRecord.attach(name, SEQLOCK, writer="controller")
+    buf = SEQLOCK.empty()
+    writes = 0
+    start = time.monotonic()
+    while time.monotonic() - start < duration_s:
+        writes += 1
+        buf["count"] = writes
+        buf["values"] = np.full(512, float(writes))
+        rec.write(buf)
+    results.put(writes / (time.monotonic() - start))
+    rec.close()
+
+
+def seqlock_rate(duration_s: float = 2.0) -> float:
+    """Writes per second of a 4 KB record by one process while two others read it."""
+    ctx = mp.get_context("spawn")
+    rec = SeqlockRecord.create(f"smrt_bench_{os.getpid()}", SEQLOCK, writer="controller")
+    try:
+        stop = ctx.Event()
+        results = ctx.Queue()
+        readers = [ctx.Process(target=_seqlock_reader, args=(rec.name, stop)) for _ in range(2)]
+        for r in readers:
+            r.start()
+        writer = ctx.Process(target=_seqlock_writer, args=(rec.name, duration_s, results))
+        writer.start()
+        rate = float(results.get(timeout=120))
+        writer.join()
+        stop.set()
+        for r in readers:
+            r.join()
+    finally:
+        rec.close()
+        rec.unlink()
+    return rate
+
+
+def _spread(values: list[float]) -> str:
+    return f"min {min(values):.3f}  median {statistics.median(values):.3f}  max {max(values):.3f}"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -145,56 +213,89 @@ def main() -> int:
     parser.add_argument(
         "--rates", type=float, nargs="+", default=[60.0, 1000.0], help="controller rates [Hz]"
     )
+    parser.add_argument("--repeat", type=int, default=1, help="runs per rate (for the spread)")
     parser.add_argument(
         "--realtime",
         type=int,
         default=None,
         metavar="PRIO",
-        help="run the modules SCHED_FIFO at this priority (RuntimeOptions.realtime_priority)",
+        help="run the modules SCHED_FIFO from this priority up, by rate "
+        "(RuntimeOptions.realtime_priority)",
+    )
+    parser.add_argument(
+        "--spin-us",
+        type=float,
+        default=RuntimeOptions().controller_spin_s * 1e6,
+        help="the controller's wake-up spin [µs] (RuntimeOptions.controller_spin_s)",
     )
     parser.add_argument("--out", type=Path, default=None, help="keep the recorded files here")
     parser.add_argument(
         "--fast", action="store_true", help="controller on selfmotion.fast.FastController"
     )
-    args = parser.parse_args()
-    options = RuntimeOptions(realtime_priority=args.realtime, fast_controller=args.fast)
-    print(
-        f"scheduling: {'SCHED_FIFO ' + str(args.realtime) if args.realtime else 'time sharing'}; "
-        f"load average before: {os.getloadavg()[0]:.2f}"
+    parser.add_argument(
+        "--seqlock", action="store_true", help="also measure the seqlock's write rate"
     )
-    results: dict[float, dict[str, float]] = {}
+    args = parser.parse_args()
+    options = RuntimeOptions(
+        realtime_priority=args.realtime,
+        fast_controller=args.fast,
+        controller_spin_s=args.spin_us * 1e-6,
+        startup_timeout_s=600.0,
+    )
+    print(
+        f"scheduling: {f'SCHED_FIFO from {args.realtime}' if args.realtime else 'time sharing'}"
+        f"; controller spin {args.spin_us:g} µs; {os.cpu_count()} CPUs"
+    )
+    if args.seqlock:
+        print(f"seqlock: {seqlock_rate():,.0f} writes/s of a 4 KB record with two readers")
+    results: dict[float, list[dict[str, float]]] = {}
     failed = False
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
         for rate in args.rates:
-            memory = MemorySampler()
             spec = experiment(args.duration, rate)
-            try:
-                outcome = run_processes(
-                    spec, root / f"controller_{rate:g}hz", options, on_started=memory.start
-                )
-            finally:
-                memory.stop()
-            failed |= not outcome.ok
-            results[rate] = report(rate, outcome, memory)
+            priorities = module_priorities(spec, options)
+            if priorities:
+                print(f"priorities by rate: {priorities}")
+            for run in range(args.repeat):
+                memory = MemorySampler()
+                load = os.getloadavg()[0]
+                try:
+                    outcome = run_processes(
+                        spec,
+                        root / f"controller_{rate:g}hz_{run}",
+                        options,
+                        on_started=memory.start,
+                    )
+                finally:
+                    memory.stop()
+                failed |= not outcome.ok
+                print(f"\nrun {run + 1}/{args.repeat}, load average before: {load:.2f}")
+                results.setdefault(rate, []).append(report(rate, outcome, memory))
     print("\n=== targets")
-    for rate, r in results.items():
+    for rate, runs in results.items():
+        missed = [r["controller_missed_pct"] for r in runs]
+        p99 = [r["controller_p99_ms"] for r in runs]
+        worst = max(r["worst_p99_ms"] for r in runs)
+        peak = max(r["peak_mb"] for r in runs)
+        print(f"{rate:g} Hz, {len(runs)} run(s): controller missed deadlines [%] {_spread(missed)}")
+        print(f"{rate:g} Hz, {len(runs)} run(s): controller p99 period error [ms] {_spread(p99)}")
         if rate <= 60.0:
-            verdict = "met" if r["worst_p99_ms"] < 2.0 else "NOT met"
+            verdict = "met" if worst < 2.0 else "NOT met"
             print(
-                f"{rate:g} Hz: controller p99 period error {r['controller_p99_ms']:.3f} ms "
-                f"(worst module {r['worst_p99_ms']:.3f} ms), target < 2 ms: {verdict}"
+                f"{rate:g} Hz: worst module p99 period error {worst:.3f} ms, "
+                f"target < 2 ms: {verdict}"
             )
         if rate >= 1000.0:
-            verdict = "met" if r["controller_missed_pct"] < 0.1 else "NOT met"
+            verdict = "met" if max(missed) < 0.1 else "NOT met"
             print(
-                f"{rate:g} Hz: controller missed deadlines {r['controller_missed_pct']:.3f} %, "
-                f"target < 0.1 %: {verdict}"
+                f"{rate:g} Hz: controller missed deadlines, target < 0.1 %: {verdict} (worst run)"
             )
-        verdict = "met" if r["peak_mb"] < 150 else "NOT met"
+        verdict = "met" if peak < 150 else "NOT met"
+        growth = max(r["growth_mb"] for r in runs)
         print(
-            f"{rate:g} Hz: peak resident {r['peak_mb']:.1f} MB, target < 150 MB: {verdict}; "
-            f"growth after warm-up {r['growth_mb']:+.2f} MB"
+            f"{rate:g} Hz: peak resident {peak:.1f} MB, target < 150 MB: {verdict}; "
+            f"growth after warm-up {growth:+.2f} MB"
         )
     return 1 if failed else 0
 
