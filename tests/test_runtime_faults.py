@@ -1,7 +1,8 @@
 """The stop path of the multi-process system under injected faults (issue 16 §1; paper Sec. 3).
 
 Each test starts the five module processes for real and freezes one of them with SIGSTOP for
-1 s, 1 s into a long self-motion (the arm moving at ~0.4 rad/s).  What must hold on any
+1 s, 1 s into a long self-motion (p: 0 → 1.2; the fastest joint at ≤ 0.4 rad/s then, so its
+travel bound v·(validity + τ) = 0.044 rad is within the 0.06 rad asked for).  What must hold on any
 machine, however loaded:
 
 * a stalled relay: the arm stops by itself within its command validity (its own guard, shown
@@ -13,7 +14,8 @@ machine, however loaded:
 * a stalled recorder leaves a gap logged in gaps.csv, never a silent hole.
 
 Travel is measured from the arm's own readings in joints.csv: θ at the moment of the stall
-(the last reading before it, carried forward with its θ̇) against θ at rest.  Run time: about
+(interpolated between the readings around it; for a stalled arm, its last reading, from which
+it catches up on resume) against θ at rest.  Run time: about
 6 s per test.
 """
 
@@ -49,7 +51,7 @@ record_hz = 20.0
 [[goals]]
 t = 0.0
 dx = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-p = [1.5]
+p = [1.2]
 """
 
 STALL_AT_S = 1.0
@@ -98,10 +100,24 @@ class Stall:
 
 
 def _theta_at(joints: Samples, t: float) -> np.ndarray:
-    """θ at experiment time t from the arm's last reading at or before t, carried on by θ̇."""
+    """θ at experiment time t, interpolated between the arm's readings just before and just
+    after t (its own clock, ``arm_time``).  The arm publishes every 4 ms, so this is where it
+    was, unless the arm itself was kept from running around t (then it is the straight line
+    between what it read before and after)."""
     arm_t = joints["arm_time"]
-    row = int(np.flatnonzero(arm_t <= t)[-1])
-    return joints.vector("theta")[row] + joints.vector("theta_dot")[row] * (t - arm_t[row])
+    theta = joints.vector("theta")
+    before = int(np.flatnonzero(arm_t <= t)[-1])
+    later = np.flatnonzero(arm_t > t)
+    if later.size == 0:
+        return theta[before]
+    after = int(later[0])
+    w = (t - arm_t[before]) / (arm_t[after] - arm_t[before])
+    return theta[before] + w * (theta[after] - theta[before])
+
+
+def _last_reading_before(joints: Samples, t: float) -> np.ndarray:
+    """θ of the arm's last reading at or before t."""
+    return joints.vector("theta")[int(np.flatnonzero(joints["arm_time"] <= t)[-1])]
 
 
 def _at_rest_after(joints: Samples, t: float) -> np.ndarray:
@@ -198,10 +214,11 @@ def test_a_stalled_module_is_named_within_three_of_its_periods_and_the_arm_stops
 ) -> None:
     """SIGSTOP 1 s on one module: the run exits 1 naming it, the reason saying its heartbeat
     went stale with its process stopped, seen within 3 of its periods (+ the launcher's own
-    measured lateness); the arm is halted and at rest, ≤ 0.06 rad from where it was at the
-    stall — also when the stalled module is the arm itself and catches up on resume (once
-    θ jumped 0.52 rad there).  A stalled arm's frozen readings are not stepped on by the
-    controller; a stalled controller trips the relay's watchdog.  /dev/shm is clean."""
+    measured lateness); the arm is halted and at rest, and for the modules in the control
+    path ≤ 0.06 rad from where it was at the stall — also when the stalled module is the arm
+    itself and catches up on resume (once θ jumped 0.52 rad there).  A stalled arm's frozen
+    readings are not stepped on by the controller; a stalled controller trips the relay's
+    watchdog.  /dev/shm is clean."""
     spec = _spec(tmp_path)
     stall = Stall(module)
     options = RuntimeOptions(failure_grace_s=1.5)
@@ -214,13 +231,17 @@ def test_a_stalled_module_is_named_within_three_of_its_periods_and_the_arm_stops
     assert _leftover_segments(outcome) == []
 
     joints = Samples.read_csv(outcome.joints_path)
-    if module == "recorder":
-        return  # its own readings stop with it; the gap test below covers it
-    start = _theta_at(joints, stall.stopped_s)
     settle = VALIDITY_S + SERVO_S + 10 * TAU_S
     rest_from = stall.resumed_s + settle if module == "arm" else stall.stopped_s + settle
     rest = _at_rest_after(joints, rest_from)
-    assert np.abs(rest - start).max() <= MAX_TRAVEL_RAD
+    if module != "recorder":  # the recorder is outside the control loop: the arm moves under
+        # control until the halt, 3 recorder periods (150 ms) on, and its readings stop with it
+        start = (
+            _last_reading_before(joints, stall.stopped_s)
+            if module == "arm"
+            else _theta_at(joints, stall.stopped_s)
+        )
+        assert np.abs(rest - start).max() <= MAX_TRAVEL_RAD
     assert outcome.modules["arm"].extras["halted"] == 1
     if module == "arm":
         assert outcome.modules["controller"].extras["stale_inputs"] >= 1
@@ -310,13 +331,14 @@ def test_runtime_options_are_bounded_to_stated_ranges(field: dict[str, object], 
     [
         (1e6, RuntimeOptions(), "controller_rate_hz"),
         (60.0, RuntimeOptions(relay_rate_hz=5.0), "command_validity_s"),
+        (60.0, RuntimeOptions(relay_rate_hz=15.0), "expire between latches"),
     ],
 )
 def test_run_processes_refuses_rates_it_cannot_run(
     tmp_path: Path, controller_hz: float, options: RuntimeOptions, match: str
 ) -> None:
     """A controller rate beyond 10 kHz, or a relay too slow to renew the arm's command within
-    its validity, is refused before any process starts."""
+    its validity (15 Hz: 67 + 36 ms > 100 ms), is refused before any process starts."""
     spec = _spec(tmp_path, controller_hz=controller_hz)
     with pytest.raises(OptionsError, match=match):
         run_processes(spec, tmp_path / "run", options)

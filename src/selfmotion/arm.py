@@ -25,7 +25,11 @@ structure, deterministic given its options:
   (target velocity 0, so the arm comes to rest with the time constant τ) until a newer command
   is latched; ``command_expiries`` counts the commands that expired.  A command sent without a
   time stamp is held until it is replaced (the lock-step runner's: its one simulated clock
-  drives controller and arm together, so no command can age).
+  drives controller and arm together, so no command can age).  The validity must exceed the
+  host period plus the sender's period (a command can be that old when it is latched): with
+  the 36 ms host loop and a 60 Hz sender that is 53 ms, so the default is 0.1 s.  A joint
+  moving at v when the commands stop travels at most v·(command_validity_s + τ) before it
+  rests: 0.055 rad at 0.5 rad/s, 0.13 rad at the K-1207's 1.2 rad/s limit.
 * :meth:`SimulatedArm.halt`: the stop input a supervisor has on a real controller — stop from
   the next servo tick, without waiting for the host loop, and hold until a newer command is
   sent and latched.

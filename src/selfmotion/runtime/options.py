@@ -50,8 +50,9 @@ class RuntimeOptions:
     arm_rate_hz: the arm process advances the simulated arm and publishes joint readings at
         this rate (its host loop still latches commands at ``ArmOptions.host_rate_hz``).
     relay_rate_hz: the relay (the paper's Control module; 60 Hz in the paper).  It sends the
-        arm one host command per tick, so its period must be shorter than the arm's
-        ``ArmOptions.command_validity_s`` (checked by :func:`module_rates`).
+        arm one host command per tick, so its period plus the arm's host period must be
+        shorter than the arm's ``ArmOptions.command_validity_s`` (checked by
+        :func:`module_rates`).
     sequencer_rate_hz: the sequencer (Monitor_x) checks the goal list at this rate.
     stale_periods: the relay's watchdog: a command older than this many relay periods is stale
         and the relay commands zero velocity (so the arm is commanded to stop at most
@@ -132,21 +133,25 @@ class RuntimeOptions:
 
 def module_rates(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str, float]:
     """Every module's loop rate [Hz] (the controller's and recorder's from ``spec``), checked
-    against :data:`RATE_LIMITS_HZ`; and the relay must renew the arm's command
-    within its validity (relay period < ``spec.arm_options.command_validity_s``).  Raises
-    :class:`OptionsError`."""
+    against :data:`RATE_LIMITS_HZ`; and the relay must renew the arm's command within its
+    validity: a command is latched by the arm's host loop up to one relay period plus one host
+    period after its time stamp, which must be shorter than ``command_validity_s`` (with the
+    defaults 16.7 + 36 ms against 100 ms).  Raises :class:`OptionsError`."""
     for name, value in (
         ("controller_rate_hz", spec.controller_rate_hz),
         ("record_rate_hz", spec.record_rate_hz),
     ):
         low, high = RATE_LIMITS_HZ[name]
         check_number(value, f"{spec.name}: {name}", low=low, high=high)
-    validity = spec.arm_options.command_validity_s
-    if 1.0 / options.relay_rate_hz >= validity:
+    arm = spec.arm_options
+    validity = arm.command_validity_s
+    renewal_s = 1.0 / options.relay_rate_hz + 1.0 / arm.host_rate_hz
+    if renewal_s >= validity:
         raise OptionsError(
-            f"relay_rate_hz = {options.relay_rate_hz:g}: the relay's period must be shorter than "
-            f"the arm's command_validity_s = {validity:g} s, or every command expires before "
-            "the next one"
+            f"relay_rate_hz = {options.relay_rate_hz:g}: a command can be up to one relay period "
+            f"plus one host period ({renewal_s * 1e3:.1f} ms) old when the arm's host loop "
+            f"latches it, which must be shorter than the arm's command_validity_s = "
+            f"{validity:g} s, or commands expire between latches"
         )
     return {
         ARM: float(options.arm_rate_hz),
