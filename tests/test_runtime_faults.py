@@ -169,6 +169,36 @@ def test_a_stalled_relay_fails_the_run_and_the_arm_stops_within_its_command_vali
     assert outcome.modules["arm"].extras["halted"] == 1
 
 
+def test_a_killed_relay_fails_the_run_and_the_arm_stops_within_its_command_validity(
+    tmp_path: Path,
+) -> None:
+    """Relay killed (SIGKILL) mid-swing — once the arm went on 0.26 rad until shutdown: the run
+    exits 1 naming the relay as killed, the arm is halted, at rest from validity + 10 τ after
+    the kill on, ≤ 0.06 rad from where it was at the kill."""
+    spec = _spec(tmp_path)
+    killed: dict[str, float] = {}
+
+    def kill(started: StartedSystem) -> None:
+        def run() -> None:
+            time.sleep(max(started.t0_s + STALL_AT_S - time.monotonic(), 0.0))
+            os.kill(started.pids["relay"], signal.SIGKILL)
+            killed["t"] = time.monotonic() - started.t0_s
+
+        threading.Thread(target=run, daemon=True).start()
+
+    outcome = run_processes(
+        spec, tmp_path / "run", RuntimeOptions(failure_grace_s=1.0), on_started=kill
+    )
+    assert outcome.exit_code == EXIT_MODULE_FAILED
+    assert outcome.failed_module == "relay" and "SIGKILL" in outcome.reason
+    assert _leftover_segments(outcome) == []
+    joints = Samples.read_csv(outcome.joints_path)
+    start = _theta_at(joints, killed["t"])
+    rest = _at_rest_after(joints, killed["t"] + VALIDITY_S + SERVO_S + 10 * TAU_S)
+    assert np.abs(rest - start).max() <= MAX_TRAVEL_RAD
+    assert outcome.modules["arm"].extras["halted"] == 1
+
+
 def test_the_arm_stops_by_itself_when_the_relay_stalls_and_nothing_else_acts(
     tmp_path: Path,
 ) -> None:
@@ -191,9 +221,11 @@ def test_the_arm_stops_by_itself_when_the_relay_stalls_and_nothing_else_acts(
 
     joints = Samples.read_csv(outcome.joints_path)
     t = joints["arm_time"]
-    frozen = joints["time"] < stall.resumed_s  # rows up to the resume hold the last command
-    last_command_s = float(joints["received_time"][frozen][-1])
-    assert last_command_s <= stall.stopped_s
+    # The relay's last command before the stall: the arm holds it through the stall, so it is
+    # the newest one stamped before the SIGSTOP.
+    stamps = joints["received_time"]
+    last_command_s = float(stamps[stamps <= stall.stopped_s].max())
+    assert np.all(stamps[(t > stall.stopped_s) & (t < stall.resumed_s)] == last_command_s)
     assert np.all(joints["expired"][t < last_command_s + VALIDITY_S - 1e-3] == 0)
     during = (t >= last_command_s + VALIDITY_S + SERVO_S) & (t < stall.resumed_s)
     assert during.sum() >= 10

@@ -5,7 +5,8 @@ tests of the suite: about 20 s in all on the 2-core machine (an end-to-end run o
 run with the controller killed, two interrupted runs in a subprocess, a run whose controller
 fails while starting; the option checks take milliseconds).  Nothing here asserts
 how fast anything is; where a bound involves time it is stated in the modules' own periods
-and widened by the jitter the modules themselves report.
+and widened by the jitter the modules themselves report.  The stop path under stalled
+modules (SIGSTOP on each) is in tests/test_runtime_faults.py.
 """
 
 from __future__ import annotations
