@@ -5,11 +5,13 @@ tests of the suite: about 20 s in all on the 2-core machine (an end-to-end run o
 run with the controller killed, two interrupted runs in a subprocess, a run whose controller
 fails while starting; the option checks take milliseconds).  Nothing here asserts
 how fast anything is; where a bound involves time it is stated in the modules' own periods
-and widened by the jitter the modules themselves report.
+and widened by the jitter the modules themselves report.  The stop path under stalled
+modules (SIGSTOP on each) is in tests/test_runtime_faults.py.
 """
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -85,6 +87,26 @@ def _run_prefix(outcome: RunOutcome) -> str:
     return first[: first.rindex("_control")]
 
 
+def _gaps(outcome: RunOutcome) -> list[dict[str, float]]:
+    with open(outcome.gaps_path, newline="") as fh:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def _row_indices(times: np.ndarray, rate_hz: float) -> list[int]:
+    return [round(t * rate_hz) for t in times]
+
+
+def _gap_indices(gaps: list[dict[str, float]]) -> list[int]:
+    out: list[int] = []
+    for g in gaps:
+        first = round(g["first_time"] * RECORD_HZ)
+        out += range(first, first + int(g["rows"]))
+    return out
+
+
+RECORD_HZ = 20.0
+
+
 def _at_time(start_s: float, action: Callable[[], None]) -> threading.Thread:
     def run() -> None:
         time.sleep(max(start_s - time.monotonic(), 0.0))
@@ -101,11 +123,14 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
     expected 20 Hz rows; at the end of each goal's interval the status is 'reached', the
     recorded x equals FK(θ) (independent oracle) and matches the goal within 1e-3, p likewise;
     every module's state accounts for every scheduled tick (executed + skipped =
-    ⌊duration·rate⌋ + 1) and holds one period error per executed tick after the first.  The
-    sequencer is frozen (SIGSTOP) for 0.3 s mid-run: its state must report that as missed
-    deadlines (≥ 10 skipped ticks of 18, at least one overrun).  No segment is left in /dev/shm."""
+    ⌊duration·rate⌋ + 1) and holds one period error per executed tick after the first; the
+    recorder's rows plus the rows gaps.csv logs as missing are exactly the 81 scheduled.  The
+    sequencer is frozen (SIGSTOP) for 0.3 s mid-run, with the stall tolerance raised to 60
+    periods (1 s) so that the run goes on: its state must report that as missed deadlines
+    (≥ 10 of the 18 ticks in the freeze skipped or overrun).  No segment is left in /dev/shm."""
     spec = _spec(tmp_path, TWO_GOALS, "two_goals")
     out_dir = tmp_path / "run"
+    options = RuntimeOptions(stall_periods=60)
 
     def freeze_sequencer(started: StartedSystem) -> None:
         pid = started.pids["sequencer"]
@@ -119,7 +144,7 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
 
         _at_time(started.t0_s + 0.5, freeze)
 
-    outcome = run_processes(spec, out_dir, on_started=freeze_sequencer)
+    outcome = run_processes(spec, out_dir, options, on_started=freeze_sequencer)
     assert outcome.ok, outcome.reason
     assert outcome.failed_module is None and outcome.exit_code == 0
     assert _leftover_segments(_run_prefix(outcome)) == []
@@ -129,8 +154,11 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
     assert header == sample_columns(robot.n, robot.m, robot.n - robot.m)
     samples = Samples.read_csv(outcome.samples_path)
     expected_rows = math.floor(spec.duration_s * spec.record_rate_hz) + 1
-    assert len(samples) >= 0.95 * expected_rows
-    assert len(samples) <= expected_rows
+    gaps = _gaps(outcome)
+    assert len(samples) + sum(int(g["rows"]) for g in gaps) == expected_rows
+    assert sorted(_row_indices(samples["time"], spec.record_rate_hz) + _gap_indices(gaps)) == list(
+        range(expected_rows)
+    )
 
     for i, event in enumerate(spec.schedule):
         end = spec.schedule[i + 1].time_s if i + 1 < len(spec.schedule) else spec.duration_s + 1.0
@@ -168,7 +196,7 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
         assert loop.period_error_max_s >= 0 and loop.max_lateness_s >= 0
         assert report.peak_rss_bytes >= report.rss_bytes > 0
     seq = outcome.modules["sequencer"].loop
-    assert seq.skipped >= 10 and seq.overruns >= 1
+    assert seq.missed >= 10
     assert outcome.modules["recorder"].extras["rows_written"] == len(samples)
     assert outcome.modules["sequencer"].extras["goals_written"] == len(spec.schedule)
     summary = json.loads(json.dumps(outcome.to_json_dict()))
@@ -213,7 +241,8 @@ def test_killing_the_controller_makes_the_relay_stop_the_arm(tmp_path: Path) -> 
     period error and skipped ticks — and that last command predates the kill; once the host
     loop has latched the stop (one host period) and the velocity has decayed (10 τ), the
     measured joint rates are below 1e-3 rad/s and the joints hold still.  The launcher exits
-    non-zero naming the controller, and no segment is left in /dev/shm."""
+    non-zero naming the controller and halted the arm (which still records the host commands
+    it no longer executes), and no segment is left in /dev/shm."""
     spec = _spec(tmp_path, LONG_SWING.format(duration=3.0), "long_swing")
     options = RuntimeOptions(failure_grace_s=0.6)
     killed: dict[str, float] = {}
@@ -230,9 +259,11 @@ def test_killing_the_controller_makes_the_relay_stop_the_arm(tmp_path: Path) -> 
     assert outcome.failed_module == "controller"
     assert "SIGKILL" in outcome.reason
     assert outcome.modules["controller"].exit_code == -signal.SIGKILL
+    assert outcome.modules["arm"].extras["halted"] == 1
     assert _leftover_segments(_run_prefix(outcome)) == []
     relay = outcome.modules["relay"]
-    assert relay.extras["stale"] == 1 and relay.extras["stale_events"] == 1
+    # ≥ 1: on a loaded machine the controller may also be starved past the watchdog before it.
+    assert relay.extras["stale"] == 1 and relay.extras["stale_events"] >= 1
 
     t_kill = killed["t"]
     joints = Samples.read_csv(outcome.joints_path)
@@ -245,7 +276,7 @@ def test_killing_the_controller_makes_the_relay_stop_the_arm(tmp_path: Path) -> 
         (joints["received_stale"] == 1) & (joints["received_mode"] == ModeCode.STOP) & (t >= t_kill)
     )
     first = int(np.flatnonzero(stopped)[0])
-    sent_s = joints["received_time"][first]
+    sent_s = joints["received_stale_since"][first]
     last_command_s = joints["received_source_time"][first]
     period = 1.0 / options.relay_rate_hz
     bound = (

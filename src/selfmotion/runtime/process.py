@@ -11,7 +11,8 @@ Life of a module (one OS process, started by the launcher)::
 
 Real time: before reporting ready a module runs a full garbage collection and freezes what
 survives (``gc.freeze``); with ``RuntimeOptions.realtime_priority`` it ticks under SCHED_FIFO
-and returns to ordinary scheduling before it tears down.
+at its priority by rate (:func:`~.options.module_priorities`: the faster loop preempts the
+slower) and returns to ordinary scheduling before it tears down.
 
 Signals: SIGINT is ignored (a terminal's Ctrl-C reaches the whole process group; only the
 launcher acts on it, and stops the modules in order); SIGTERM requests a clean stop.  Modules
@@ -48,7 +49,7 @@ from .layout import (
     system_layouts,
 )
 from .loops import Clock, FixedRateLoop, Tick
-from .options import ModuleConfig
+from .options import ModuleConfig, module_priorities
 from .seqlock import SeqlockRecord
 
 _GO_POLL_S = 0.002
@@ -67,6 +68,12 @@ class ModuleBody(abc.ABC):
     @abc.abstractmethod
     def rate_hz(self) -> float:
         """The module's loop rate [Hz]."""
+
+    @property
+    def wake_spin_s(self) -> float:
+        """How long before each release the loop stops sleeping and spins [s] (see
+        :mod:`.loops`); 0 by default."""
+        return 0.0
 
     def setup(self) -> None:  # noqa: B027 - optional hook
         """Work before the module reports ready (no clock yet: experiment time is 0)."""
@@ -155,8 +162,9 @@ def run_module(
 
     try:
         publish(PHASE_STARTING)
-        if config.options.realtime_priority is not None:
-            _set_realtime(config.options.realtime_priority)
+        priorities = module_priorities(config.spec, config.options)
+        if priorities is not None:
+            _set_realtime(priorities[config.module])
         body = make_body(config, records)
         body.setup()
         body.extras(state)
@@ -176,18 +184,15 @@ def run_module(
         def clock() -> float:
             return time.monotonic() - t0
 
-        loop = FixedRateLoop(body.rate_hz, 0.0, clock)
         last = int(np.floor(float(ctl["duration_s"]) * body.rate_hz + 1e-9))
+        loop = FixedRateLoop(body.rate_hz, 0.0, clock, last_index=last, spin_s=body.wake_spin_s)
         memory_every = max(int(body.rate_hz), 1)
         state["phase"] = PHASE_RUNNING
-        phase = PHASE_FINISHED
-        while True:
-            tick = loop.wait()
-            if _stop_requested(control, ctl, config, stop):
-                phase = PHASE_STOPPED
-                break
-            if tick.index > last:
-                break
+
+        def stop_now() -> bool:
+            return _stop_requested(control, ctl, config, stop)
+
+        while (tick := loop.wait(stop_now)) is not None:
             body.tick(tick, clock)
             loop.fill(state)
             body.extras(state)
@@ -195,8 +200,8 @@ def run_module(
             if loop.ticks % memory_every == 1:
                 state["rss_bytes"], state["peak_rss_bytes"] = _memory_bytes()
             status.write(state)
-            if tick.index == last:
-                break
+        phase = PHASE_FINISHED if loop.finished else PHASE_STOPPED  # stopped: before its end
+        loop.fill(state)
         if config.options.realtime_priority is not None:
             # Tear down at ordinary priority: an exiting SCHED_FIFO process would hold a core
             # against the modules still ticking.
