@@ -22,6 +22,7 @@ it catches up on resume) against θ at rest.  Run time: about
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import os
 import signal
@@ -370,7 +371,8 @@ def test_run_processes_refuses_rates_it_cannot_run(
     tmp_path: Path, controller_hz: float, options: RuntimeOptions, match: str
 ) -> None:
     """A controller rate beyond 10 kHz, or a relay too slow to renew the arm's command within
-    its validity (15 Hz: 67 + 36 ms > 100 ms), is refused before any process starts."""
-    spec = _spec(tmp_path, controller_hz=controller_hz)
+    its validity (15 Hz: 67 + 36 ms > 100 ms), is refused before any process starts.  (An
+    experiment file refuses such a rate itself; a spec built in code reaches the runtime.)"""
+    spec = dataclasses.replace(_spec(tmp_path), controller_rate_hz=controller_hz)
     with pytest.raises(OptionsError, match=match):
         run_processes(spec, tmp_path / "run", options)

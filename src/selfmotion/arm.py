@@ -38,7 +38,9 @@ structure, deterministic given its options:
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -102,15 +104,21 @@ class ArmReading:
     theta_dot: FloatArray
 
 
-class SimulatedArm:
-    """The simulated host interface: :meth:`send` a command, :meth:`advance` time, :meth:`read`.
+class HostInterface(ABC):
+    """An arm's host interface (module docstring): :meth:`send` a command, :meth:`advance`
+    time, :meth:`read` the joints.  The host loop — latching, command validity, :meth:`halt`,
+    the target velocity of a latched command — is here; a subclass is the plant behind it
+    (:meth:`_servo`, one servo step, and :meth:`read`): :class:`SimulatedArm` the kinematic
+    first-order servo, :class:`selfmotion.mujoco_arm.MujocoArm` rigid-body physics.
 
     Counters: ``commands_latched`` (host ticks so far), ``speed_saturations`` and
     ``limit_stops`` (servo steps), ``command_expiries`` (commands that outlived their validity)
     and ``halts`` (see the module docstring).
     """
 
-    def __init__(self, robot: Chain, theta0: FloatArray, options: ArmOptions | None = None) -> None:
+    def __init__(self, robot: Chain, theta0: Any, options: ArmOptions | None = None) -> None:
+        if not isinstance(robot, Chain):
+            raise InvalidInputError(f"robot: expected a Chain, got {type(robot).__name__}")
         self.robot = robot
         self.options = options or ArmOptions()
         th = robot.check_joints(theta0, "theta0")
@@ -121,8 +129,7 @@ class SimulatedArm:
             raise JointLimitError(f"theta0 is outside the position limits: {th}")
         self._lower, self._upper = lim[:, 0], lim[:, 1]
         self._speed = robot.speed_limits
-        self._theta = th.copy()
-        self._theta_dot = np.zeros(robot.n)
+        self._theta0 = th.copy()
         self._time = 0.0
         self._servo_step = 0
         self._host_period = 1.0 / self.options.host_rate_hz
@@ -222,12 +229,15 @@ class SimulatedArm:
             self._servo_step += 1
             self._time = t_next
 
-    def _servo(self, h: float) -> None:
+    def _target_velocity(self, theta: FloatArray) -> FloatArray:
+        """θ̇* of the executed command at θ: the velocity command; for a position command
+        clip(k_p (θ_cmd − θ), ±θ̇_max); 0 for stop.  A velocity command beyond a speed limit is
+        saturated at the limit and counted in ``speed_saturations`` (module docstring)."""
         cmd = self.active_command
         if cmd.mode == "velocity":
             target = cmd.values
         elif cmd.mode == "position":
-            target = self.options.position_gain_per_s * (cmd.values - self._theta)
+            target = self.options.position_gain_per_s * (cmd.values - theta)
             target = np.clip(target, -self._speed, self._speed)
         else:
             target = np.zeros(self.robot.n)
@@ -235,6 +245,28 @@ class SimulatedArm:
         if over.any():
             self.speed_saturations += 1
             target = np.clip(target, -self._speed, self._speed)
+        return np.asarray(target, dtype=np.float64)
+
+    @abstractmethod
+    def _servo(self, h: float) -> None:
+        """Advance the plant by one servo step of h [s] under :attr:`active_command`."""
+
+    @abstractmethod
+    def read(self) -> ArmReading:
+        """Measured joints and velocities at the current time."""
+
+
+class SimulatedArm(HostInterface):
+    """The simulated (kinematic) arm: the first-order velocity servo of the module docstring
+    behind :class:`HostInterface`."""
+
+    def __init__(self, robot: Chain, theta0: Any, options: ArmOptions | None = None) -> None:
+        super().__init__(robot, theta0, options)
+        self._theta = self._theta0.copy()
+        self._theta_dot = np.zeros(robot.n)
+
+    def _servo(self, h: float) -> None:
+        target = self._target_velocity(self._theta)
         a = math.exp(-h / self.options.velocity_time_constant_s)
         tau = self.options.velocity_time_constant_s
         # Exact integral of the first-order response over the step.

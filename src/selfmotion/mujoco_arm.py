@@ -30,6 +30,10 @@ unsaturated joint follows θ̇* with the kinematic arm's first-order response). 
 the stated torque limits (:func:`torque_limits`); every physics step in which a joint's torque
 had to be limited is counted in ``torque_saturations`` — nothing is clipped silently.
 
+**Host loop.**  Latching, command validity (a time-stamped command expires, and the arm stops
+by itself), :meth:`~selfmotion.arm.HostInterface.halt` and the counters are the simulated
+arm's own (:class:`~selfmotion.arm.HostInterface`).
+
 **Limits.**  A position command beyond a position limit raises :class:`JointLimitError` when
 it is sent, as on the simulated arm; the model's joint ranges are enforced by MuJoCo's limit
 constraint and ``limit_stops`` counts the physics steps in which a joint was at or past one.
@@ -46,10 +50,9 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from ._validate import FloatArray, as_finite_array, check_number, is_number
-from .arm import ArmOptions, ArmReading
-from .control.records import JointCommand
-from .errors import InvalidInputError, JointLimitError, ModelError, SelfMotionError
+from ._validate import FloatArray, as_finite_array, check_number
+from .arm import ArmOptions, ArmReading, HostInterface
+from .errors import InvalidInputError, ModelError, SelfMotionError
 from .kinematics import Chain
 
 #: The pip extra that installs MuJoCo.
@@ -226,11 +229,13 @@ def torque_limits(robot: Chain, physics: PhysicsOptions | None = None) -> FloatA
     return 2.5 * worst + 5.0
 
 
-class MujocoArm:
-    """The MuJoCo arm with :class:`~selfmotion.arm.SimulatedArm`'s interface (module docstring).
+class MujocoArm(HostInterface):
+    """The MuJoCo arm behind :class:`~selfmotion.arm.HostInterface` (module docstring): the
+    host loop, command validity, :meth:`halt` and the counters are the simulated arm's; the
+    plant is rigid-body physics stepped at ``ArmOptions.servo_rate_hz``.
 
-    Counters: ``commands_latched`` (host ticks), ``speed_saturations``, ``torque_saturations``
-    and ``limit_stops`` (physics steps).  ``torques`` is the last joint torque applied [N·m].
+    Extra counter: ``torque_saturations`` (physics steps in which a torque limit bound).
+    ``torques`` is the last joint torque applied [N·m or N].
     """
 
     def __init__(
@@ -240,20 +245,9 @@ class MujocoArm:
         options: ArmOptions | None = None,
         physics: PhysicsOptions | None = None,
     ) -> None:
-        if not isinstance(robot, Chain):
-            raise InvalidInputError(f"robot: expected a Chain, got {type(robot).__name__}")
+        super().__init__(robot, theta0, options)
         mujoco = _mujoco()
-        self.robot = robot
-        self.options = options or ArmOptions()
         self.physics = physics or PhysicsOptions()
-        th = robot.check_joints(theta0, "theta0")
-        if th.ndim != 1:
-            raise InvalidInputError(f"theta0: expected shape ({robot.n},), got {th.shape}")
-        lim = robot.position_limits
-        if np.any(th < lim[:, 0]) or np.any(th > lim[:, 1]):
-            raise JointLimitError(f"theta0 is outside the position limits: {th}")
-        self._lower, self._upper = lim[:, 0], lim[:, 1]
-        self._speed = robot.speed_limits
         if not np.all(np.isfinite(self._speed)):
             raise ModelError(f"{robot.name!r}: MujocoArm needs a speed limit on every joint")
         self.torque_limits = torque_limits(robot, self.physics)
@@ -261,35 +255,15 @@ class MujocoArm:
             self.model = mujoco.MjModel.from_xml_string(build_mjcf(robot, self.physics))
         except ValueError as exc:
             raise ModelError(f"{robot.name!r}: MuJoCo did not compile the model: {exc}") from exc
-        self.model.opt.timestep = 1.0 / self.options.servo_rate_hz
+        self.model.opt.timestep = self._servo_period
         self.data = mujoco.MjData(self.model)
-        self.data.qpos[:] = th
+        self.data.qpos[:] = self._theta0
         mujoco.mj_forward(self.model, self.data)
         self._mujoco = mujoco
         self._M = np.zeros((robot.n, robot.n))
         self._legacy_full_m = hasattr(self.data, "qM")
-        self._step = 0
-        self._host_period = 1.0 / self.options.host_rate_hz
-        self._servo_period = 1.0 / self.options.servo_rate_hz
-        self._next_host = 0.0
-        self._pending = JointCommand.stop(robot.n)
-        self._active = self._pending
-        self._rng = np.random.default_rng(self.options.seed)
         self.torques = np.zeros(robot.n)
-        self.speed_saturations = 0
         self.torque_saturations = 0
-        self.limit_stops = 0
-        self.commands_latched = 0
-
-    @property
-    def time_s(self) -> float:
-        """Simulated time [s] (physics steps × the step)."""
-        return self._step * self._servo_period
-
-    @property
-    def active_command(self) -> JointCommand:
-        """The command the servos execute (latched at the last host tick)."""
-        return self._active
 
     def hand_pose(self) -> FloatArray:
         """The hand's pose in the base frame from MuJoCo's own kinematics (the ``hand`` site)."""
@@ -299,59 +273,12 @@ class MujocoArm:
         T[:3, 3] = self.data.site_xpos[site]
         return T
 
-    def send(self, command: JointCommand) -> None:
-        """Queue a command for the next host tick; a position command beyond a position limit
-        raises :class:`JointLimitError` (as :meth:`SimulatedArm.send`)."""
-        if not isinstance(command, JointCommand):
-            raise InvalidInputError(
-                f"command: expected a JointCommand, got {type(command).__name__}"
-            )
-        if command.values.shape != (self.robot.n,):
-            raise InvalidInputError(
-                f"command: expected {self.robot.n} joint values, got {command.values.shape}"
-            )
-        if command.mode == "position":
-            bad = (command.values < self._lower) | (command.values > self._upper)
-            if bad.any():
-                joints = [int(i) + 1 for i in np.flatnonzero(bad)]
-                raise JointLimitError(f"position command beyond the limits on joints {joints}")
-        self._pending = command
-
-    def advance(self, until_s: float) -> None:
-        """Run host ticks and physics steps up to ``until_s`` [s] (the last step at or before
-        it); a host tick falls on the first step at or after its time."""
-        if not (is_number(until_s) and math.isfinite(until_s)):
-            raise InvalidInputError(f"advance: expected a finite time [s], got {until_s!r}")
-        if until_s < self.time_s - 1e-12:
-            raise InvalidInputError(f"advance: time goes backwards ({until_s} < {self.time_s})")
-        while (self._step + 1) * self._servo_period <= until_s + 1e-12:
-            if self.time_s + 1e-12 >= self._next_host:
-                self._active = self._pending
-                self.commands_latched += 1
-                self._next_host += self._host_period
-            self._physics_step()
-
-    def _target_velocity(self, theta: FloatArray) -> FloatArray:
-        cmd = self._active
-        if cmd.mode == "velocity":
-            target = cmd.values
-        elif cmd.mode == "position":
-            target = self.options.position_gain_per_s * (cmd.values - theta)
-            target = np.clip(target, -self._speed, self._speed)
-        else:
-            target = np.zeros(self.robot.n)
-        if np.any(np.abs(target) > self._speed):
-            self.speed_saturations += 1
-            target = np.clip(target, -self._speed, self._speed)
-        return np.asarray(target, dtype=np.float64)
-
-    def _physics_step(self) -> None:
+    def _servo(self, h: float) -> None:
         mj, model, data = self._mujoco, self.model, self.data
         # mj_step1 computes M(θ) and c(θ, θ̇) at the current state; mj_step2 integrates with
         # the torque applied in between (MuJoCo's split step for controllers).
         mj.mj_step1(model, data)
-        theta = np.array(data.qpos)
-        target = self._target_velocity(theta)
+        target = self._target_velocity(np.array(data.qpos))
         if self._legacy_full_m:  # MuJoCo 3: mj_fullM(m, dst, qM); 4: mj_fullM(m, d, dst)
             mj.mj_fullM(model, self._M, data.qM)
         else:
@@ -366,7 +293,6 @@ class MujocoArm:
         data.qfrc_applied[:] = tau
         self.torques = tau
         mj.mj_step2(model, data)
-        self._step += 1
         if np.any(data.qpos >= self._upper) or np.any(data.qpos <= self._lower):
             self.limit_stops += 1
 
