@@ -370,3 +370,88 @@ def test_malformed_chain_descriptions_raise_model_error(build, words: str) -> No
     with pytest.raises(sm.ModelError) as info:
         build()
     assert words in str(info.value)
+
+
+_SEVEN = [0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7]
+
+
+@pytest.mark.parametrize(
+    ("theta", "words"),
+    [
+        (np.array([str(v) for v in _SEVEN]), "expected real numbers"),
+        ([str(v) for v in _SEVEN], "expected real numbers"),
+        (np.ones(7, dtype=bool), "booleans"),
+        ([True, False, True, False, True, False, True], "booleans"),
+        ([True, *_SEVEN[1:]], "booleans"),  # NumPy would make this a float array
+        ([[0.0] * 6 + [False]] * 2, "booleans"),
+        (np.array(_SEVEN) + 1e-3j, "complex"),
+        ([complex(v) for v in _SEVEN], "complex"),
+        (np.array(["2024-01-01"] * 7, dtype="datetime64[D]"), "datetime64"),
+        (np.array(_SEVEN, dtype=object), "object"),
+        (np.array([*_SEVEN[:6], 1e300]), "beyond ±1e+06"),
+        (np.array([*_SEVEN[:6], -1.5e6]), "beyond ±1e+06"),
+    ],
+)
+def test_joint_vectors_that_are_not_real_bounded_numbers_are_refused(
+    theta: object, words: str
+) -> None:
+    """Strings, booleans (also one bool among floats), complex numbers, dates, objects and
+    |θ_i| > MAX_JOINT_VALUE: every single-configuration and batched entry, and Controller.start,
+    raise InvalidInputError naming the field (NumPy would have converted most of them)."""
+    robot = sm.models.panda()
+    calls = (robot.fk, robot.jacobian, robot.fk_and_jacobian, robot.task_jacobian)
+    for call in calls:
+        with pytest.raises(sm.InvalidInputError, match="theta") as info:
+            call(theta)
+        assert words in str(info.value)
+    with pytest.raises(sm.InvalidInputError, match="theta"):
+        sm.Controller(robot).start(theta)
+
+
+def test_joint_values_up_to_the_bound_and_integers_are_accepted() -> None:
+    """|θ_i| = MAX_JOINT_VALUE exactly, integer arrays, float32 and lists of ints give the FK of
+    the same values as float64."""
+    robot = sm.models.panda()
+    edge = np.array([*_SEVEN[:6], sm.kinematics.MAX_JOINT_VALUE])
+    np.testing.assert_array_equal(robot.fk(edge), robot.fk(edge.tolist()))
+    ints = np.arange(-3, 4)
+    expected = robot.fk(ints.astype(np.float64))
+    for value in (ints, ints.tolist(), ints.astype(np.int32)):
+        np.testing.assert_array_equal(robot.fk(value), expected)
+    np.testing.assert_array_equal(
+        robot.fk(np.array(_SEVEN, dtype=np.float32)),
+        robot.fk(np.array(_SEVEN, dtype=np.float32).astype(np.float64)),
+    )
+
+
+def test_an_axis_whose_length_overflows_is_normalised_and_zero_axes_are_refused() -> None:
+    """Joint axis (1e308, 1e308, 0): |a| = inf in floating point, yet the stored axis is
+    (1, 1, 0)/√2; (0, 0, 0) and (1e-13, 0, 0) (shorter than MIN_AXIS_NORM) raise ModelError."""
+    joint = sm.Joint("j", "revolute", np.array([1e308, 1e308, 0.0]))
+    np.testing.assert_allclose(joint.axis, [2**-0.5, 2**-0.5, 0.0], rtol=1e-15)
+    for axis in ([0.0, 0.0, 0.0], [1e-13, 0.0, 0.0], [np.inf, 0.0, 0.0]):
+        with pytest.raises(sm.ModelError, match="axis"):
+            sm.Joint("j", "revolute", np.array(axis))
+
+
+def test_more_joints_than_the_limit_are_refused_before_they_are_built() -> None:
+    """A DH table of MAX_JOINTS + 1 rows: ModelError stating the limit."""
+    rows = [(0.1, 0.0, 0.0, 0.0)] * (sm.kinematics.MAX_JOINTS + 1)
+    with pytest.raises(sm.ModelError, match="at most 1000"):
+        sm.Chain.from_dh(rows)
+
+
+def test_builder_options_are_keyword_only_and_misspellings_are_refused() -> None:
+    """from_dh/from_poe take their options by keyword (one ChainOptions definition); an unknown
+    key raises ModelError listing the valid ones."""
+    import inspect
+
+    params = inspect.signature(sm.Chain.from_dh).parameters
+    assert list(params) == ["rows", "convention", "options"]
+    assert params["options"].kind is inspect.Parameter.VAR_KEYWORD
+    assert set(sm.kinematics.ChainOptions.__optional_keys__) == {
+        "joint_kinds", "base", "tool", "position_limits", "speed_limits", "task", "name",
+        "joint_names",
+    }  # fmt: skip
+    with pytest.raises(sm.ModelError, match=r"unknown option.*'speed_limit'.*speed_limits"):
+        sm.Chain.from_poe([[0, 0, 1]] * 6, [[0, 0, 0]] * 6, speed_limit=[1.0] * 6)  # type: ignore[call-arg]

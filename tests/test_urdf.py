@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 import selfmotion as sm
-from selfmotion.kinematics import rot_z
+from selfmotion.kinematics import MAX_JOINTS, rot_z, urdf
 from selfmotion.lie import inverse_pose
 
 BASE, TIP = "panda_link0", "panda_link8"
@@ -146,3 +148,158 @@ def test_a_limit_that_is_not_a_number_names_the_file_and_joint(
     path.write_text(text)
     with pytest.raises(sm.ModelError, match=r"panda_joint1.*limit lower"):
         sm.Chain.from_urdf(path, "panda_link0", "panda_link8")
+
+
+# ----------------------------------------------------------------------------- text and options
+def test_urdf_text_and_bytes_give_the_chain_of_the_file(panda_urdf: Path) -> None:
+    """from_urdf on the file's text (str) and its bytes builds the chain the path builds."""
+    from_path = sm.Chain.from_urdf(panda_urdf, BASE, TIP)
+    thetas = _configs(from_path, 20)
+    for source in (panda_urdf.read_text(), panda_urdf.read_bytes(), str(panda_urdf)):
+        chain = sm.Chain.from_urdf(source, BASE, TIP)
+        assert chain.joint_names == from_path.joint_names
+        np.testing.assert_array_equal(chain.fk(thetas), from_path.fk(thetas))
+
+
+def test_a_misspelt_option_raises_model_error_listing_the_options(panda_urdf: Path) -> None:
+    """An unknown keyword (``taks=``) is refused, not ignored: ModelError naming the options."""
+    with pytest.raises(sm.ModelError, match=r"unknown option.*'taks'.*allow_gripper_joints"):
+        sm.Chain.from_urdf(panda_urdf, BASE, TIP, taks=None)  # type: ignore[call-arg]
+
+
+def _with_fingers(panda_urdf: Path) -> str:
+    """The Panda file with franka_ros' two finger joints under panda_hand (the second mimics)."""
+    fingers = """
+  <link name="panda_leftfinger"/>
+  <link name="panda_rightfinger"/>
+  <joint name="panda_finger_joint1" type="prismatic">
+    <parent link="panda_hand"/><child link="panda_leftfinger"/>
+    <origin xyz="0 0 0.0584" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit effort="20" lower="0.0" upper="0.04" velocity="0.2"/>
+  </joint>
+  <joint name="panda_finger_joint2" type="prismatic">
+    <parent link="panda_hand"/><child link="panda_rightfinger"/>
+    <origin xyz="0 0 0.0584" rpy="0 0 0"/><axis xyz="0 -1 0"/>
+    <limit effort="20" lower="0.0" upper="0.04" velocity="0.2"/>
+    <mimic joint="panda_finger_joint1"/>
+  </joint>
+</robot>"""
+    return panda_urdf.read_text().replace("</robot>", fingers)
+
+
+def test_a_path_through_a_gripper_finger_is_refused_suggesting_the_hand(panda_urdf: Path) -> None:
+    """Tip panda_leftfinger: ModelError naming panda_finger_joint1 and suggesting
+    tip_link='panda_hand' (a controller would otherwise move the finger as an arm joint)."""
+    text = _with_fingers(panda_urdf)
+    with pytest.raises(sm.ModelError) as info:
+        sm.Chain.from_urdf(text, BASE, "panda_leftfinger")
+    assert "['panda_finger_joint1']" in str(info.value)
+    assert "tip_link='panda_hand'" in str(info.value)
+    hand = sm.Chain.from_urdf(text, BASE, "panda_hand")
+    assert hand.n == 7
+
+
+def test_allow_gripper_joints_keeps_the_finger_as_a_prismatic_joint(panda_urdf: Path) -> None:
+    """With allow_gripper_joints=True the finger is the chain's 8th (prismatic) joint."""
+    chain = sm.Chain.from_urdf(
+        _with_fingers(panda_urdf), BASE, "panda_leftfinger", allow_gripper_joints=True
+    )
+    assert chain.n == 8
+    assert chain.joint_names[-1] == "panda_finger_joint1"
+    assert not chain.is_revolute[-1]
+
+
+# ----------------------------------------------------------------------------- hostile files
+def _chain_text(joints: list[tuple[str, str, str]], links: list[str]) -> str:
+    body = "".join(f'<link name="{name}"/>' for name in links)
+    for name, parent, child in joints:
+        body += (
+            f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="{child}"/><limit lower="-1" upper="1"/></joint>'
+        )
+    return f'<robot name="r">{body}</robot>'
+
+
+class _HangError(Exception):
+    pass
+
+
+def _within(seconds: int, call: Any) -> Any:
+    """``call()`` under SIGALRM: a call that would hang fails the test instead."""
+
+    def expire(signum: int, frame: Any) -> None:
+        raise _HangError(f"no answer within {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(seconds)
+    try:
+        return call()
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+@pytest.mark.parametrize(
+    ("joints", "tip", "words"),
+    [
+        ([("j1", "a", "b"), ("j2", "b", "c"), ("j3", "c", "b")], "c", "link 'b' has two parent"),
+        ([("j1", "b", "c"), ("j2", "c", "b")], "c", "['j1', 'j2'] form a loop"),
+        ([("j1", "a", "b"), ("j2", "c", "d"), ("j3", "d", "c")], "b", "form a loop"),
+        ([("j1", "a", "b"), ("j2", "b", "b")], "b", "'b' as both parent and child"),
+    ],
+)
+def test_a_urdf_that_is_not_a_tree_is_refused_at_once(
+    joints: list[tuple[str, str, str]], tip: str, words: str
+) -> None:
+    """A loop of joints (on the path or elsewhere) or a joint from a link to itself: ModelError
+    naming it within 5 s (the walk used to run forever)."""
+    text = _chain_text(joints, ["a", "b", "c", "d"])
+    with pytest.raises(sm.ModelError) as info:
+        _within(5, lambda: sm.Chain.from_urdf(text, "a", tip))
+    assert words in str(info.value)
+
+
+def test_a_urdf_of_a_hundred_thousand_joints_is_refused_within_seconds() -> None:
+    """10⁵ joints (> MAX_JOINTS = 1000): ModelError stating the limit, well within 30 s."""
+    count = 100_000
+    links = [f"l{i}" for i in range(count + 1)]
+    joints = [(f"j{i}", f"l{i}", f"l{i + 1}") for i in range(count)]
+    text = _chain_text(joints, links)
+    with pytest.raises(sm.ModelError, match=r"100000 <joint> elements; at most 1000"):
+        _within(30, lambda: sm.Chain.from_urdf(text, "l0", f"l{count}"))
+
+
+def test_a_thousand_joint_urdf_is_read() -> None:
+    """MAX_JOINTS joints in a line are accepted (the limit is inclusive)."""
+    count = MAX_JOINTS
+    joints = [(f"j{i}", f"l{i}", f"l{i + 1}") for i in range(count)]
+    chain = sm.Chain.from_urdf(
+        _chain_text(joints, [f"l{i}" for i in range(count + 1)]), "l0", f"l{count}"
+    )
+    assert chain.n == count
+
+
+def test_a_file_larger_than_the_limit_is_refused_before_parsing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A file (or text) over MAX_URDF_BYTES: ModelError stating the size and the limit."""
+    monkeypatch.setattr(urdf, "MAX_URDF_BYTES", 100)
+    text = _chain_text([("j", "a", "b")], ["a", "b"]) + " " * 100
+    path = tmp_path / "big.urdf"
+    path.write_text(text)
+    for source in (path, text):
+        with pytest.raises(sm.ModelError, match=r"more than 100 accepted"):
+            sm.Chain.from_urdf(source, "a", "b")
+
+
+def test_an_axis_of_huge_entries_is_normalised_not_zeroed() -> None:
+    """axis "1e308 1e308 0": |a| overflows, yet the unit axis is (1, 1, 0)/√2 (scaled first);
+    "0 0 0" stays refused."""
+    text = _JOINT.format(
+        type="revolute", extra='<axis xyz="1e308 1e308 0"/><limit lower="-1" upper="1"/>'
+    )
+    chain = sm.Chain.from_urdf(text, "a", "b", task=sm.TaskSpace("point", (0,)))
+    np.testing.assert_allclose(chain.joints[0].axis, [2**-0.5, 2**-0.5, 0.0], rtol=1e-15)
+    zero = _JOINT.format(type="revolute", extra='<axis xyz="0 0 0"/><limit lower="-1" upper="1"/>')
+    with pytest.raises(sm.ModelError, match="axis"):
+        sm.Chain.from_urdf(zero, "a", "b", task=sm.TaskSpace("point", (0,)))

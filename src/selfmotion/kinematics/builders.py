@@ -1,9 +1,18 @@
-"""Builders that reduce DH tables and product-of-exponentials data to a :class:`Chain`."""
+"""Builders that reduce DH tables and product-of-exponentials data to a chain's description.
+
+Each builder is a plain function returning a :class:`ChainDescription` (the joints, the tool,
+the task and the name: everything :class:`~selfmotion.kinematics.Chain` is made of), so the
+intermediate can be inspected and this module needs nothing above :mod:`.joint`.
+``Chain.from_dh`` / ``Chain.from_poe`` are these functions followed by ``Chain(...)``.
+
+The options the builders share are one keyword-only set, :class:`ChainOptions`.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, Literal
+from dataclasses import dataclass
+from typing import Any, Literal, TypedDict, Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -11,10 +20,50 @@ from numpy.typing import ArrayLike
 from .._validate import FloatArray
 from ..errors import InvalidInputError, ModelError
 from ..lie import check_pose
+from .joint import Joint, JointKind, check_joint_count
 from .task import TaskSpace
 
-if TYPE_CHECKING:
-    from .chain import Chain, Joint, JointKind
+
+class ChainOptions(TypedDict, total=False):
+    """The keyword-only options of :meth:`Chain.from_dh` and :meth:`Chain.from_poe` (and of
+    :func:`describe_dh` / :func:`describe_poe`); every key may be left out.
+
+    ``joint_kinds``: "revolute" (the default) or "prismatic" per joint.
+    ``base``: a constant (4, 4) base transform [m], folded into the first joint's origin.
+    ``tool``: the (4, 4) transform after the last joint [m] (identity by default).
+    ``position_limits``: (n, 2) [lower, upper] [rad or m] (±inf by default).
+    ``speed_limits``: (n,) largest |θ̇| [rad/s or m/s] (inf by default).
+    ``task``: the :class:`TaskSpace` (spatial by default).
+    ``name``: the chain's name ("dh-chain" / "poe-chain" by default).
+    ``joint_names``: n unique names ("joint1", "joint2", ... by default).
+    """
+
+    joint_kinds: Sequence[JointKind] | None
+    base: Any
+    tool: Any
+    position_limits: Any
+    speed_limits: Any
+    task: TaskSpace | None
+    name: str
+    joint_names: Sequence[str] | None
+
+
+@dataclass(frozen=True, eq=False)
+class ChainDescription:
+    """What a chain is made of: its joints (base folded into the first origin), the tool
+    transform T_tool [m], the task space and a name (``Chain(*fields)`` builds it)."""
+
+    joints: tuple[Joint, ...]
+    tool: FloatArray
+    task: TaskSpace
+    name: str
+
+
+def check_options(options: dict[str, Any], allowed: frozenset[str], where: str) -> None:
+    """Refuse keys of ``options`` outside ``allowed`` (a misspelt option is not ignored)."""
+    unknown = sorted(set(options) - allowed)
+    if unknown:
+        raise ModelError(f"{where}: unknown option(s) {unknown}; options are {sorted(allowed)}")
 
 
 def rot_x(a: float) -> FloatArray:
@@ -40,7 +89,8 @@ def translation(p: Sequence[float] | FloatArray) -> FloatArray:
     return T
 
 
-def _pose_or_identity(value: Any, name: str) -> FloatArray:
+def pose_or_identity(value: Any, name: str) -> FloatArray:
+    """``value`` checked as a pose (a :class:`ModelError` if it is not one), or I₄ for None."""
     if value is None:
         return np.eye(4)
     try:
@@ -78,62 +128,61 @@ def _names(n: int, joint_names: Sequence[str] | None) -> list[str]:
 
 
 def assemble(
-    cls: type[Chain],
     lefts: list[FloatArray],
     rights: list[FloatArray],
     axes: list[FloatArray],
     offsets: list[float],
     kinds: list[JointKind],
-    names: list[str],
-    base: FloatArray,
-    tool: FloatArray,
-    position_limits: FloatArray,
-    speed_limits: FloatArray,
-    task: TaskSpace | None,
-    name: str,
-) -> Chain:
-    """A chain from per-joint A_i = left_i · M_i(θ_i) · right_i, base and tool.
+    default_name: str,
+    options: ChainOptions,
+) -> ChainDescription:
+    """The description of A_i = left_i · M_i(θ_i) · right_i, with the base and tool of
+    ``options``.
 
     Each ``right_i`` is folded into the next joint's origin (and the last into the tool), so the
     stored form is A_i = L_i M_i(θ_i) with L_1 = base · left_1 (Eq. 54).
     """
-    from .chain import Chain as _Chain
-    from .chain import Joint as _Joint
-
+    n = len(lefts)
+    check_joint_count(n, "the description")
+    pl, sl = _limits(n, options.get("position_limits"), options.get("speed_limits"))
+    names = _names(n, options.get("joint_names"))
     joints: list[Joint] = []
-    carry = base
-    for i in range(len(lefts)):
+    carry = pose_or_identity(options.get("base"), "base")
+    for i in range(n):
         joints.append(
-            _Joint(
+            Joint(
                 name=names[i],
                 kind=kinds[i],
                 axis=axes[i],
                 origin=carry @ lefts[i],
                 offset=float(offsets[i]),
-                lower=float(position_limits[i, 0]),
-                upper=float(position_limits[i, 1]),
-                speed_limit=float(speed_limits[i]),
+                lower=float(pl[i, 0]),
+                upper=float(pl[i, 1]),
+                speed_limit=float(sl[i]),
             )
         )
         carry = rights[i]
-    chain_cls = cls if cls is not None else _Chain
-    return chain_cls(tuple(joints), carry @ tool, task or TaskSpace(), name)
+    tool = carry @ pose_or_identity(options.get("tool"), "tool")
+    task = options.get("task") or TaskSpace()
+    return ChainDescription(tuple(joints), tool, task, options.get("name", default_name))
 
 
-def chain_from_dh(
-    cls: type[Chain],
+_CHAIN_OPTIONS = ChainOptions.__optional_keys__
+
+
+def describe_dh(
     rows: ArrayLike,
-    convention: Literal["standard", "modified"],
-    joint_kinds: Sequence[JointKind] | None,
-    base: Any,
-    tool: Any,
-    position_limits: Any,
-    speed_limits: Any,
-    task: TaskSpace | None,
-    name: str,
-    joint_names: Sequence[str] | None,
-) -> Chain:
-    """See :meth:`Chain.from_dh`."""
+    convention: Literal["standard", "modified"] = "standard",
+    **options: Unpack[ChainOptions],
+) -> ChainDescription:
+    """The chain of Denavit–Hartenberg rows ``(a, alpha, d, theta_offset)`` [m, rad].
+
+    standard: A_i = Rot_z(θ_i + offset) Trans_z(d) Trans_x(a) Rot_x(α);
+    modified (Craig): A_i = Rot_x(α_{i−1}) Trans_x(a_{i−1}) Rot_z(θ_i + offset) Trans_z(d_i),
+    with row i holding (a_{i−1}, α_{i−1}, d_i, offset_i).  For a prismatic joint θ_i adds to d
+    and the row's fourth entry is its constant θ.  ``options``: :class:`ChainOptions`.
+    """
+    check_options(dict(options), _CHAIN_OPTIONS, "from_dh")
     table = np.asarray(rows, dtype=np.float64)
     if table.ndim != 2 or table.shape[1] != 4 or table.shape[0] == 0:
         raise ModelError(
@@ -144,8 +193,7 @@ def chain_from_dh(
     if convention not in ("standard", "modified"):
         raise ModelError(f"DH convention must be 'standard' or 'modified', got {convention!r}")
     n = table.shape[0]
-    kinds = _kinds(n, joint_kinds)
-    pl, sl = _limits(n, position_limits, speed_limits)
+    kinds = _kinds(n, options.get("joint_kinds"))
     lefts, rights, offsets = [], [], []
     z = np.array([0.0, 0.0, 1.0])
     for (a, alpha, d, theta), kind in zip(table, kinds, strict=True):
@@ -158,37 +206,19 @@ def chain_from_dh(
         else:
             lefts.append(rot_x(alpha) @ translation([a, 0.0, 0.0]) @ fixed)
             rights.append(translation([0.0, 0.0, d]))
-    return assemble(
-        cls,
-        lefts,
-        rights,
-        [z] * n,
-        offsets,
-        kinds,
-        _names(n, joint_names),
-        _pose_or_identity(base, "base"),
-        _pose_or_identity(tool, "tool"),
-        pl,
-        sl,
-        task,
-        name,
-    )
+    return assemble(lefts, rights, [z] * n, offsets, kinds, "dh-chain", options)
 
 
-def chain_from_poe(
-    cls: type[Chain],
-    axes: ArrayLike,
-    offsets: ArrayLike,
-    joint_kinds: Sequence[JointKind] | None,
-    base: Any,
-    tool: Any,
-    position_limits: Any,
-    speed_limits: Any,
-    task: TaskSpace | None,
-    name: str,
-    joint_names: Sequence[str] | None,
-) -> Chain:
-    """See :meth:`Chain.from_poe`."""
+def describe_poe(
+    axes: ArrayLike, offsets: ArrayLike, **options: Unpack[ChainOptions]
+) -> ChainDescription:
+    """The chain A_i = Trans(p_{i−1,i}) · Rot(h_i, θ_i) of axes h_i and offsets p_{i−1,i} [m].
+
+    Axes and offsets are expressed in the base frame at the zero pose (the IK-Geo style
+    description used for the RRC K-1207); ``tool`` is the transform after the last joint.
+    ``options``: :class:`ChainOptions`.
+    """
+    check_options(dict(options), _CHAIN_OPTIONS, "from_poe")
     h = np.asarray(axes, dtype=np.float64)
     p = np.asarray(offsets, dtype=np.float64)
     if h.ndim != 2 or h.shape[1] != 3 or h.shape[0] == 0:
@@ -198,19 +228,12 @@ def chain_from_poe(
     if not (np.all(np.isfinite(h)) and np.all(np.isfinite(p))):
         raise ModelError("axes/offsets: contain NaN or infinite values")
     n = h.shape[0]
-    pl, sl = _limits(n, position_limits, speed_limits)
     return assemble(
-        cls,
         [translation(pi) for pi in p],
         [np.eye(4)] * n,
         list(h),
         [0.0] * n,
-        _kinds(n, joint_kinds),
-        _names(n, joint_names),
-        _pose_or_identity(base, "base"),
-        _pose_or_identity(tool, "tool"),
-        pl,
-        sl,
-        task,
-        name,
+        _kinds(n, options.get("joint_kinds")),
+        "poe-chain",
+        options,
     )

@@ -27,66 +27,59 @@ v_i is the velocity of the point at the base origin (the tool does not enter J).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+import os
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import FloatArray, as_finite_array
+from .._validate import FloatArray
 from ..errors import InvalidInputError, ModelError
 from ..lie import check_pose, hat, hat_se3
+from .builders import ChainDescription, ChainOptions, describe_dh, describe_poe
+from .joint import MAX_JOINTS, Joint, JointKind, check_joint_count
 from .task import TaskSpace
+from .urdf import UrdfOptions, describe_urdf
 
-JointKind = Literal["revolute", "prismatic"]
+__all__ = ["MAX_JOINTS", "MAX_JOINT_VALUE", "Chain", "Joint", "JointKind"]
+
+#: Largest |θ_i| a joint vector may hold [rad or m]: beyond it sin/cos have lost every digit
+#: (and no real joint travels 10⁶ rad or 1000 km), so such a vector is a caller's mistake.
+MAX_JOINT_VALUE = 1e6
 
 
-@dataclass(frozen=True)
-class Joint:
-    """One joint of a chain: A(θ) = origin · M(θ + offset) about/along ``axis`` (unit, local).
+def _holds_bool(value: Any) -> bool:
+    """True when a (nested) list or tuple holds a bool, which NumPy would turn into 0.0 / 1.0."""
+    if isinstance(value, list | tuple):
+        return any(_holds_bool(v) for v in value)
+    return isinstance(value, bool | np.bool_)
 
-    ``lower``/``upper`` are position limits [rad or m] (±inf for none), ``speed_limit`` is the
-    largest |θ̇| [rad/s or m/s] (inf for none).
+
+def as_joint_array(value: Any, name: str) -> FloatArray:
+    """``value`` as a float64 array of real joint values, each finite with |θ_i| ≤
+    :data:`MAX_JOINT_VALUE` [rad or m].
+
+    Refused with :class:`InvalidInputError` naming ``name``: strings, booleans, complex numbers
+    (NumPy would drop the imaginary part), dates and times, objects; NaN, ±inf and magnitudes
+    beyond the bound.  Integers are accepted (as floats).
     """
-
-    name: str
-    kind: JointKind
-    axis: FloatArray
-    origin: FloatArray = field(default_factory=lambda: np.eye(4))
-    offset: float = 0.0
-    lower: float = -np.inf
-    upper: float = np.inf
-    speed_limit: float = np.inf
-
-    def __post_init__(self) -> None:
-        if self.kind not in ("revolute", "prismatic"):
-            raise ModelError(
-                f"joint {self.name!r}: kind must be revolute or prismatic, got {self.kind!r}"
-            )
-        axis = np.asarray(self.axis, dtype=np.float64)
-        if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-12:
-            raise ModelError(
-                f"joint {self.name!r}: axis must be a finite non-zero 3-vector, got {axis}"
-            )
-        object.__setattr__(self, "axis", axis / np.linalg.norm(axis))
-        try:
-            origin = check_pose(self.origin, f"joint {self.name!r} origin")
-        except InvalidInputError as exc:
-            raise ModelError(str(exc)) from exc
-        object.__setattr__(self, "origin", origin)
-        if not np.isfinite(self.offset):
-            raise ModelError(f"joint {self.name!r}: offset must be finite, got {self.offset}")
-        if np.isnan(self.lower) or np.isnan(self.upper) or not self.lower < self.upper:
-            raise ModelError(
-                f"joint {self.name!r}: need lower < upper position limits, "
-                f"got [{self.lower}, {self.upper}]"
-            )
-        if np.isnan(self.speed_limit) or self.speed_limit <= 0.0:
-            raise ModelError(
-                f"joint {self.name!r}: speed limit must be > 0, got {self.speed_limit}"
-            )
+    arr = value if isinstance(value, np.ndarray) else np.asarray(value)
+    if arr.dtype.kind not in "fiu" or (not isinstance(value, np.ndarray) and _holds_bool(value)):
+        raise InvalidInputError(
+            f"{name}: expected real numbers (floats or integers) for the joints, got "
+            f"{'booleans' if arr.dtype.kind == 'b' or _holds_bool(value) else arr.dtype} "
+            f"in {value!r}"
+        )
+    arr = np.asarray(arr, dtype=np.float64)
+    if not np.all(np.abs(arr) <= MAX_JOINT_VALUE):
+        what = (
+            "NaN or infinite values"
+            if not np.all(np.isfinite(arr))
+            else f"values beyond ±{MAX_JOINT_VALUE:g} rad or m (the largest joint value taken)"
+        )
+        raise InvalidInputError(f"{name}: contains {what}: {arr}")
+    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +111,7 @@ class Chain:
     def __post_init__(self) -> None:
         if len(self.joints) == 0:
             raise ModelError("a chain needs at least one joint")
+        check_joint_count(len(self.joints), f"chain {self.name!r}")
         names = [j.name for j in self.joints]
         if len(set(names)) != len(names):
             raise ModelError(f"joint names must be unique, got {names}")
@@ -174,8 +168,10 @@ class Chain:
 
     # ------------------------------------------------------------------ helpers
     def check_joints(self, theta: Any, name: str = "theta") -> FloatArray:
-        """θ as float array of shape (n,) or (N, n), finite; otherwise ``InvalidInputError``."""
-        arr = as_finite_array(theta, name)
+        """θ as float array of shape (n,) or (N, n); otherwise ``InvalidInputError`` naming
+        ``name``.  The values must be real numbers (not strings, booleans, complex numbers or
+        dates), finite, and at most :data:`MAX_JOINT_VALUE` = 10⁶ [rad or m] in magnitude."""
+        arr = as_joint_array(theta, name)
         if arr.ndim not in (1, 2) or arr.shape[-1] != self.n:
             raise InvalidInputError(
                 f"{name}: expected shape ({self.n},) or (N, {self.n}) for the {self.n} joints of "
@@ -333,18 +329,17 @@ class Chain:
 
     # ------------------------------------------------------------------ builders
     @classmethod
+    def from_description(cls, description: ChainDescription) -> Chain:
+        """The chain of a builder's :class:`~selfmotion.kinematics.builders.ChainDescription`."""
+        d = description
+        return cls(d.joints, d.tool, d.task, d.name)
+
+    @classmethod
     def from_dh(
         cls,
         rows: ArrayLike,
         convention: Literal["standard", "modified"] = "standard",
-        joint_kinds: Sequence[JointKind] | None = None,
-        base: Any | None = None,
-        tool: Any | None = None,
-        position_limits: Any | None = None,
-        speed_limits: Any | None = None,
-        task: TaskSpace | None = None,
-        name: str = "dh-chain",
-        joint_names: Sequence[str] | None = None,
+        **options: Unpack[ChainOptions],
     ) -> Chain:
         """A chain from Denavit–Hartenberg rows ``(a, alpha, d, theta_offset)`` [m, rad].
 
@@ -352,75 +347,43 @@ class Chain:
         modified (Craig): A_i = Rot_x(α_{i−1}) Trans_x(a_{i−1}) Rot_z(θ_i + offset) Trans_z(d_i),
         with row i holding (a_{i−1}, α_{i−1}, d_i, offset_i).  For a prismatic joint θ_i adds to d
         and the row's fourth entry is its constant θ.
-        """
-        from .builders import chain_from_dh
 
-        return chain_from_dh(
-            cls,
-            rows,
-            convention,
-            joint_kinds,
-            base,
-            tool,
-            position_limits,
-            speed_limits,
-            task,
-            name,
-            joint_names,
-        )
+        Keyword-only ``options`` (:class:`~selfmotion.kinematics.ChainOptions`): joint_kinds,
+        base, tool, position_limits [rad or m], speed_limits [rad/s or m/s], task, name,
+        joint_names.
+        """
+        return cls.from_description(describe_dh(rows, convention, **options))
 
     @classmethod
     def from_poe(
-        cls,
-        axes: ArrayLike,
-        offsets: ArrayLike,
-        joint_kinds: Sequence[JointKind] | None = None,
-        base: Any | None = None,
-        tool: Any | None = None,
-        position_limits: Any | None = None,
-        speed_limits: Any | None = None,
-        task: TaskSpace | None = None,
-        name: str = "poe-chain",
-        joint_names: Sequence[str] | None = None,
+        cls, axes: ArrayLike, offsets: ArrayLike, **options: Unpack[ChainOptions]
     ) -> Chain:
         """A chain A_i = Trans(p_{i−1,i}) · Rot(h_i, θ_i) from axes h_i and offsets p_{i−1,i} [m].
 
         Axes and offsets are expressed in the base frame at the zero pose (the IK-Geo style
         description used for the RRC K-1207); ``tool`` is the transform after the last joint.
+        Keyword-only ``options``: as :meth:`from_dh`.
         """
-        from .builders import chain_from_poe
-
-        return chain_from_poe(
-            cls,
-            axes,
-            offsets,
-            joint_kinds,
-            base,
-            tool,
-            position_limits,
-            speed_limits,
-            task,
-            name,
-            joint_names,
-        )
+        return cls.from_description(describe_poe(axes, offsets, **options))
 
     @classmethod
     def from_urdf(
         cls,
-        path: str | Path,
+        source: str | bytes | os.PathLike[str],
         base_link: str,
         tip_link: str,
-        task: TaskSpace | None = None,
-        tool: Any | None = None,
+        **options: Unpack[UrdfOptions],
     ) -> Chain:
-        """The serial chain from ``base_link`` down to ``tip_link`` of a URDF file.
+        """The serial chain from ``base_link`` down to ``tip_link`` of a URDF: ``source`` is a
+        path or the URDF's XML text (a str starting with "<", or bytes).
 
         Fixed joints are folded into the constant transforms; ``continuous`` joints get no
-        position limits; URDF ``velocity`` limits become speed limits.
+        position limits; URDF ``velocity`` limits become speed limits.  Keyword-only
+        ``options`` (:class:`~selfmotion.kinematics.urdf.UrdfOptions`): task, tool, name,
+        allow_gripper_joints.  A path that passes gripper finger joints, a file that is not a
+        tree or is too large raise :class:`ModelError` (see :mod:`selfmotion.kinematics.urdf`).
         """
-        from .urdf import chain_from_urdf
-
-        return chain_from_urdf(cls, path, base_link, tip_link, task, tool)
+        return cls.from_description(describe_urdf(source, base_link, tip_link, **options))
 
 
 def _replace(joint: Joint, **changes: Any) -> Joint:

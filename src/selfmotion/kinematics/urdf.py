@@ -1,20 +1,61 @@
-"""URDF reading with the standard library's XML parser: the serial path between two links."""
+"""URDF reading with the standard library's XML parser: the serial path between two links.
+
+:func:`describe_urdf` reads a URDF (a path, or the XML text itself) and returns the
+:class:`~selfmotion.kinematics.builders.ChainDescription` of the path from ``base_link`` down
+to ``tip_link``; ``Chain.from_urdf`` builds the chain from it.
+
+What the reader refuses (:class:`ModelError`, naming what was wrong):
+
+* a file over :data:`MAX_URDF_BYTES` or with more than :data:`~.joint.MAX_JOINTS` ``<joint>``
+  elements (the work stays bounded whatever file it is handed);
+* a file that is not a tree: a link with two parent joints, a joint whose parent is its child,
+  a loop of joints (the loop is named);
+* joint types other than revolute, continuous, prismatic and fixed; mimic joints on the path;
+  non-finite numbers, an axis that cannot be normalised (zero, or overflowing);
+* **gripper joints on the path**: a movable joint whose name or child link contains "finger",
+  "gripper", "jaw" or "knuckle", or that another joint mimics, would become an arm joint the
+  controller moves in its null space.  The error names the joints and suggests the link above
+  them as ``tip_link``; ``allow_gripper_joints=True`` keeps them as ordinary joints.
+"""
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 
 from .._validate import FloatArray
 from ..errors import ModelError
-from .builders import _pose_or_identity, translation
+from .builders import ChainDescription, check_options, pose_or_identity, translation
+from .joint import MAX_JOINTS, Joint
 from .task import TaskSpace
 
-if TYPE_CHECKING:
-    from .chain import Chain, Joint
+#: Largest URDF accepted [bytes] (a 1000-joint file with inertias is well under 2 MB).
+MAX_URDF_BYTES = 32 * 1024 * 1024
+#: Substrings (lower case) of a joint's or its child link's name that mark a gripper joint.
+GRIPPER_WORDS = ("finger", "gripper", "jaw", "knuckle")
+
+
+class UrdfOptions(TypedDict, total=False):
+    """The keyword-only options of :meth:`Chain.from_urdf` / :func:`describe_urdf`.
+
+    ``task``: the :class:`TaskSpace` (spatial by default).
+    ``tool``: a (4, 4) transform [m] applied after ``tip_link`` (identity by default).
+    ``name``: the chain's name (the URDF's robot name by default).
+    ``allow_gripper_joints``: keep gripper finger joints on the path as arm joints instead of
+    refusing them (False by default; see the module docstring).
+    """
+
+    task: TaskSpace | None
+    tool: Any
+    name: str
+    allow_gripper_joints: bool
+
+
+_URDF_OPTIONS = UrdfOptions.__optional_keys__
 
 
 def rpy_matrix(rpy: FloatArray) -> FloatArray:
@@ -52,66 +93,167 @@ def _origin(elem: ET.Element, where: str) -> FloatArray:
     return T
 
 
-def chain_from_urdf(
-    cls: type[Chain],
-    path: str | Path,
-    base_link: str,
-    tip_link: str,
-    task: TaskSpace | None,
-    tool: Any,
-) -> Chain:
-    """See :meth:`Chain.from_urdf`."""
-    from .chain import Joint as _Joint
+def _is_text(source: str | bytes | os.PathLike[str]) -> bool:
+    if isinstance(source, bytes):
+        return True
+    return isinstance(source, str) and source.lstrip().startswith("<")
 
-    path = Path(path)
+
+def _read(source: str | bytes | os.PathLike[str]) -> tuple[ET.Element, str]:
+    """The parsed root and a label for messages (the path, or "URDF text")."""
+    if isinstance(source, bytes) or _is_text(source):
+        label = "URDF text"
+        data = source if isinstance(source, bytes) else str(source).encode()
+        if len(data) > MAX_URDF_BYTES:
+            raise ModelError(f"{label}: {len(data)} bytes, more than {MAX_URDF_BYTES} accepted")
+    else:
+        path = Path(source)
+        label = str(path)
+        try:
+            size = path.stat().st_size
+            if size > MAX_URDF_BYTES:
+                raise ModelError(f"{label}: {size} bytes, more than {MAX_URDF_BYTES} accepted")
+            data = path.read_bytes()
+        except OSError as exc:
+            raise ModelError(f"cannot read URDF {label!r}: {exc}") from exc
     try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as exc:
-        raise ModelError(f"cannot read URDF {str(path)!r}: {exc}") from exc
-    if root.tag != "robot":
-        raise ModelError(f"{path}: root element is <{root.tag}>, expected <robot>")
-    links = {link.get("name") for link in root.findall("link")}
-    for name, role in ((base_link, "base_link"), (tip_link, "tip_link")):
-        if name not in links:
-            raise ModelError(
-                f"{path}: {role} {name!r} is not a link of the URDF "
-                f"(links: {sorted(map(str, links))})"
-            )
+        root = ET.fromstring(data)
+    except ET.ParseError as exc:
+        raise ModelError(f"cannot read URDF {label!r}: {exc}") from exc
+    return root, label
+
+
+def _parent_joints(joints: list[ET.Element], label: str) -> dict[str, ET.Element]:
+    """child link → the joint above it, checking that the joints form a forest (no link with
+    two parents, no joint from a link to itself, no loop)."""
     parent_joint: dict[str, ET.Element] = {}
-    for joint in root.findall("joint"):
+    parent_of: dict[str, str] = {}
+    for joint in joints:
         child = joint.find("child")
         parent = joint.find("parent")
         if child is None or parent is None:
-            raise ModelError(f"{path}: joint {joint.get('name')!r} lacks a parent or child")
+            raise ModelError(f"{label}: joint {joint.get('name')!r} lacks a parent or child")
         cname = child.get("link")
-        if cname is None:
-            raise ModelError(f"{path}: joint {joint.get('name')!r} has a child without a link name")
+        pname = parent.get("link")
+        if cname is None or pname is None:
+            raise ModelError(
+                f"{label}: joint {joint.get('name')!r} has a parent or child without a link name"
+            )
+        if cname == pname:
+            raise ModelError(
+                f"{label}: joint {joint.get('name')!r} has link {cname!r} as both parent and "
+                "child; URDF must be a tree"
+            )
         if cname in parent_joint:
-            raise ModelError(f"{path}: link {cname!r} has two parent joints; URDF must be a tree")
+            raise ModelError(f"{label}: link {cname!r} has two parent joints; URDF must be a tree")
         parent_joint[cname] = joint
+        parent_of[cname] = pname
+    # Every link has at most one parent, so a loop is a walk upward that meets itself.
+    done: set[str] = set()
+    for start in parent_of:
+        walk: list[str] = []
+        on_walk: set[str] = set()
+        link: str | None = start
+        while link is not None and link not in done:
+            if link in on_walk:
+                loop = [*walk[walk.index(link) :], link]
+                names = [str(parent_joint[k].get("name")) for k in loop[:-1]]
+                raise ModelError(
+                    f"{label}: the joints {names} form a loop through the links "
+                    f"{' <- '.join(loop)}; URDF must be a tree"
+                )
+            walk.append(link)
+            on_walk.add(link)
+            link = parent_of.get(link)
+        done.update(walk)
+    return parent_joint
+
+
+def _gripper_joints(path_joints: list[ET.Element], root: ET.Element) -> list[ET.Element]:
+    """The movable joints of the path that look like gripper fingers (module docstring)."""
+    mimicked = {str(m.get("joint")) for m in root.iter("mimic") if m.get("joint") is not None}
+    found = []
+    for joint in path_joints:
+        if joint.get("type") == "fixed":
+            continue
+        child = joint.find("child")
+        words = f"{joint.get('name', '')} {'' if child is None else child.get('link', '')}"
+        if any(w in words.lower() for w in GRIPPER_WORDS) or joint.get("name") in mimicked:
+            found.append(joint)
+    return found
+
+
+def describe_urdf(
+    source: str | bytes | os.PathLike[str],
+    base_link: str,
+    tip_link: str,
+    **options: Unpack[UrdfOptions],
+) -> ChainDescription:
+    """The serial chain from ``base_link`` down to ``tip_link`` of a URDF: ``source`` is a path
+    or the XML text itself (a str starting with "<", or bytes).
+
+    Fixed joints are folded into the constant transforms (Eq. 54); ``continuous`` joints get no
+    position limits; URDF ``velocity`` limits become speed limits [rad/s or m/s].  ``options``:
+    :class:`UrdfOptions`.  What is refused: see the module docstring.
+    """
+    check_options(dict(options), _URDF_OPTIONS, "from_urdf")
+    root, label = _read(source)
+    if root.tag != "robot":
+        raise ModelError(f"{label}: root element is <{root.tag}>, expected <robot>")
+    elements = root.findall("joint")
+    if len(elements) > MAX_JOINTS:
+        raise ModelError(
+            f"{label}: {len(elements)} <joint> elements; at most {MAX_JOINTS} are accepted"
+        )
+    links = {link.get("name") for link in root.findall("link")}
+    if len(links) > MAX_JOINTS + 1:
+        raise ModelError(
+            f"{label}: {len(links)} <link> elements; at most {MAX_JOINTS + 1} are accepted"
+        )
+    for name, role in ((base_link, "base_link"), (tip_link, "tip_link")):
+        if name not in links:
+            raise ModelError(
+                f"{label}: {role} {name!r} is not a link of the URDF "
+                f"(links: {sorted(map(str, links))})"
+            )
+    parent_joint = _parent_joints(elements, label)
 
     # Walk up from the tip; the base must be met on the way, otherwise the path is not serial.
+    # The joints form a forest (checked above), so the walk ends.
     path_joints: list[ET.Element] = []
     link = tip_link
     while link != base_link:
         found = parent_joint.get(link)
         if found is None:
             raise ModelError(
-                f"{path}: {tip_link!r} is not below {base_link!r}; the path between them is not a "
-                "serial chain from base to tip"
+                f"{label}: {tip_link!r} is not below {base_link!r}; the path between them is "
+                "not a serial chain from base to tip"
             )
         path_joints.append(found)
         parent = found.find("parent")
-        assert parent is not None
+        if parent is None:  # pragma: no cover - _parent_joints checked every joint's parent
+            raise ModelError(f"{label}: joint {found.get('name')!r} lacks a parent")
         link = str(parent.get("link"))
     path_joints.reverse()
+
+    if not options.get("allow_gripper_joints", False):
+        grippers = _gripper_joints(path_joints, root)
+        if grippers:
+            above = grippers[0].find("parent")
+            suggestion = "?" if above is None else str(above.get("link"))
+            raise ModelError(
+                f"{label}: the path from {base_link!r} to {tip_link!r} passes the gripper "
+                f"joints {[str(g.get('name')) for g in grippers]}, which a controller would move "
+                f"as arm joints; choose tip_link={suggestion!r} (the link above them) or a frame "
+                "fixed to it, or pass allow_gripper_joints=True to keep them"
+            )
 
     joints: list[Joint] = []
     carry = np.eye(4)
     for joint in path_joints:
         jname = str(joint.get("name"))
         kind = joint.get("type")
-        where = f"{path}: joint {jname!r}"
+        where = f"{label}: joint {jname!r}"
         carry = carry @ _origin(joint, where)
         if kind == "fixed":
             continue
@@ -136,7 +278,7 @@ def chain_from_urdf(
         if joint.find("mimic") is not None:
             raise ModelError(f"{where}: mimic joints are not supported")
         joints.append(
-            _Joint(
+            Joint(
                 name=jname,
                 kind="prismatic" if kind == "prismatic" else "revolute",
                 axis=axis,
@@ -148,9 +290,10 @@ def chain_from_urdf(
         )
         carry = np.eye(4)
     if not joints:
-        raise ModelError(f"{path}: no movable joint between {base_link!r} and {tip_link!r}")
-    tool_T = carry @ _pose_or_identity(tool, "tool")
-    return cls(tuple(joints), tool_T, task or TaskSpace(), str(root.get("name", "urdf-robot")))
+        raise ModelError(f"{label}: no movable joint between {base_link!r} and {tip_link!r}")
+    tool = carry @ pose_or_identity(options.get("tool"), "tool")
+    name = options.get("name", str(root.get("name", "urdf-robot")))
+    return ChainDescription(tuple(joints), tool, options.get("task") or TaskSpace(), name)
 
 
-__all__ = ["chain_from_urdf", "rpy_matrix", "translation"]
+__all__ = ["MAX_URDF_BYTES", "UrdfOptions", "describe_urdf", "rpy_matrix", "translation"]
