@@ -1,11 +1,12 @@
 """Benchmark: FK + spatial Jacobian of the Panda, single and batched, next to Pinocchio.
 
 Run ``python benchmarks/bench_kinematics.py [--batch 10000] [--calls 3000]``.  Prints a table of
-median times: one ``Chain.fk_and_jacobian`` call (the NumPy reference), the batched call on N
-configurations, the compiled ``selfmotion.fast`` J + null vector (single and batched, when the
-``fast`` extra is installed; it computes more than FK + J), and —
-when Pinocchio is installed — its forward kinematics + WORLD frame Jacobian of panda_link8 on the
-same URDF (``tests/data/panda_arm.urdf``), with the ratios.
+median times: one ``Chain.fk_and_jacobian`` / ``fk`` call on the NumPy reference
+(``backend="numpy"``) and on the compiled single-configuration kernel (``backend="auto"``, when
+numba is installed), the batched call on N configurations, the compiled ``selfmotion.fast``
+J + null vector (single and batched, when the ``fast`` extra is installed; it computes more than
+FK + J), and — when Pinocchio is installed — its forward kinematics + WORLD frame Jacobian of
+panda_link8 on the same URDF (``tests/data/panda_arm.urdf``), with the ratios.
 """
 
 from __future__ import annotations
@@ -68,10 +69,22 @@ def main() -> None:
 
     rows: list[tuple[str, float, float]] = []  # (what, µs per configuration, configurations/s)
 
-    single = median_seconds_per_call(lambda: panda.fk_and_jacobian(theta), args.calls)
-    rows.append(("selfmotion  fk_and_jacobian, single", single * 1e6, 1.0 / single))
-    fk_only = median_seconds_per_call(lambda: panda.fk(theta), args.calls)
-    rows.append(("selfmotion  fk, single", fk_only * 1e6, 1.0 / fk_only))
+    single = median_seconds_per_call(lambda: panda.fk_and_jacobian(theta, "numpy"), args.calls)
+    rows.append(("selfmotion  fk_and_jacobian, single, numpy", single * 1e6, 1.0 / single))
+    fk_only = median_seconds_per_call(lambda: panda.fk(theta, "numpy"), args.calls)
+    rows.append(("selfmotion  fk, single, numpy", fk_only * 1e6, 1.0 / fk_only))
+    try:
+        sm.kinematics.load_compiled()
+        compiled = True
+    except sm.FastPathUnavailableError:
+        compiled = False
+    if compiled:
+        for label, call in (
+            ("fk_and_jacobian", lambda: panda.fk_and_jacobian(theta)),
+            ("fk", lambda: panda.fk(theta)),
+        ):
+            t = median_seconds_per_call(call, args.calls)
+            rows.append((f"selfmotion  {label}, single, compiled (auto)", t * 1e6, 1.0 / t))
     batched = median_seconds_per_call(lambda: panda.fk_and_jacobian(batch), 7, blocks=7)
     rows.append(
         (

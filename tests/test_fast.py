@@ -160,11 +160,14 @@ def assert_step_equal(
     assert_tracker_equal(state.tracker, ref_state.tracker)
     assert state.steps == ref_state.steps
     assert state.goal_key == ref_state.goal_key
-    assert state.steps_without_progress == ref_state.steps_without_progress
     # best_error is the goal error in units of the 1e-4 tolerances: compare it in metres/rad.
     unit = 1e-4
     best, best_ref = (min(e, 1e300) * unit for e in (state.best_error, ref_state.best_error))
     assert_close(best, best_ref, "best_error")
+    # At the goal the error is rounding noise (≈ 1e-15 m) and whether it fell by 1 % is a coin
+    # toss of the last bits: the stall counters are compared while the error is above it.
+    if max(best, best_ref) > 1e-12:
+        assert state.steps_without_progress == ref_state.steps_without_progress
 
 
 def assert_arrays_equal(ws: fast.StepArrays, ref: Any, case: Any = None) -> None:

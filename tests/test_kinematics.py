@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import subprocess
+import sys
 from functools import reduce
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -455,3 +459,110 @@ def test_builder_options_are_keyword_only_and_misspellings_are_refused() -> None
     }  # fmt: skip
     with pytest.raises(sm.ModelError, match=r"unknown option.*'speed_limit'.*speed_limits"):
         sm.Chain.from_poe([[0, 0, 1]] * 6, [[0, 0, 0]] * 6, speed_limit=[1.0] * 6)  # type: ignore[call-arg]
+
+
+# ---------------------------------------------------------------- the compiled single-config path
+def _numba_or_skip() -> None:
+    pytest.importorskip("numba")
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_compiled_single_configuration_fk_and_jacobian_equal_the_numpy_reference(
+    name: str,
+) -> None:
+    """For every built-in model: fk, jacobian, fk_and_jacobian and task_jacobian of one
+    configuration on the compiled kernel equal backend="numpy" to 1e-12."""
+    _numba_or_skip()
+    chain = model(name)
+    for theta in configurations(chain, 100, seed=3):
+        T, J = chain.fk_and_jacobian(theta, "compiled")
+        T0, J0 = chain.fk_and_jacobian(theta, "numpy")
+        np.testing.assert_allclose(T, T0, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(J, J0, atol=1e-12, rtol=0)
+        np.testing.assert_array_equal(chain.fk(theta, "compiled"), T)
+        np.testing.assert_array_equal(chain.jacobian(theta, "compiled"), J)
+        np.testing.assert_allclose(
+            chain.task_jacobian(theta, "compiled"),
+            chain.task_jacobian(theta, "numpy"),
+            atol=1e-12,
+            rtol=0,
+        )
+
+
+def test_auto_runs_the_compiled_kernel_on_one_configuration_and_numpy_on_batches() -> None:
+    """backend="auto": one configuration gives the compiled result bit for bit; a batch the
+    NumPy result bit for bit (also for a strided view and a list)."""
+    _numba_or_skip()
+    chain = sm.models.iiwa14()
+    thetas = configurations(chain, 20, seed=5)
+    for theta in thetas:
+        np.testing.assert_array_equal(chain.fk(theta), chain.fk(theta, "compiled"))
+        np.testing.assert_array_equal(chain.fk(theta.tolist()), chain.fk(theta, "compiled"))
+    wide = np.repeat(thetas[0], 2)[::2]
+    np.testing.assert_array_equal(chain.jacobian(wide), chain.jacobian(thetas[0], "compiled"))
+    np.testing.assert_array_equal(chain.fk(thetas), chain.fk(thetas, "numpy"))
+    with pytest.raises(sm.InvalidInputError, match="one configuration"):
+        chain.fk(thetas, "compiled")
+    with pytest.raises(sm.InvalidInputError, match="backend"):
+        chain.fk(thetas[0], "fortran")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("bad", "words"), [(np.nan, "NaN"), (np.inf, "infinite"), (1e300, r"beyond ±1e\+06")]
+)
+def test_the_compiled_kernel_refuses_what_check_joints_refuses(bad: float, words: str) -> None:
+    """A NaN, inf or 1e300 joint reaching the kernel raises InvalidInputError (the kernel checks
+    |θ_i| ≤ MAX_JOINT_VALUE, then check_joints names the problem)."""
+    _numba_or_skip()
+    theta = np.array([0.1, 0.2, bad, 0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(sm.InvalidInputError, match=words):
+        sm.models.panda().fk_and_jacobian(theta, "compiled")
+
+
+def _python(code: str, **env: str) -> subprocess.CompletedProcess[str]:
+    src = str(Path(sm.__file__).parents[1])
+    full = dict(os.environ, PYTHONPATH=src, **env)
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=full, check=True
+    )
+
+
+def test_switching_the_compiled_path_off_keeps_numba_unimported() -> None:
+    """SELFMOTION_COMPILED_KINEMATICS=0: fk runs on NumPy and numba is never imported; a
+    process without numba computes fk on NumPy and backend="compiled" names the extra."""
+    code = (
+        "import sys, numpy as np, selfmotion as sm\n"
+        "r = sm.models.panda(); T = r.fk(np.zeros(7))\n"
+        "assert 'numba' not in sys.modules, 'numba imported'\n"
+        "assert np.array_equal(T, r.fk(np.zeros(7), 'numpy'))\n"
+        "print(sm.kinematics.compiled_status().state)\n"
+    )
+    assert _python(code, SELFMOTION_COMPILED_KINEMATICS="0").stdout.strip() == "unloaded"
+    without = (
+        "import sys; sys.modules['numba'] = None\n"
+        "import numpy as np, selfmotion as sm\n"
+        "r = sm.models.panda(); r.fk(np.zeros(7))\n"
+        "try:\n"
+        "    r.fk(np.zeros(7), 'compiled')\n"
+        "except sm.FastPathUnavailableError as e:\n"
+        "    assert 'selfmotion[fast]' in str(e)\n"
+        "    print(sm.kinematics.compiled_status().state)\n"
+    )
+    assert _python(without).stdout.strip() == "unavailable"
+
+
+def test_a_cold_cache_compile_is_announced_and_a_cached_load_is_quiet(tmp_path: Path) -> None:
+    """The first fk on an empty numba cache warns with a CompilingWarning before compiling; the
+    next process loads the kernel from the cache without a warning."""
+    _numba_or_skip()
+    code = (
+        "import warnings, numpy as np, selfmotion as sm\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    sm.models.panda().fk(np.zeros(7))\n"
+        "kinds = [w.category.__name__ for w in caught]\n"
+        "print(kinds.count('CompilingWarning'), sm.kinematics.compiled_status().compiled)\n"
+    )
+    cache = str(tmp_path / "numba")
+    assert _python(code, NUMBA_CACHE_DIR=cache).stdout.split() == ["1", "True"]
+    assert _python(code, NUMBA_CACHE_DIR=cache).stdout.split() == ["0", "False"]

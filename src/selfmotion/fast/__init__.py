@@ -3,11 +3,12 @@
 Needs numba (``pip install 'selfmotion[fast]'``); this package imports without it and raises
 :class:`FastPathUnavailableError` on first use.  See :mod:`selfmotion.fast.controller` for the
 step (and its switch rule to the reference), :mod:`selfmotion.fast.batched` for the batched
-API and :mod:`selfmotion.fast._numba` for compilation, the on-disk cache and :func:`warm_up`.
+API, :mod:`selfmotion.fast._numba` for compilation (lazily, one group of kernels per entry
+point) and the on-disk cache, and :mod:`selfmotion.fast.warmup` for :func:`warm_up` (also
+``python -m selfmotion.fast``, to fill the cache once after installing).
 """
 
 from ..errors import FastPathUnavailableError
-from ._numba import WarmUp, warm_up
 from .batched import (
     NullVectors,
     SelfMotionSamples,
@@ -26,6 +27,7 @@ from .controller import (
     StepArrays,
 )
 from .model import FAST_PATH_MIN_RATIO
+from .warmup import WarmUp, warm_up
 
 __all__ = [
     "FAST_PATH_MIN_RATIO",

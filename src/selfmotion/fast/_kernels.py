@@ -30,7 +30,10 @@ Numerics (the reference is SVD based, ``selfmotion.nullspace``):
 * Where the reference damps (σ_min < singular_threshold · σ_max), LAPACK's SVD of J
   (``np.linalg.svd``, gesdd as in numpy) gives E exactly as ``_resolved_rate_matrix`` does.
 * For the sizes of a 7-joint spatial arm (n = 7, m = 6) the QR, the eigenvalues, the null
-  vector and J⁺ Q are called with constant sizes and inlined, so LLVM unrolls their loops.
+  vector and J⁺ Q are called with constant sizes, so LLVM can unroll their loops where it
+  inlines them.  They are not inlined in numba's IR (``inline="always"``): that copied each
+  helper into every call site and made the step group's cold compile ≈ 1.6× longer for no
+  measurable gain in the step's time (``benchmarks/bench_startup.py``).
 * The log of SE(3) and SO(3) is a line-by-line port of ``selfmotion.lie`` (same branches,
   same thresholds, read from that module into ``model``).
 """
@@ -44,11 +47,27 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from .._validate import FloatArray
 
 _JIT: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+#: Every entry point: name -> (group, signature).  The entries are compiled lazily, one group at
+#: a time (``selfmotion.fast._numba.load_kernels``): a controller process compiles or loads only
+#: the "step" group, the batched API only the "batched" one.
+ENTRIES: dict[str, tuple[str, str]] = {}
+
+
+def _entry(group: str, signature: str, **options: Any) -> Any:
+    """``njit`` without eager compilation, recording the entry's group and signature."""
+
+    def decorate(func: Any) -> Any:
+        ENTRIES[func.__name__] = (group, signature)
+        return njit(**_JIT, **options)(func)
+
+    return decorate
+
 
 # ---------------------------------------------------------------------------- return codes
 # A complete step returns its status code (< 10); the codes below ask Python to act.
@@ -351,7 +370,7 @@ def _task_jacobian(model: FloatArray, J6: FloatArray, T: FloatArray, Jt: FloatAr
                 Jt[r * n + j] = val
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _householder_qr(A: FloatArray, n: int, m: int, tau: FloatArray) -> int:
     """In place: A (n×m, row-major) = Q R with R in the upper triangle and the reflectors
     H_j = I − τ_j v_j v_jᵀ (v_j = [0…0, 1, A[j+1:, j]]) below it.  Returns how many H_j ≠ I
@@ -385,7 +404,7 @@ def _householder_qr(A: FloatArray, n: int, m: int, tau: FloatArray) -> int:
     return reflections
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _apply_q(A: FloatArray, n: int, m: int, tau: FloatArray, x: FloatArray) -> None:
     """x ← Q x = H_0 H_1 ⋯ H_{m−1} x (in place, n-vector)."""
     for j in range(m - 1, -1, -1):
@@ -401,7 +420,7 @@ def _apply_q(A: FloatArray, n: int, m: int, tau: FloatArray, x: FloatArray) -> N
             x[i] -= w * A[i * m + j]
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _min_norm_solve(
     A: FloatArray, n: int, m: int, tau: FloatArray, rhs: FloatArray, y: FloatArray, x: FloatArray
 ) -> None:
@@ -416,7 +435,7 @@ def _min_norm_solve(
     _apply_q(A, n, m, tau, x)
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _symmetric_eigenvalues(G: FloatArray, m: int, d: FloatArray, e: FloatArray) -> None:
     """Eigenvalues of the symmetric m×m G (row-major, destroyed) into d, descending.
 
@@ -513,7 +532,7 @@ def _symmetric_eigenvalues(G: FloatArray, m: int, d: FloatArray, e: FloatArray) 
         d[j + 1] = v
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _singular_values(A: FloatArray, m: int, G: FloatArray, sv: FloatArray, e: FloatArray) -> None:
     """σ (descending) of J = Rᵀ Q₁ᵀ: √ of the eigenvalues of RᵀR = J Jᵀ (R in A's upper part)."""
     for i in range(m):
@@ -552,7 +571,7 @@ def _conditioning_bound(A: FloatArray, m: int, X: FloatArray) -> float:
     return 1.0 / math.sqrt(norm_r * norm_x)
 
 
-@njit(inline="always", **_JIT)
+@njit(**_JIT)
 def _null_basis(
     A: FloatArray, n: int, m: int, tau: FloatArray, reflections: int, V: FloatArray, x: FloatArray
 ) -> None:
@@ -1206,7 +1225,7 @@ def _step(
     return int(_finish(model, state, goal, theta, out))
 
 
-@njit("int64(float64[::1], float64[::1], float64[::1], float64)", **_JIT)
+@_entry("step", "int64(float64[::1], float64[::1], float64[::1], float64)")
 def step_kernel(model: FloatArray, buffer: FloatArray, theta: FloatArray, dt: float) -> int:
     """One controller step on ``buffer`` = [state | goal | out] (see :func:`_step`)."""
     s0 = int(model[H_BUF_STATE])
@@ -1216,7 +1235,7 @@ def step_kernel(model: FloatArray, buffer: FloatArray, theta: FloatArray, dt: fl
     return int(_step(model, buffer[s0:g0], buffer[g0:o0], theta, dt, buffer[o0:end]))
 
 
-@njit("void(float64[::1], float64[::1])", **_JIT)
+@_entry("step", "void(float64[::1], float64[::1])")
 def singular_values_kernel(model: FloatArray, buffer: FloatArray) -> None:
     """The singular values and ε of the last step's J (when the step skipped them)."""
     o0 = int(model[H_BUF_OUT])
@@ -1236,7 +1255,7 @@ def singular_values_kernel(model: FloatArray, buffer: FloatArray) -> None:
     out[int(model[O_SV_VALID])] = 1.0
 
 
-@njit("int64(float64[::1], float64[::1], float64[::1])", **_JIT)
+@_entry("step", "int64(float64[::1], float64[::1], float64[::1])")
 def finish_kernel(model: FloatArray, buffer: FloatArray, theta: FloatArray) -> int:
     """Complete a LIMITS_BIND step once Python has written the re-solved θ̇ and the locked
     joints into its out part: the descent fraction, the command values and the status."""
@@ -1248,6 +1267,10 @@ def finish_kernel(model: FloatArray, buffer: FloatArray, theta: FloatArray) -> i
 
 
 # ============================================================================ batched
+# Each row is one configuration, computed alone: ``selfmotion.fast.batched`` runs a kernel on
+# the whole batch, or on blocks of rows from a few threads (the kernels release the GIL), with
+# bit-identical rows either way.  No numba ``parallel`` region: its compilation costs more than
+# the rest of the group and its thread start-up more than a small batch takes.
 @njit(**_JIT)
 def _config_facts(
     model: FloatArray,
@@ -1281,35 +1304,29 @@ def _config_facts(
     return abs(det)
 
 
-@njit(
-    "void(float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1], int64)",
-    parallel=True,
-    **_JIT,
+@_entry(
+    "batched", "void(float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1])"
 )
 def jacobians_null_vectors_kernel(
-    model: FloatArray, theta: FloatArray, J: FloatArray, V: FloatArray, w: FloatArray, chunks: int
+    model: FloatArray, theta: FloatArray, J: FloatArray, V: FloatArray, w: FloatArray
 ) -> None:
     """Rows i of J (m·n), V (n·k₀) and w (manipulability) for the configurations theta[i]."""
-    N = theta.shape[0]
     n = int(model[H_N])
     m = int(model[H_M])
-    size = (N + chunks - 1) // chunks
-    for c in prange(chunks):
-        T = np.empty(16)
-        J6 = np.empty(6 * n)
-        A = np.empty(n * m)
-        tau = np.empty(m)
-        xv = np.empty(n)
-        for i in range(c * size, min(N, (c + 1) * size)):
-            w[i] = _config_facts(model, theta[i], T, J[i], J6, A, tau, xv, V[i])
+    T = np.empty(16)
+    J6 = np.empty(6 * n)
+    A = np.empty(n * m)
+    tau = np.empty(m)
+    xv = np.empty(n)
+    for i in range(theta.shape[0]):
+        w[i] = _config_facts(model, theta[i], T, J[i], J6, A, tau, xv, V[i])
 
 
-@njit(
+@_entry(
+    "batched",
     "void(float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-    "float64[::1], float64[::1], float64[::1], int64)",
-    parallel=True,
-    **_JIT,
+    "float64[::1], float64[::1], float64[::1])",
 )
 def self_motion_kernel(
     model: FloatArray,
@@ -1325,42 +1342,38 @@ def self_motion_kernel(
     C: FloatArray,
     theta_anchor: FloatArray,
     p_anchor: FloatArray,
-    chunks: int,
 ) -> None:
     """Per configuration: T, x, J, the full orthonormal basis [Q₁ V] (n×n), the singular values,
     B aligned to C with the eigenvalues of ½(C Bᵀ + B Cᵀ), and p = p* + C (θ − θ*) (Eq. 28)."""
-    N = theta.shape[0]
     n = int(model[H_N])
     m = int(model[H_M])
     k0 = int(model[H_K0])
-    size = (N + chunks - 1) // chunks
-    for c in prange(chunks):
-        J6 = np.empty(6 * n)
-        A = np.empty(n * m)
-        tau = np.empty(m)
-        xv = np.empty(n)
-        V = np.empty(n * k0)
-        G = np.empty(m * m)
-        e = np.empty(m)
-        R9 = np.empty(16)
-        for i in range(c * size, min(N, (c + 1) * size)):
-            th = theta[i]
-            _config_facts(model, th, T[i], J[i], J6, A, tau, xv, V)
-            _singular_values(A, m, G, sv[i], e)
-            for col in range(n):
-                if col < m:
-                    for r in range(n):
-                        xv[r] = 1.0 if r == col else 0.0
-                    _apply_q(A, n, m, tau, xv)
-                    for r in range(n):
-                        basis[i, r * n + col] = xv[r]
-                else:
-                    for r in range(n):
-                        basis[i, r * n + col] = V[r * k0 + col - m]
-            _task_coordinates(model, T[i], R9, X[i])
-            _align(V, C, n, k0, B[i], alignment[i])
-            for a in range(k0):
-                acc = 0.0
+    J6 = np.empty(6 * n)
+    A = np.empty(n * m)
+    tau = np.empty(m)
+    xv = np.empty(n)
+    V = np.empty(n * k0)
+    G = np.empty(m * m)
+    e = np.empty(m)
+    R9 = np.empty(16)
+    for i in range(theta.shape[0]):
+        th = theta[i]
+        _config_facts(model, th, T[i], J[i], J6, A, tau, xv, V)
+        _singular_values(A, m, G, sv[i], e)
+        for col in range(n):
+            if col < m:
                 for r in range(n):
-                    acc += C[a * n + r] * (th[r] - theta_anchor[r])
-                P[i, a] = p_anchor[a] + acc
+                    xv[r] = 1.0 if r == col else 0.0
+                _apply_q(A, n, m, tau, xv)
+                for r in range(n):
+                    basis[i, r * n + col] = xv[r]
+            else:
+                for r in range(n):
+                    basis[i, r * n + col] = V[r * k0 + col - m]
+        _task_coordinates(model, T[i], R9, X[i])
+        _align(V, C, n, k0, B[i], alignment[i])
+        for a in range(k0):
+            acc = 0.0
+            for r in range(n):
+                acc += C[a * n + r] * (th[r] - theta_anchor[r])
+            P[i, a] = p_anchor[a] + acc

@@ -1,7 +1,12 @@
 """Batched null spaces, self-motion coordinates and manifold samples over (N, n) configurations.
 
-Each configuration θ_i is independent, so the kernels split the batch across cores (numba
-``prange``; ``threads`` defaults to 2, the machine this was tuned on).  Per configuration:
+Each configuration θ_i is independent, so a batch of at least :data:`SERIAL_BELOW` rows is split
+in ``threads`` blocks of rows (2 by default, the machine this was tuned on), each run by the
+same compiled kernel from its own thread (the kernels release the GIL).  Smaller batches, and
+``threads=1``, run in the calling thread: handing work to threads costs tens of µs on idle
+cores and milliseconds on busy ones, more than a small batch takes (N = 10: ≈ 15 µs).  Every
+row is computed alone by the same code, so results do not depend on the split (tested
+bit-identical).  Per configuration:
 fk + J (Eqs. 51–58), Jᵀ = Q R by Householder reflections, and from it
 
 * the null basis V = the last k₀ columns of Q (Eqs. 29–30) — for k₀ = 1 the unit generalized
@@ -19,8 +24,10 @@ bases and B there are the reference's.  :func:`jacobians_and_null_vectors` skips
 
 from __future__ import annotations
 
-import importlib
+import os
+import threading
 import weakref
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,11 +38,14 @@ from ..control import ControllerOptions
 from ..coordinates import align_null_basis
 from ..errors import InvalidInputError
 from ..kinematics import Chain
+from ..models import panda
 from ..nullspace import RANK_RTOL, BatchedNullSpace, _null_space
-from ._numba import load_kernels, warm_up
+from ._numba import BATCHED, load_kernels
 from .model import FAST_PATH_MIN_RATIO, build_model
 
 _models: weakref.WeakKeyDictionary[Chain, FloatArray] = weakref.WeakKeyDictionary()
+#: Batches of fewer configurations run serially in the calling thread (module docstring).
+SERIAL_BELOW = 256
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,20 +92,42 @@ class SelfMotionSamples:
 def _model(robot: Chain) -> FloatArray:
     model = _models.get(robot)
     if model is None:
-        model, _ = build_model(robot, ControllerOptions(), load_kernels())
+        model, _ = build_model(robot, ControllerOptions(), load_kernels(BATCHED))
         _models[robot] = model
     return model
 
 
-def _set_threads(threads: int | None, count: int) -> int:
-    """Set numba's thread count for this call; return how many chunks to split ``count`` in."""
-    numba = importlib.import_module("numba")
-    available = int(numba.config.NUMBA_NUM_THREADS)
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
+
+
+def _blocks(threads: int | None, count: int) -> int:
+    """How many blocks of rows to run ``count`` rows in (1: the calling thread alone)."""
+    available = os.cpu_count() or 1
     t = min(2, available) if threads is None else threads
-    if not (isinstance(t, int) and 1 <= t <= available):
+    if not (isinstance(t, int) and not isinstance(t, bool) and 1 <= t <= available):
         raise InvalidInputError(f"threads must be an integer in [1, {available}], got {threads!r}")
-    numba.set_num_threads(t)
-    return max(1, min(count, 4 * t))
+    return 1 if count < SERIAL_BELOW else t
+
+
+def _run(kernel: Any, rows: tuple[FloatArray, ...], shared: tuple[Any, ...], blocks: int) -> None:
+    """kernel(model, *row-blocks, *shared) over the rows, in ``blocks`` blocks: the first in
+    this thread, the others in the pool's threads (``shared[0]`` is the model)."""
+    model, rest = shared[0], shared[1:]
+    if blocks == 1:
+        kernel(model, *rows, *rest)
+        return
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="fast")
+    N = rows[0].shape[0]
+    edges = [N * b // blocks for b in range(blocks + 1)]
+    parts = [tuple(r[edges[b] : edges[b + 1]] for r in rows) for b in range(blocks)]
+    futures = [_pool.submit(kernel, model, *part, *rest) for part in parts[1:]]
+    kernel(model, *parts[0], *rest)
+    for future in futures:
+        future.result()
 
 
 def _configurations(robot: Chain, theta: Any) -> FloatArray:
@@ -106,20 +138,20 @@ def _configurations(robot: Chain, theta: Any) -> FloatArray:
 
 
 def jacobians_and_null_vectors(robot: Chain, theta: Any, threads: int | None = None) -> NullVectors:
-    """J, the null basis V and √det(J Jᵀ) at each row of theta (N, n), in parallel.
+    """J, the null basis V and √det(J Jᵀ) at each row of theta (N, n), on ``threads`` threads.
 
     No rank check: where J loses rank V is still orthonormal and J V ≈ 0 but spans only part
     of the null space; the manipulability (→ 0) says where.  Use :func:`null_spaces` for ranks.
     """
-    warm_up()
+    kernels = load_kernels(BATCHED)
     th = _configurations(robot, theta)
     N, n, m = th.shape[0], robot.n, robot.m
     k0 = n - m
     J = np.empty((N, m * n))
     V = np.empty((N, n * k0))
     w = np.empty(N)
-    chunks = _set_threads(threads, N)
-    load_kernels().jacobians_null_vectors_kernel(_model(robot), th, J, V, w, chunks)
+    blocks = _blocks(threads, N)
+    _run(kernels.jacobians_null_vectors_kernel, (th, J, V, w), (_model(robot),), blocks)
     return NullVectors(J.reshape(N, m, n), V.reshape(N, n, k0), w)
 
 
@@ -132,7 +164,7 @@ def _samples(
     rtol: float,
     threads: int | None,
 ) -> SelfMotionSamples:
-    warm_up()
+    kernels = load_kernels(BATCHED)
     N, n, m = th.shape[0], robot.n, robot.m
     k0 = n - m
     T = np.empty((N, 16))
@@ -143,11 +175,13 @@ def _samples(
     B = np.empty((N, k0 * n))
     alignment = np.empty((N, k0))
     P = np.empty((N, k0))
-    chunks = _set_threads(threads, N)
-    load_kernels().self_motion_kernel(
-        _model(robot), th, T, X, J, basis, sv, B, alignment, P,
-        np.ascontiguousarray(C.ravel()), theta_anchor, p_anchor, chunks,
-    )  # fmt: skip
+    blocks = _blocks(threads, N)
+    _run(
+        kernels.self_motion_kernel,
+        (th, T, X, J, basis, sv, B, alignment, P),
+        (_model(robot), np.ascontiguousarray(C.ravel()), theta_anchor, p_anchor),
+        blocks,
+    )
     J3 = J.reshape(N, m, n)
     basis3 = basis.reshape(N, n, n)
     B3 = B.reshape(N, k0, n)
@@ -171,7 +205,7 @@ def null_spaces(
     robot: Chain, theta: Any, rtol: float = RANK_RTOL, threads: int | None = None
 ) -> BatchedNullSpace:
     """The null spaces of J at each row of theta (N, n) (``selfmotion.null_spaces`` of the
-    Jacobians, Eqs. 29–30), in parallel.
+    Jacobians, Eqs. 29–30), on ``threads`` threads.
 
     ``basis`` (N, n, n) is orthonormal with the rank's row-space columns first and the null
     columns last; at full rank the row-space block is the QR's Q₁, not the SVD's right singular
@@ -195,7 +229,7 @@ def self_motion_samples(
 ) -> SelfMotionSamples:
     """Evaluate the self-motion manifold at each row of theta (N, n) against the anchor
     (C (k₀, n), θ* (n,), p* (k₀,), zeros by default): T, x, J, B aligned to C, cos μ and
-    p = p* + C (θ − θ*) (Eqs. 27–28, 37), in parallel.
+    p = p* + C (θ − θ*) (Eqs. 27–28, 37), on ``threads`` threads.
 
     A tracker's anchor is ``tracker.C, tracker.theta_anchor, tracker.p_anchor``; B and cos μ
     are what the tracker would report at θ_i without re-anchoring.
@@ -212,20 +246,18 @@ def self_motion_samples(
 
 
 def _exercise_batched() -> None:
-    """One call of each batched kernel on a built-in arm (for :func:`warm_up`)."""
-    from .. import models
-
-    kernels = load_kernels()
-    robot = models.panda()
+    """One call of each batched kernel on a built-in arm (for :func:`selfmotion.fast.warm_up`)."""
+    kernels = load_kernels(BATCHED)
+    robot = panda()
     model, _ = build_model(robot, ControllerOptions(), kernels)
     th = robot.random_configurations(4, np.random.default_rng(0))
     n, m = robot.n, robot.m
     k0 = n - m
     kernels.jacobians_null_vectors_kernel(
-        model, th, np.empty((4, m * n)), np.empty((4, n * k0)), np.empty(4), 2
+        model, th, np.empty((4, m * n)), np.empty((4, n * k0)), np.empty(4)
     )
     kernels.self_motion_kernel(
         model, th, np.empty((4, 16)), np.empty((4, m)), np.empty((4, m * n)),
         np.empty((4, n * n)), np.empty((4, m)), np.empty((4, k0 * n)), np.empty((4, k0)),
-        np.empty((4, k0)), np.zeros(k0 * n), np.zeros(n), np.zeros(k0), 2,
+        np.empty((4, k0)), np.zeros(k0 * n), np.zeros(n), np.zeros(k0),
     )  # fmt: skip

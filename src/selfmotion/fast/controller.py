@@ -63,7 +63,7 @@ from ..coordinates import SelfMotionTracker, align_null_basis
 from ..errors import InvalidGoalError, InvalidInputError
 from ..kinematics import Chain
 from ..nullspace import NullSpace, _null_space
-from ._numba import load_kernels, warm_up
+from ._numba import STEP, load_kernels
 from .model import build_model
 
 #: Status names by code (``step_arrays`` returns a :class:`~selfmotion.control.codes.StatusCode`).
@@ -270,8 +270,8 @@ class StepArrays:
 class FastController:
     """Reister's controller (Sec. 2.4) compiled: the results of :class:`selfmotion.Controller`.
 
-    Constructing one warms up the kernels (see :func:`selfmotion.fast.warm_up`): do it at
-    start-up, not in the loop.
+    Constructing one loads the step kernels (compiled on a cold cache; see
+    :func:`selfmotion.fast.warm_up`): do it at start-up, not in the loop.
 
     Example::
 
@@ -293,8 +293,7 @@ class FastController:
         self.reference = Controller(robot, options)
         self.robot = robot
         self.options = self.reference.options
-        warm_up()
-        self._k = load_kernels()
+        self._k = load_kernels(STEP)
         self._model, self._layout = build_model(robot, self.options, self._k)
         self._kernel = self._k.step_kernel
         # The kernel's dt is only its velocity-mode look-ahead: pass max(dt, command_hold_s)
@@ -745,7 +744,7 @@ def _exercise_step() -> None:
 
     robot = models.panda()
     theta = robot.random_configurations(1, np.random.default_rng(0), margin=0.2)[0]
-    k = load_kernels()
+    k = load_kernels(STEP)
     # singular_threshold 0.99 sends the step through the damped (LAPACK SVD) branch too.
     for threshold in (0.0, 0.99):
         model, layout = build_model(robot, ControllerOptions(singular_threshold=threshold), k)

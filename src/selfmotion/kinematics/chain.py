@@ -37,16 +37,20 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import FloatArray
 from ..errors import InvalidInputError, ModelError
 from ..lie import check_pose, hat, hat_se3
+from . import _compiled
 from .builders import ChainDescription, ChainOptions, describe_dh, describe_poe
 from .joint import MAX_JOINTS, Joint, JointKind, check_joint_count
 from .task import TaskSpace
 from .urdf import UrdfOptions, describe_urdf
 
-__all__ = ["MAX_JOINTS", "MAX_JOINT_VALUE", "Chain", "Joint", "JointKind"]
+__all__ = ["MAX_JOINTS", "MAX_JOINT_VALUE", "Backend", "Chain", "Joint", "JointKind"]
 
 #: Largest |θ_i| a joint vector may hold [rad or m]: beyond it sin/cos have lost every digit
 #: (and no real joint travels 10⁶ rad or 1000 km), so such a vector is a caller's mistake.
 MAX_JOINT_VALUE = 1e6
+#: Where a single-configuration fk (or jacobian) runs: "auto", "numpy" or "compiled".
+Backend = Literal["auto", "numpy", "compiled"]
+_NO_JACOBIAN = np.empty((6, 0))
 
 
 def _holds_bool(value: Any) -> bool:
@@ -107,6 +111,7 @@ class Chain:
     _revolute: NDArray[np.bool_] = field(init=False, repr=False)
     _K: FloatArray = field(init=False, repr=False)
     _K2: FloatArray = field(init=False, repr=False)
+    _fk_data: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if len(self.joints) == 0:
@@ -131,6 +136,10 @@ class Chain:
         K = hat(self._axes)
         self._set("_K", K)
         self._set("_K2", K @ K)
+        self._set(
+            "_fk_data",
+            _compiled.pack(self._origins, self._axes, self._offsets, self._revolute, self.tool),
+        )
 
     def _set(self, key: str, value: Any) -> None:
         object.__setattr__(self, key, value)
@@ -263,19 +272,73 @@ class Chain:
             S[i] = prev @ dA @ np.linalg.inv(U[i])
         return S
 
-    def fk(self, theta: Any) -> FloatArray:
-        """The hand pose T(θ) = Π A_i(θ_i) · T_tool (Eq. 54): (4, 4), or (N, 4, 4)."""
+    def _single(
+        self, theta: Any, backend: Backend, with_jacobian: bool
+    ) -> tuple[FloatArray, FloatArray] | None:
+        """(T, J) of ONE configuration from the compiled kernel (:mod:`._compiled`), or None
+        where the NumPy code runs: a batch, ``backend="numpy"``, the kernel off or missing."""
+        if backend == "numpy":
+            return None
+        if backend == "auto":
+            kernel = _compiled.kernel()
+            if kernel is None:
+                return None
+        elif backend == "compiled":
+            kernel = _compiled.load()
+        else:
+            raise InvalidInputError(
+                f"backend must be 'auto', 'numpy' or 'compiled', got {backend!r}"
+            )
+        n = len(self.joints)
+        if not (
+            type(theta) is np.ndarray
+            and theta.dtype == np.float64
+            and theta.ndim == 1
+            and theta.shape[0] == n
+            and theta.flags.c_contiguous
+        ):
+            theta = self.check_joints(theta)
+            if theta.ndim != 1:
+                if backend == "compiled":
+                    raise InvalidInputError(
+                        f"theta: the compiled backend takes one configuration, got {theta.shape}"
+                    )
+                return None
+            theta = np.ascontiguousarray(theta)
+        T = np.empty((4, 4))
+        J = np.empty((6, n)) if with_jacobian else _NO_JACOBIAN
+        if kernel(self._fk_data, theta, T, J, with_jacobian, MAX_JOINT_VALUE):
+            self.check_joints(theta)  # raises, naming what is wrong
+        return T, J
+
+    def fk(self, theta: Any, backend: Backend = "auto") -> FloatArray:
+        """The hand pose T(θ) = Π A_i(θ_i) · T_tool (Eq. 54): (4, 4), or (N, 4, 4).
+
+        ``backend``: "numpy" (the reference), "compiled" (one configuration, numba) or "auto"
+        (compiled for one configuration when numba is installed and the switch is on, NumPy for
+        batches; see :mod:`selfmotion.kinematics._compiled`).  The two agree to 1e-12.
+        """
+        single = self._single(theta, backend, False)
+        if single is not None:
+            return single[0]
         th = self.check_joints(theta)
         U = self._partial_products(np.atleast_2d(th))
         T = U[:, -1] @ self.tool
         return T[0] if th.ndim == 1 else T
 
-    def jacobian(self, theta: Any) -> FloatArray:
-        """The 6×n spatial Jacobian J, columns Q_i = [w_i; v_i] (Eqs. 51–53); batched (N, 6, n)."""
-        return self.fk_and_jacobian(theta)[1]
+    def jacobian(self, theta: Any, backend: Backend = "auto") -> FloatArray:
+        """The 6×n spatial Jacobian J, columns Q_i = [w_i; v_i] (Eqs. 51–53); batched (N, 6, n).
+        ``backend`` as in :meth:`fk`."""
+        return self.fk_and_jacobian(theta, backend)[1]
 
-    def fk_and_jacobian(self, theta: Any) -> tuple[FloatArray, FloatArray]:
-        """(T, J) in one pass over the partial products; batched like :meth:`fk`."""
+    def fk_and_jacobian(
+        self, theta: Any, backend: Backend = "auto"
+    ) -> tuple[FloatArray, FloatArray]:
+        """(T, J) in one pass over the partial products; batched like :meth:`fk`.
+        ``backend`` as in :meth:`fk`."""
+        single = self._single(theta, backend, True)
+        if single is not None:
+            return single
         th = self.check_joints(theta)
         T, J = self._fk_and_jacobian(np.atleast_2d(th))
         return (T[0], J[0]) if th.ndim == 1 else (T, J)
@@ -290,8 +353,12 @@ class Chain:
         J = np.concatenate([w, v], axis=-1).transpose(0, 2, 1)
         return U[:, -1] @ self.tool, J
 
-    def task_jacobian(self, theta: Any) -> FloatArray:
-        """The m×n Jacobian of the task vector (the spatial J for a spatial task); batched."""
+    def task_jacobian(self, theta: Any, backend: Backend = "auto") -> FloatArray:
+        """The m×n Jacobian of the task vector (the spatial J for a spatial task); batched.
+        ``backend`` as in :meth:`fk`."""
+        single = self._single(theta, backend, True)
+        if single is not None:
+            return self.task.jacobian(single[1], single[0])
         th = self.check_joints(theta)
         T, J = self._fk_and_jacobian(np.atleast_2d(th))
         Jt = self.task.jacobian(J, T)

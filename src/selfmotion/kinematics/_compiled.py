@@ -1,0 +1,305 @@
+"""Single-configuration FK and spatial Jacobian compiled with numba (when the ``fast`` extra is
+installed): the same T(θ) = Π L_i M_i(θ_i) · T_tool (Eq. 54) and columns Q_i = [w_i; v_i]
+(Eqs. 51–53, 56–57) as :class:`~selfmotion.kinematics.Chain`'s NumPy code, which stays the
+reference (``backend="numpy"``); the two agree to 1e-12 on every built-in model (tested).
+
+**When it runs.**  ``Chain.fk``, ``jacobian``, ``fk_and_jacobian``, ``task_jacobian`` and
+``task_coordinates`` on ONE configuration (θ of shape (n,)) with ``backend="auto"`` (the
+default) use this kernel when numba imports and the switch below is on; batches (N, n) always
+run the NumPy code.  A call costs ≈ 2 µs instead of ≈ 60 µs.
+
+**What the first call costs.**  Importing this module imports nothing heavy.  The first
+single-configuration call in a process imports numba (≈ 0.5 s) and loads the kernel from numba's
+on-disk cache (next to this file in ``__pycache__``, or under ``NUMBA_CACHE_DIR``; ≈ 0.05 s).  On
+a machine where the cache is empty it compiles the kernel once (a few seconds) and says so first
+with a :class:`CompilingWarning`.  ``selfmotion.fast.warm_up()`` (or ``python -m
+selfmotion.fast``) loads it too, so a service can pay this at start-up, never inside its loop.
+
+**The switch.**  ``SELFMOTION_COMPILED_KINEMATICS=0`` in the environment (read at the first
+call) or :func:`set_enabled` (False) keeps every call on the NumPy code; ``backend="compiled"``
+asks for the kernel explicitly (raising :class:`FastPathUnavailableError` without numba).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import os
+import threading
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._validate import FloatArray
+from ..errors import FastPathUnavailableError
+
+#: The environment variable that turns the compiled single-configuration path off ("0").
+ENV_SWITCH = "SELFMOTION_COMPILED_KINEMATICS"
+#: Floats per joint in the packed chain data (:func:`pack`): L_i's top 3×4 rows, a_i, the
+#: offset, revolute (1.0 / 0.0), the axis kind (0, 1, 2 for exactly x, y, z; 3 otherwise).
+JOINT_STRIDE = 18
+_SIGNATURE = "int64(float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], boolean, float64)"
+
+
+class CompilingWarning(UserWarning):
+    """The compiled kinematics kernel is being compiled (a cold numba cache): a one-off cost of
+    a few seconds on this machine, said before it is paid."""
+
+
+@dataclass(frozen=True)
+class KernelStatus:
+    """Where the compiled kernel stands in this process: ``state`` is "unloaded", "ready",
+    "off" (switched off) or "unavailable" (no numba); ``seconds`` [s] the load took,
+    ``compiled`` whether it was compiled (not read from the cache), ``cache_dir``."""
+
+    state: str
+    seconds: float = 0.0
+    compiled: bool = False
+    cache_dir: str = ""
+
+
+_lock = threading.Lock()
+_kernel: Any = None
+_status = KernelStatus("unloaded")
+_enabled: bool | None = None
+
+
+def pack(
+    origins: FloatArray, axes: FloatArray, offsets: FloatArray, revolute: Any, tool: FloatArray
+) -> FloatArray:
+    """The chain as one flat float64 array for :func:`fk_jacobian` (one argument is cheaper
+    to pass than six): per joint :data:`JOINT_STRIDE` floats, then T_tool's top 3×4 rows."""
+    n = origins.shape[0]
+    data = np.zeros(n * JOINT_STRIDE + 12)
+    for i in range(n):
+        b = i * JOINT_STRIDE
+        data[b : b + 12] = origins[i, :3, :].ravel()
+        data[b + 12 : b + 15] = axes[i]
+        data[b + 15] = offsets[i]
+        data[b + 16] = 1.0 if revolute[i] else 0.0
+        kind = 3.0
+        for k in range(3):
+            if np.array_equal(axes[i], np.eye(3)[k]):
+                kind = float(k)
+        data[b + 17] = kind
+    data[n * JOINT_STRIDE :] = tool[:3, :].ravel()
+    return data
+
+
+def fk_jacobian(
+    data: FloatArray,
+    theta: FloatArray,
+    T: FloatArray,
+    J: FloatArray,
+    with_jacobian: bool,
+    bound: float,
+) -> int:
+    """T (4, 4) = Π L_i M_i(θ_i) · T_tool (Eq. 54) and, if ``with_jacobian``, J (6, n) with
+    columns Q_i = [w_i; v_i]: revolute w = R_i a_i, v = d_i × w; prismatic w = 0, v = R_i a_i,
+    (R_i, d_i) the partial product U_i (Eqs. 51–53, 56–57).
+
+    Returns 1 (and writes nothing) when some |θ_i| is not ≤ ``bound`` (NaN, ±inf, too large),
+    0 otherwise.  Plain Python; numba compiles it (:func:`kernel`).
+    """
+    n = theta.shape[0]
+    for i in range(n):
+        if not abs(theta[i]) <= bound:
+            return 1
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    d0, d1, d2 = 0.0, 0.0, 0.0
+    for i in range(n):
+        b = i * JOINT_STRIDE
+        # (R, d) ← (R, d) · L_i
+        l00, l01, l02, l03 = data[b], data[b + 1], data[b + 2], data[b + 3]
+        l10, l11, l12, l13 = data[b + 4], data[b + 5], data[b + 6], data[b + 7]
+        l20, l21, l22, l23 = data[b + 8], data[b + 9], data[b + 10], data[b + 11]
+        n00 = r00 * l00 + r01 * l10 + r02 * l20
+        n01 = r00 * l01 + r01 * l11 + r02 * l21
+        n02 = r00 * l02 + r01 * l12 + r02 * l22
+        n10 = r10 * l00 + r11 * l10 + r12 * l20
+        n11 = r10 * l01 + r11 * l11 + r12 * l21
+        n12 = r10 * l02 + r11 * l12 + r12 * l22
+        n20 = r20 * l00 + r21 * l10 + r22 * l20
+        n21 = r20 * l01 + r21 * l11 + r22 * l21
+        n22 = r20 * l02 + r21 * l12 + r22 * l22
+        d0, d1, d2 = (
+            r00 * l03 + r01 * l13 + r02 * l23 + d0,
+            r10 * l03 + r11 * l13 + r12 * l23 + d1,
+            r20 * l03 + r21 * l13 + r22 * l23 + d2,
+        )
+        a0, a1, a2 = data[b + 12], data[b + 13], data[b + 14]
+        q = theta[i] + data[b + 15]
+        kind = data[b + 17]
+        # R a, the world axis (M_i leaves a fixed).
+        if kind == 2.0:
+            w0, w1, w2 = n02, n12, n22
+        elif kind == 0.0:
+            w0, w1, w2 = n00, n10, n20
+        elif kind == 1.0:
+            w0, w1, w2 = n01, n11, n21
+        else:
+            w0 = n00 * a0 + n01 * a1 + n02 * a2
+            w1 = n10 * a0 + n11 * a1 + n12 * a2
+            w2 = n20 * a0 + n21 * a1 + n22 * a2
+        if data[b + 16] != 0.0:
+            s = math.sin(q)
+            c = math.cos(q)
+            if kind == 2.0:  # R Rot_z(q): columns 0 and 1 turn, column 2 stays.
+                r00, r01, r02 = c * n00 + s * n01, c * n01 - s * n00, n02
+                r10, r11, r12 = c * n10 + s * n11, c * n11 - s * n10, n12
+                r20, r21, r22 = c * n20 + s * n21, c * n21 - s * n20, n22
+            elif kind == 0.0:
+                r00, r01, r02 = n00, c * n01 + s * n02, c * n02 - s * n01
+                r10, r11, r12 = n10, c * n11 + s * n12, c * n12 - s * n11
+                r20, r21, r22 = n20, c * n21 + s * n22, c * n22 - s * n21
+            elif kind == 1.0:
+                r00, r01, r02 = c * n00 - s * n02, n01, c * n02 + s * n00
+                r10, r11, r12 = c * n10 - s * n12, n11, c * n12 + s * n10
+                r20, r21, r22 = c * n20 - s * n22, n21, c * n22 + s * n20
+            else:  # Rodrigues: M = c I + s K + (1 − c) a aᵀ for |a| = 1
+                t = 1.0 - c
+                m00 = c + t * a0 * a0
+                m01 = t * a0 * a1 - s * a2
+                m02 = t * a0 * a2 + s * a1
+                m10 = t * a1 * a0 + s * a2
+                m11 = c + t * a1 * a1
+                m12 = t * a1 * a2 - s * a0
+                m20 = t * a2 * a0 - s * a1
+                m21 = t * a2 * a1 + s * a0
+                m22 = c + t * a2 * a2
+                r00 = n00 * m00 + n01 * m10 + n02 * m20
+                r01 = n00 * m01 + n01 * m11 + n02 * m21
+                r02 = n00 * m02 + n01 * m12 + n02 * m22
+                r10 = n10 * m00 + n11 * m10 + n12 * m20
+                r11 = n10 * m01 + n11 * m11 + n12 * m21
+                r12 = n10 * m02 + n11 * m12 + n12 * m22
+                r20 = n20 * m00 + n21 * m10 + n22 * m20
+                r21 = n20 * m01 + n21 * m11 + n22 * m21
+                r22 = n20 * m02 + n21 * m12 + n22 * m22
+            if with_jacobian:
+                J[0, i] = w0
+                J[1, i] = w1
+                J[2, i] = w2
+                J[3, i] = d1 * w2 - d2 * w1
+                J[4, i] = d2 * w0 - d0 * w2
+                J[5, i] = d0 * w1 - d1 * w0
+        else:
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+                n00,
+                n01,
+                n02,
+                n10,
+                n11,
+                n12,
+                n20,
+                n21,
+                n22,
+            )
+            d0 += q * w0
+            d1 += q * w1
+            d2 += q * w2
+            if with_jacobian:
+                J[0, i] = 0.0
+                J[1, i] = 0.0
+                J[2, i] = 0.0
+                J[3, i] = w0
+                J[4, i] = w1
+                J[5, i] = w2
+    # T = U_n · T_tool
+    tl = n * JOINT_STRIDE
+    for rr in range(3):
+        if rr == 0:
+            u0, u1, u2, ud = r00, r01, r02, d0
+        elif rr == 1:
+            u0, u1, u2, ud = r10, r11, r12, d1
+        else:
+            u0, u1, u2, ud = r20, r21, r22, d2
+        for cc in range(4):
+            T[rr, cc] = u0 * data[tl + cc] + u1 * data[tl + 4 + cc] + u2 * data[tl + 8 + cc]
+        T[rr, 3] += ud
+    T[3, 0] = 0.0
+    T[3, 1] = 0.0
+    T[3, 2] = 0.0
+    T[3, 3] = 1.0
+    return 0
+
+
+def set_enabled(enabled: bool) -> None:
+    """Turn the compiled single-configuration path on or off for this process (overrides
+    ``SELFMOTION_COMPILED_KINEMATICS``); off, every call runs the NumPy code."""
+    global _enabled
+    _enabled = bool(enabled)
+
+
+def enabled() -> bool:
+    """Whether ``backend="auto"`` calls may use the kernel (the switch, not numba's presence)."""
+    if _enabled is None:
+        return os.environ.get(ENV_SWITCH, "1").strip().lower() not in ("0", "false", "no", "off")
+    return _enabled
+
+
+def status() -> KernelStatus:
+    """The kernel's :class:`KernelStatus` in this process."""
+    return _status
+
+
+def kernel() -> Any:
+    """The compiled :func:`fk_jacobian` for ``backend="auto"``, or None (switched off, numba
+    missing).  The first call loads it (see the module docstring)."""
+    if _kernel is not None:
+        return _kernel
+    if _status.state in ("unavailable",) or not enabled():
+        return None
+    try:
+        return load()
+    except FastPathUnavailableError:
+        return None
+
+
+def load() -> Any:
+    """The compiled :func:`fk_jacobian`: from numba's cache, or compiled (warning first with a
+    :class:`CompilingWarning`).  Raises :class:`FastPathUnavailableError` without numba."""
+    global _kernel, _status
+    if _kernel is not None:
+        return _kernel
+    with _lock:
+        if _kernel is not None:
+            return _kernel
+        start = time.perf_counter()
+        try:
+            numba = importlib.import_module("numba")
+        except ImportError as exc:
+            _status = KernelStatus("unavailable")
+            raise FastPathUnavailableError(
+                "the compiled kinematics kernel needs numba, which is not installed: "
+                "pip install 'selfmotion[fast]'"
+            ) from exc
+        dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy")(fk_jacobian)
+        compiled = not _in_cache(dispatcher)
+        if compiled:
+            warnings.warn(
+                "selfmotion: compiling the single-configuration fk/Jacobian kernel for this "
+                f"machine (once, a few seconds; cached in {dispatcher.stats.cache_path}). "
+                f"{ENV_SWITCH}=0 keeps fk on NumPy.",
+                CompilingWarning,
+                stacklevel=5,
+            )
+        dispatcher.compile(_SIGNATURE)
+        dispatcher.disable_compile()
+        _status = KernelStatus(
+            "ready", time.perf_counter() - start, compiled, str(dispatcher.stats.cache_path)
+        )
+        _kernel = dispatcher
+    return _kernel
+
+
+def _in_cache(dispatcher: Any) -> bool:
+    """Whether numba's cache holds the kernel for this machine (numba's cache reader; a numba
+    whose internals differ counts as "not cached", so the warning errs on the side of saying)."""
+    try:
+        return dispatcher._cache.load_overload(_SIGNATURE, dispatcher.targetctx) is not None
+    except Exception:  # any failure of this private reader means "not known to be cached"
+        return False
