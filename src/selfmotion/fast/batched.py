@@ -99,11 +99,12 @@ def _model(robot: Chain) -> FloatArray:
 
 _pool: ThreadPoolExecutor | None = None
 _pool_lock = threading.Lock()
+_CPUS = os.cpu_count() or 1
 
 
 def _blocks(threads: int | None, count: int) -> int:
     """How many blocks of rows to run ``count`` rows in (1: the calling thread alone)."""
-    available = os.cpu_count() or 1
+    available = _CPUS
     t = min(2, available) if threads is None else threads
     if not (isinstance(t, int) and not isinstance(t, bool) and 1 <= t <= available):
         raise InvalidInputError(f"threads must be an integer in [1, {available}], got {threads!r}")
@@ -120,7 +121,7 @@ def _run(kernel: Any, rows: tuple[FloatArray, ...], shared: tuple[Any, ...], blo
     global _pool
     with _pool_lock:
         if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="fast")
+            _pool = ThreadPoolExecutor(max_workers=_CPUS, thread_name_prefix="fast")
     N = rows[0].shape[0]
     edges = [N * b // blocks for b in range(blocks + 1)]
     parts = [tuple(r[edges[b] : edges[b + 1]] for r in rows) for b in range(blocks)]
