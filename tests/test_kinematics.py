@@ -392,6 +392,8 @@ _SEVEN = [0.1, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7]
         ([complex(v) for v in _SEVEN], "complex"),
         (np.array(["2024-01-01"] * 7, dtype="datetime64[D]"), "datetime64"),
         (np.array(_SEVEN, dtype=object), "object"),
+        ([[0.0] * 7, [0.0] * 6], "expected real numbers"),  # ragged
+        (None, "object"),
         (np.array([*_SEVEN[:6], 1e300]), "beyond ±1e+06"),
         (np.array([*_SEVEN[:6], -1.5e6]), "beyond ±1e+06"),
     ],

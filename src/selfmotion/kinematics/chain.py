@@ -68,7 +68,10 @@ def as_joint_array(value: Any, name: str) -> FloatArray:
     (NumPy would drop the imaginary part), dates and times, objects; NaN, ±inf and magnitudes
     beyond the bound.  Integers are accepted (as floats).
     """
-    arr = value if isinstance(value, np.ndarray) else np.asarray(value)
+    try:
+        arr = value if isinstance(value, np.ndarray) else np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nesting, objects NumPy cannot hold
+        raise InvalidInputError(f"{name}: expected real numbers, got {value!r}") from exc
     if arr.dtype.kind not in "fiu" or (not isinstance(value, np.ndarray) and _holds_bool(value)):
         raise InvalidInputError(
             f"{name}: expected real numbers (floats or integers) for the joints, got "
