@@ -4,8 +4,10 @@ Needs numba (``pip install 'selfmotion[fast]'``); this package imports without i
 :class:`FastPathUnavailableError` on first use.  See :mod:`selfmotion.fast.controller` for the
 step (and its switch rule to the reference), :mod:`selfmotion.fast.arrays` for its workspace,
 :mod:`selfmotion.fast.convert` for buffers ↔ the reference's objects,
-:mod:`selfmotion.fast.batched` for the batched API and :mod:`selfmotion.fast._numba` for
-compilation, the on-disk cache and :func:`warm_up`.
+:mod:`selfmotion.fast.batched` for the batched API, :mod:`selfmotion.fast._numba` for
+compilation (lazily, one group of kernels per entry point) and the on-disk cache, and
+:mod:`selfmotion.fast.warmup` for :func:`warm_up` (also ``python -m selfmotion.fast``, to fill
+the cache once after installing).
 
 **The step, stage by stage.**  ``Controller.step`` (``selfmotion.control``) and the kernel's
 ``_step`` (``fast/_kernels.py``) run the same stages in the same order; each kernel section
@@ -36,7 +38,6 @@ The kernel takes the reference's constants from published names only: ``Chain.pa
 """
 
 from ..errors import FastPathUnavailableError
-from ._numba import WarmUp, warm_up
 from .arrays import StepArrays
 from .batched import (
     NullVectors,
@@ -48,6 +49,7 @@ from .batched import (
 from .controller import FastController
 from .convert import MODE_NAMES, PATH_LIMITS, PATH_QR, PATH_REFERENCE, PATH_SVD, STATUS_NAMES
 from .model import FAST_PATH_MIN_RATIO
+from .warmup import WarmUp, warm_up
 
 __all__ = [
     "FAST_PATH_MIN_RATIO",

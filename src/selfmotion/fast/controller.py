@@ -68,7 +68,7 @@ from ..control.limits import resolve_with_limits
 from ..control.state import check_state
 from ..errors import InvalidInputError
 from ..kinematics import Chain
-from ._numba import load_kernels, warm_up
+from ._numba import STEP, load_kernels
 from .arrays import StepArrays
 from .convert import (
     PATH_LIMITS,
@@ -85,10 +85,11 @@ from .model import build_model
 class FastController:
     """Reister's controller (Sec. 2.4) compiled: the results of :class:`selfmotion.Controller`.
 
-    Constructing one warms up the kernels (see :func:`selfmotion.fast.warm_up`): do it at
-    start-up, not in the loop.  ``reference`` is the equivalent :class:`~selfmotion.Controller`
-    (it runs the steps outside the kernel's domain), ``compiled`` the robot and options packed
-    for the kernel (:class:`~selfmotion.fast.convert.CompiledStep`).
+    Constructing one loads the step kernels (compiled on a cold cache; see
+    :func:`selfmotion.fast.warm_up`): do it at start-up, not in the loop.  ``reference`` is the
+    equivalent :class:`~selfmotion.Controller` (it runs the steps outside the kernel's domain),
+    ``compiled`` the robot and options packed for the kernel
+    (:class:`~selfmotion.fast.convert.CompiledStep`).
 
     Example::
 
@@ -110,8 +111,7 @@ class FastController:
         self.reference = Controller(robot, options)
         self.robot = robot
         self.options = self.reference.options
-        warm_up()
-        self.compiled = CompiledStep.build(robot, self.options, load_kernels())
+        self.compiled = CompiledStep.build(robot, self.options, load_kernels(STEP))
         cs = self.compiled
         self._k = cs.kernels
         self._model = cs.model
@@ -293,7 +293,7 @@ def _exercise_step() -> None:
 
     robot = models.panda()
     theta = robot.random_configurations(1, np.random.default_rng(0), margin=0.2)[0]
-    k = load_kernels()
+    k = load_kernels(STEP)
     # singular_threshold 0.99 sends the step through the damped (LAPACK SVD) branch too.
     for threshold in (0.0, 0.99):
         model, layout = build_model(robot, ControllerOptions(singular_threshold=threshold), k)
