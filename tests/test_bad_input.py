@@ -421,7 +421,9 @@ def _chain_cases() -> list[Case]:
         "poe_zero_axis": lambda: sm.Chain.from_poe(np.zeros((3, 3)), np.zeros((4, 3))),
         "poe_huge_axis": lambda: sm.Chain.from_poe([[1e308, 1e308, 0.0]] * 3, np.zeros((4, 3))),
         "with_limits_nan": lambda: PANDA.with_limits(speed_limits=[np.nan] * 7),
-        "random_configurations_negative": lambda: PANDA.random_configurations(-1),
+        "random_configurations_negative": lambda: PANDA.random_configurations(
+            -1, np.random.default_rng(0)
+        ),
     }
     return [Case(f"Chain[{k}]", v) for k, v in bad.items()]
 

@@ -49,6 +49,13 @@ from .control.records import JointCommand
 from .errors import InvalidInputError, JointLimitError, OptionsError
 from .kinematics import Chain
 
+#: Stated bounds of :class:`ArmOptions` (the experiment-file limits): a host loop of at most
+#: 10 kHz, a servo loop of at most 100 kHz (real joint servos run 1–20 kHz; a simulated second
+#: costs one step per servo tick) and measurement noise of at most 0.1 rad.
+MAX_HOST_RATE_HZ = 10_000.0
+MAX_SERVO_RATE_HZ = 100_000.0
+MAX_NOISE_STD_RAD = 0.1
+
 
 @dataclass(frozen=True)
 class ArmOptions:
@@ -75,14 +82,15 @@ class ArmOptions:
     MAX_COMMAND_VALIDITY_S = 1.0
 
     def __post_init__(self) -> None:
-        for name in (
-            "host_rate_hz",
-            "servo_rate_hz",
-            "velocity_time_constant_s",
-            "position_gain_per_s",
-        ):
+        for name in ("velocity_time_constant_s", "position_gain_per_s"):
             check_number(getattr(self, name), name, low=0.0, low_open=True)
-        check_number(self.noise_std_rad, "noise_std_rad", low=0.0)
+        check_number(
+            self.host_rate_hz, "host_rate_hz", low=0.0, low_open=True, high=MAX_HOST_RATE_HZ
+        )
+        check_number(
+            self.servo_rate_hz, "servo_rate_hz", low=0.0, low_open=True, high=MAX_SERVO_RATE_HZ
+        )
+        check_number(self.noise_std_rad, "noise_std_rad", low=0.0, high=MAX_NOISE_STD_RAD)
         check_integer(self.seed, "seed", low=0)
         check_number(
             self.command_validity_s,

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ._validate import FloatArray, as_finite_array
-from .errors import InvalidRotationError
+from .errors import InvalidInputError, InvalidRotationError
 
 #: Largest accepted ``‖RᵀR − I‖_max`` for a matrix taken as a rotation.
 ROTATION_TOLERANCE = 1e-6
@@ -32,9 +32,31 @@ SMALL_ANGLE = 1e-4
 NEAR_PI = 1e-3
 
 
+def _trailing(value: Any, name: str, shape: tuple[int, ...]) -> FloatArray:
+    """A finite real array whose last axes are ``shape`` (any leading batch axes)."""
+    arr = as_finite_array(value, name)
+    if arr.shape[arr.ndim - len(shape) :] != shape or arr.ndim < len(shape):
+        want = ", ".join(str(s) for s in shape)
+        raise InvalidInputError(f"{name}: expected shape (..., {want}), got {arr.shape}")
+    return arr
+
+
+def _poses(T: Any, name: str) -> FloatArray:
+    """Finite (..., 4, 4) rigid transforms (rotation blocks in SO(3), last row [0, 0, 0, 1])."""
+    arr = _trailing(T, name, (4, 4))
+    if arr.ndim == 2:
+        return check_pose(arr, name)
+    for index in np.ndindex(arr.shape[:-2]):
+        check_pose(arr[index], f"{name}[{', '.join(str(i) for i in index)}]")
+    return arr
+
+
 def hat(w: Any) -> FloatArray:
     """Skew matrix Ω of a 3-vector w (Eq. 43): ``hat(w) @ u == cross(w, u)``; batched on axis 0."""
-    w = np.asarray(w, dtype=np.float64)
+    return _hat(_trailing(w, "w", (3,)))
+
+
+def _hat(w: FloatArray) -> FloatArray:
     out = np.zeros((*w.shape[:-1], 3, 3))
     out[..., 0, 1] = -w[..., 2]
     out[..., 0, 2] = w[..., 1]
@@ -47,7 +69,10 @@ def hat(w: Any) -> FloatArray:
 
 def vee(W: Any) -> FloatArray:
     """The 3-vector w of a skew matrix Ω (inverse of :func:`hat`; the skew part is used)."""
-    W = np.asarray(W, dtype=np.float64)
+    return _vee(_trailing(W, "W", (3, 3)))
+
+
+def _vee(W: FloatArray) -> FloatArray:
     return 0.5 * np.stack(
         [W[..., 2, 1] - W[..., 1, 2], W[..., 0, 2] - W[..., 2, 0], W[..., 1, 0] - W[..., 0, 1]],
         axis=-1,
@@ -56,17 +81,17 @@ def vee(W: Any) -> FloatArray:
 
 def hat_se3(Q: Any) -> FloatArray:
     """The 4×4 tangent operator S = [[hat(w), v], [0, 0]] of a twist Q = [w; v] (Eqs. 42, 44)."""
-    Q = np.asarray(Q, dtype=np.float64)
+    Q = _trailing(Q, "Q", (6,))
     out = np.zeros((*Q.shape[:-1], 4, 4))
-    out[..., :3, :3] = hat(Q[..., :3])
+    out[..., :3, :3] = _hat(Q[..., :3])
     out[..., :3, 3] = Q[..., 3:]
     return out
 
 
 def vee_se3(S: Any) -> FloatArray:
     """The twist Q = [w; v] of a tangent operator S (inverse of :func:`hat_se3`)."""
-    S = np.asarray(S, dtype=np.float64)
-    return np.concatenate([vee(S[..., :3, :3]), S[..., :3, 3]], axis=-1)
+    S = _trailing(S, "S", (4, 4))
+    return np.concatenate([_vee(S[..., :3, :3]), S[..., :3, 3]], axis=-1)
 
 
 def check_rotation(R: Any, name: str = "R", tol: float = ROTATION_TOLERANCE) -> FloatArray:
@@ -100,7 +125,7 @@ def exp_so3(w: Any) -> FloatArray:
 def _exp_so3(w: FloatArray) -> FloatArray:
     th2 = float(w @ w)
     th = math.sqrt(th2)
-    W = hat(w)
+    W = _hat(w)
     if th < SMALL_ANGLE:
         a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
         b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
@@ -121,7 +146,7 @@ def log_so3(R: Any) -> FloatArray:
 
 
 def _log_so3(R: FloatArray) -> FloatArray:
-    s = vee(R)  # sin(θ) · axis
+    s = _vee(R)  # sin(θ) · axis
     sin_th = math.sqrt(float(s @ s))
     cos_th = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
     th = math.atan2(sin_th, cos_th)
@@ -159,7 +184,7 @@ def exp_se3(Q: Any) -> FloatArray:
 def _exp_se3(Q: FloatArray) -> FloatArray:
     w, v = Q[:3], Q[3:]
     th = math.sqrt(float(w @ w))
-    W = hat(w)
+    W = _hat(w)
     b, c = _left_jacobian_coefficients(th)
     T = np.eye(4)
     T[:3, :3] = _exp_so3(w)
@@ -175,7 +200,7 @@ def log_se3(T: Any) -> FloatArray:
 def _log_se3(T: FloatArray) -> FloatArray:
     w = _log_so3(T[:3, :3])
     th = math.sqrt(float(w @ w))
-    W = hat(w)
+    W = _hat(w)
     d = T[:3, 3]
     # V⁻¹ = I − W/2 + e W², e = (1 − θ sin θ / (2 (1 − cos θ))) / θ² = (1 − (θ/2) cot(θ/2)) / θ²;
     # the half-angle form avoids the cancellation in 1 − cos θ.
@@ -214,8 +239,8 @@ def x_to_pose(x: Any) -> FloatArray:
 
 
 def inverse_pose(T: Any) -> FloatArray:
-    """T⁻¹ = [[Rᵀ, −Rᵀd], [0, 1]] without a general matrix inverse."""
-    T = np.asarray(T, dtype=np.float64)
+    """T⁻¹ = [[Rᵀ, −Rᵀd], [0, 1]] without a general matrix inverse; T (4, 4) or batched."""
+    T = _poses(T, "T")
     out = np.zeros_like(T)
     Rt = np.swapaxes(T[..., :3, :3], -1, -2)
     out[..., :3, :3] = Rt
@@ -230,10 +255,10 @@ def adjoint(T: Any) -> FloatArray:
 
     It maps a twist Q to T hat(Q) T⁻¹: ``hat_se3(adjoint(T) @ Q) == T @ hat_se3(Q) @ inv(T)``.
     """
-    T = np.asarray(T, dtype=np.float64)
+    T = _poses(T, "T")
     R, d = T[..., :3, :3], T[..., :3, 3]
     out = np.zeros((*T.shape[:-2], 6, 6))
     out[..., :3, :3] = R
     out[..., 3:, 3:] = R
-    out[..., 3:, :3] = hat(d) @ R
+    out[..., 3:, :3] = _hat(d) @ R
     return out

@@ -112,6 +112,11 @@ def run_lockstep(
     ):
         if count > limit:
             raise InvalidInputError(f"{count:.3g} {what}: more than the {limit:.0e} a run may take")
+    bad = [e for e in schedule if not isinstance(e, GoalEvent)]
+    if bad:
+        raise InvalidInputError(
+            f"schedule: expected GoalEvent entries, got {type(bad[0]).__name__}"
+        )
     times = [e.time_s for e in schedule]
     if times != sorted(times):
         raise InvalidInputError(f"goal times must be non-decreasing, got {times}")

@@ -20,8 +20,19 @@ CommandMode = ModeName
 PLANAR_TOLERANCE = 1e-9
 
 
+#: Largest magnitude of any goal value (pose translation [m], x, p [rad], rates): a goal 10⁶
+#: m or rad away is a slip, and past it the errors and commands would overflow.
+MAX_GOAL_VALUE = 1e6
+
+
 def _goal_array(value: Any, name: str) -> FloatArray:
-    return as_finite_array(value, name, error=InvalidGoalError)
+    arr = as_finite_array(value, name, error=InvalidGoalError)
+    if arr.size and float(np.max(np.abs(arr))) > MAX_GOAL_VALUE:
+        raise InvalidGoalError(
+            f"{name}: values beyond ±{MAX_GOAL_VALUE:g} (m, rad or per second), got "
+            f"{float(np.max(np.abs(arr))):.3g}"
+        )
+    return arr
 
 
 def _read_only(arr: FloatArray) -> FloatArray:

@@ -17,7 +17,7 @@ from typing import Any, Literal, TypedDict, Unpack
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validate import FloatArray
+from .._validate import FloatArray, as_finite_array
 from ..errors import InvalidInputError, ModelError
 from ..lie import check_pose
 from .joint import Joint, JointKind, check_joint_count
@@ -183,7 +183,7 @@ def describe_dh(
     and the row's fourth entry is its constant θ.  ``options``: :class:`ChainOptions`.
     """
     check_options(dict(options), _CHAIN_OPTIONS, "from_dh")
-    table = np.asarray(rows, dtype=np.float64)
+    table = as_finite_array(rows, "DH rows", error=ModelError)
     if table.ndim != 2 or table.shape[1] != 4 or table.shape[0] == 0:
         raise ModelError(
             f"DH rows: expected shape (n, 4) of (a, alpha, d, theta_offset), got {table.shape}"
@@ -219,8 +219,8 @@ def describe_poe(
     ``options``: :class:`ChainOptions`.
     """
     check_options(dict(options), _CHAIN_OPTIONS, "from_poe")
-    h = np.asarray(axes, dtype=np.float64)
-    p = np.asarray(offsets, dtype=np.float64)
+    h = as_finite_array(axes, "axes", error=ModelError)
+    p = as_finite_array(offsets, "offsets", error=ModelError)
     if h.ndim != 2 or h.shape[1] != 3 or h.shape[0] == 0:
         raise ModelError(f"axes: expected shape (n, 3), got {h.shape}")
     if p.shape != h.shape:

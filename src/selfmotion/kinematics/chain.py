@@ -34,7 +34,7 @@ from typing import Any, Literal, Unpack
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._validate import FloatArray
+from .._validate import FloatArray, check_integer, check_number
 from ..errors import InvalidInputError, ModelError
 from ..lie import check_pose, hat, hat_se3
 from . import _compiled
@@ -386,6 +386,10 @@ class Chain:
         self, count: int, rng: np.random.Generator, margin: float = 0.0
     ) -> FloatArray:
         """``count`` uniform configurations in the limits shrunk by ``margin`` (±π if unlimited)."""
+        check_integer(count, "count", low=0, high=100_000_000, error=InvalidInputError)
+        if not isinstance(rng, np.random.Generator):
+            raise InvalidInputError(f"rng: expected a numpy Generator, got {type(rng).__name__}")
+        check_number(margin, "margin", low=0.0, error=InvalidInputError)
         lim = self.position_limits
         lo = np.where(np.isfinite(lim[:, 0]), lim[:, 0], -np.pi) + margin
         hi = np.where(np.isfinite(lim[:, 1]), lim[:, 1], np.pi) - margin
