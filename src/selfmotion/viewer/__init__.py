@@ -1,0 +1,53 @@
+"""The browser view (layer 7, on viser): replay a recorded run, or drive the controller.
+
+``python -m selfmotion.viewer RUN_DIR`` replays a run folder (:mod:`.replay`);
+``python -m selfmotion.viewer --robot panda`` drives :class:`selfmotion.Controller` with a
+hand gizmo and p sliders (:mod:`.interactive`).  From Python::
+
+    from selfmotion.viewer import InteractiveServer, ReplayServer, load_run
+    with ReplayServer(load_run("runs/e3"), port=0) as view:
+        print(view.url)
+
+viser (the ``viewer`` extra) is imported when a server starts, not by this package: without
+it, starting one raises :class:`ViewerUnavailableError`.  Nothing below this layer imports it.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from .errors import PortInUseError, RunFolderError, ViewerError, ViewerUnavailableError
+from .run_folder import RecordedRun, load_run
+
+if TYPE_CHECKING:
+    from .interactive import InteractiveServer, InteractiveState
+    from .replay import ReplayServer, ReplayState
+
+__all__ = [
+    "InteractiveServer",
+    "InteractiveState",
+    "PortInUseError",
+    "RecordedRun",
+    "ReplayServer",
+    "ReplayState",
+    "RunFolderError",
+    "ViewerError",
+    "ViewerUnavailableError",
+    "load_run",
+]
+
+_LAZY = {
+    "InteractiveServer": "interactive",
+    "InteractiveState": "interactive",
+    "ReplayServer": "replay",
+    "ReplayState": "replay",
+}
+
+
+def __getattr__(name: str) -> object:
+    """The server classes, imported on first use."""
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

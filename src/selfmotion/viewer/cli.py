@@ -1,0 +1,98 @@
+"""``selfmotion view``: the browser view from the command line.
+
+```
+python -m selfmotion.viewer runs/e3                 # replay a run folder
+python -m selfmotion.viewer --robot panda           # drive the controller (a models name)
+python -m selfmotion.viewer runs/e3 --port 0        # a free port; --host to listen elsewhere
+```
+
+The URL is printed as soon as the server listens.  The server runs until Ctrl-C (closing
+the browser tab does not stop it).  Exit status: 130 after Ctrl-C, 1 when the package reports
+an error (the port is taken, the folder is not a run, ...; the message goes to stderr), 2 for
+bad arguments (argparse).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .. import models
+from ..errors import SelfMotionError
+from .errors import ViewerError
+
+if TYPE_CHECKING:
+    from .interactive import InteractiveServer
+    from .replay import ReplayServer
+
+#: The exit status after Ctrl-C (128 + SIGINT), as shells report it.
+EXIT_INTERRUPTED = 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="selfmotion view",
+        description="The browser view: replay a run folder, or drive a robot interactively.",
+    )
+    parser.add_argument(
+        "run_dir", nargs="?", type=Path, help="a run folder (samples.csv, run.json)"
+    )
+    parser.add_argument(
+        "--robot", choices=list(models.__all__), help="interactive: drive this built-in robot"
+    )
+    parser.add_argument(
+        "--theta0", type=float, nargs="+", metavar="RAD", help="interactive: start joints [rad]"
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
+    parser.add_argument("--port", type=int, default=8080, help="port (8080; 0: any free port)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the view for ``argv`` (default ``sys.argv[1:]``) until Ctrl-C; the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if (args.run_dir is None) == (args.robot is None):
+        parser.error("give a run folder or --robot NAME (not both)")
+    if args.theta0 is not None and args.robot is None:
+        parser.error("--theta0 goes with --robot")
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        server = _start(args)
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+    except SelfMotionError as exc:
+        print(f"selfmotion view: error: {exc}", file=sys.stderr)
+        return 1
+    try:
+        print(f"selfmotion view: {server.url}  (Ctrl-C to stop)", flush=True)
+        threading.Event().wait()
+    except KeyboardInterrupt:
+        print("selfmotion view: stopped", flush=True)
+        return EXIT_INTERRUPTED
+    finally:
+        server.close()
+    return 0
+
+
+def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer:
+    if args.run_dir is not None:
+        from .replay import ReplayServer
+        from .run_folder import load_run
+
+        return ReplayServer(load_run(args.run_dir), host=args.host, port=args.port)
+    from .interactive import InteractiveServer
+
+    robot = getattr(models, args.robot)()
+    theta0 = None if args.theta0 is None else np.array(args.theta0)
+    if theta0 is not None and theta0.shape != (robot.n,):
+        raise ViewerError(f"--theta0: {robot.name} has {robot.n} joints, got {theta0.size} values")
+    return InteractiveServer(robot, theta0, host=args.host, port=args.port)

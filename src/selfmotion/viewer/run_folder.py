@@ -1,0 +1,143 @@
+"""A recorded run folder read back for replay: the robot rebuilt from ``run.json``, the
+samples from ``samples.csv`` (layout of :mod:`selfmotion.recording`).
+
+``run.json`` names the robot (a function of :mod:`selfmotion.models`) and, for experiments
+mounted under a base rotation, ``robot_base_rpy`` (see :mod:`selfmotion.experiment_file`);
+both the lock-step runner and the multi-process runtime write them under ``parameters``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import models
+from .._validate import FloatArray
+from ..errors import SelfMotionError
+from ..experiment_file import base_rotation
+from ..kinematics import Chain
+from ..recording import Samples
+from .errors import RunFolderError
+
+SAMPLES_FILE = "samples.csv"
+RUN_FILE = "run.json"
+
+
+@dataclass(frozen=True, eq=False)
+class RecordedRun:
+    """One run to replay.  Arrays have one row per sample: ``time`` [s] (N,), ``theta`` [rad]
+    (N, n), ``hand`` the measured hand pose T(θ) (N, 4, 4), ``goal`` the goal pose in force
+    (N, 4, 4; NaN before the first goal or when the task is not the full pose), ``p`` and
+    ``goal_p`` [rad] (N, k), ``cos_mu`` and ``epsilon`` (N,)."""
+
+    path: Path
+    name: str
+    robot: Chain
+    base: FloatArray
+    samples: Samples
+    time: FloatArray
+    theta: FloatArray
+    hand: FloatArray
+    goal: FloatArray
+    p: FloatArray
+    goal_p: FloatArray
+    cos_mu: FloatArray
+    epsilon: FloatArray
+
+    @property
+    def duration_s(self) -> float:
+        """Time of the last sample [s]."""
+        return float(self.time[-1])
+
+    def index_at(self, time_s: float) -> int:
+        """The sample recorded last at or before ``time_s`` (the first one before it)."""
+        i = int(np.searchsorted(self.time, time_s + 1e-9, side="right")) - 1
+        return min(max(i, 0), len(self.time) - 1)
+
+
+def _robot(parameters: dict[str, Any], where: Path) -> tuple[Chain, FloatArray]:
+    name = parameters.get("robot")
+    if not isinstance(name, str) or name not in models.__all__:
+        raise RunFolderError(
+            f"{where}: parameters.robot is {name!r}, not one of selfmotion.models: "
+            f"{', '.join(models.__all__)}"
+        )
+    rpy = parameters.get("robot_base_rpy")
+    factory = getattr(models, name)
+    if rpy is None or all(float(v) == 0.0 for v in rpy):
+        return factory(), np.eye(4)
+    try:
+        base = base_rotation(np.asarray(rpy, dtype=np.float64))
+        return factory(base=base), base
+    except (TypeError, ValueError) as exc:
+        raise RunFolderError(
+            f"{where}: robot_base_rpy {rpy!r} does not fit {name!r}: {exc}"
+        ) from exc
+
+
+def load_run(path: str | Path) -> RecordedRun:
+    """Read the run folder ``path`` (``samples.csv`` and ``run.json``)."""
+    folder = Path(path)
+    if not folder.is_dir():
+        raise RunFolderError(f"{folder}: not a folder (give the folder a run wrote)")
+    run_file, samples_file = folder / RUN_FILE, folder / SAMPLES_FILE
+    for file in (run_file, samples_file):
+        if not file.is_file():
+            raise RunFolderError(f"{folder}: no {file.name} (is this a run folder?)")
+    try:
+        doc = json.loads(run_file.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RunFolderError(f"{run_file}: cannot read it as JSON: {exc}") from exc
+    parameters = doc.get("parameters") if isinstance(doc, dict) else None
+    if not isinstance(parameters, dict):
+        raise RunFolderError(f"{run_file}: no 'parameters' object")
+    robot, base = _robot(parameters, run_file)
+    try:
+        samples = Samples.read_csv(samples_file)
+    except (OSError, ValueError, StopIteration) as exc:
+        raise RunFolderError(f"{samples_file}: cannot read the samples: {exc}") from exc
+    if len(samples) == 0:
+        raise RunFolderError(f"{samples_file}: no samples")
+    try:
+        theta = robot.check_joints(samples.vector("theta"), "theta")
+    except SelfMotionError as exc:
+        raise RunFolderError(
+            f"{samples_file}: the θ columns do not fit {robot.name!r}: {exc}"
+        ) from exc
+    time = samples["time"]
+    if not np.all(np.diff(time) >= 0):
+        raise RunFolderError(f"{samples_file}: the times go backwards")
+    goal = np.full((len(samples), 4, 4), np.nan)
+    goal_x = samples.vector("goal_x")
+    if robot.task.kind == "spatial" and goal_x.shape[1] == robot.m:
+        for i, x in enumerate(goal_x):
+            if np.all(np.isfinite(x)):
+                goal[i] = robot.task.pose(x)
+    p = samples.vector("p")
+    return RecordedRun(
+        path=folder,
+        name=str(doc.get("experiment", folder.name)),
+        robot=robot,
+        base=base,
+        samples=samples,
+        time=time,
+        theta=theta,
+        hand=robot.fk(theta),
+        goal=goal,
+        p=p,
+        goal_p=samples.vector("goal_p"),
+        cos_mu=_column(samples, "cos_mu"),
+        epsilon=_column(samples, "epsilon"),
+    )
+
+
+def _column(samples: Samples, name: str) -> FloatArray:
+    try:
+        return samples[name]
+    except KeyError:
+        return np.full(len(samples), math.nan)

@@ -1,0 +1,202 @@
+"""Starting viser on a port we were given, and the arm scene both views draw.
+
+viser moves on to the next port when the one asked for is taken; a second viewer must not
+silently open elsewhere, so :func:`start_viser` checks the port first and after binding and
+raises :class:`PortInUseError` instead.  viser is imported here, on first use, never by
+``import selfmotion``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import io
+import socket
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .._validate import FloatArray
+from ..kinematics import Chain
+from .errors import PortInUseError, ViewerError, ViewerUnavailableError
+from .geometry import CameraView, quaternion_wxyz, segment, up_rotation
+
+if TYPE_CHECKING:
+    import viser
+
+#: Colours (RGB 0–255): the tests look for them in the screenshots.
+ARM_RGB = (235, 120, 25)
+JOINT_RGB = (70, 70, 80)
+HAND_RGB = (220, 30, 220)
+TRAIL_RGB = (150, 40, 200)
+GOAL_ORIGIN_RGB = (30, 170, 70)
+
+LINK_RADIUS_M = 0.035
+JOINT_RADIUS_M = 0.045
+HAND_RADIUS_M = 0.04
+
+
+def import_viser() -> Any:
+    """The viser module, or :class:`ViewerUnavailableError` saying how to install it."""
+    try:
+        import viser
+    except ImportError as exc:
+        raise ViewerUnavailableError(
+            "the browser view needs viser: pip install 'selfmotion[viewer]' (or: pip install viser)"
+        ) from exc
+    return viser
+
+
+def _check_port_free(host: str, port: int) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise PortInUseError(
+                    f"port {port} on {host} is in use (another viewer?): stop it or pass "
+                    "another --port (0 picks a free one)"
+                ) from exc
+            raise ViewerError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from exc
+
+
+def start_viser(host: str, port: int, label: str) -> viser.ViserServer:
+    """A running viser server bound to exactly ``host:port`` (``port=0``: a free port)."""
+    viser_mod = import_viser()
+    if not 0 <= port <= 65535:
+        raise ViewerError(f"port must be 0…65535, got {port}")
+    if port:
+        _check_port_free(host, port)
+    with contextlib.redirect_stdout(io.StringIO()):  # viser prints its own banner
+        server: viser.ViserServer = viser_mod.ViserServer(
+            host=host, port=port, label=label, verbose=False
+        )
+    if port and server.get_port() != port:
+        stop_viser(server)
+        raise PortInUseError(f"port {port} on {host} was taken while the viewer started")
+    return server
+
+
+def stop_viser(server: viser.ViserServer) -> None:
+    """Stop ``server`` without its "Server stopped" line on stdout."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        server.stop()
+
+
+class ArmScene:
+    """The 3D scene of one robot: floor grid, base frame, links (cylinders between the joint
+    origins), joints (spheres), the hand (frame and marker), its trail and the goal frame.
+
+    Everything hangs under ``/robot``, a frame turned so that the first joint axis is up
+    (:func:`~selfmotion.viewer.geometry.up_rotation`); poses given to :meth:`show` are in the
+    robot's own world frame.
+    """
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        robot: Chain,
+        base: FloatArray,
+        theta: FloatArray,
+        floor_z_m: float,
+        camera: CameraView,
+    ) -> None:
+        self.server = server
+        self.robot = robot
+        self.up = up_rotation(robot)
+        # The share button would open a tunnel through viser's public relay: not for a local view.
+        server.gui.configure_theme(
+            control_layout="fixed", control_width="medium", show_share_button=False
+        )
+        scene = server.scene
+        scene.set_up_direction("+z")
+        scene.add_grid(
+            "/floor",
+            width=4.0,
+            height=4.0,
+            cell_size=0.1,
+            section_size=0.5,
+            position=(0.0, 0.0, floor_z_m),
+        )
+        scene.add_frame("/robot", show_axes=False, wxyz=quaternion_wxyz(self.up))
+        scene.add_frame(
+            "/robot/base",
+            axes_length=0.2,
+            axes_radius=0.008,
+            wxyz=quaternion_wxyz(base[:3, :3]),
+            position=base[:3, 3],
+        )
+        self._links = []
+        self._joints = []
+        for i in range(robot.n + 1):
+            self._links.append(
+                scene.add_cylinder(
+                    f"/robot/link{i}",
+                    radius=LINK_RADIUS_M,
+                    height=1e-3,
+                    color=ARM_RGB,
+                    visible=False,
+                )
+            )
+        for i in range(robot.n):
+            self._joints.append(
+                scene.add_icosphere(f"/robot/joint{i + 1}", radius=JOINT_RADIUS_M, color=JOINT_RGB)
+            )
+        self._hand = scene.add_frame(
+            "/robot/hand", axes_length=0.12, axes_radius=0.006, origin_radius=0.0
+        )
+        self._hand_marker = scene.add_icosphere(
+            "/robot/hand/marker", radius=HAND_RADIUS_M, color=HAND_RGB
+        )
+        self._goal = scene.add_frame(
+            "/robot/goal",
+            axes_length=0.18,
+            axes_radius=0.004,
+            origin_radius=0.012,
+            origin_color=GOAL_ORIGIN_RGB,
+            visible=False,
+        )
+        self._trail = scene.add_line_segments(
+            "/robot/trail",
+            points=np.zeros((1, 2, 3), dtype=np.float32),
+            colors=TRAIL_RGB,
+            thickness=0.006,
+        )
+        server.initial_camera.position = np.asarray(camera.position, dtype=np.float64)
+        server.initial_camera.look_at = np.asarray(camera.look_at, dtype=np.float64)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
+        self.show(theta, None, np.zeros((0, 3)))
+
+    def show(self, theta: FloatArray, goal: FloatArray | None, trail: FloatArray) -> None:
+        """Draw the arm at joints θ, the goal pose (4×4; None or NaN hides it) and the hand's
+        trail (P, 3) [m]."""
+        from .geometry import arm_points
+
+        points = arm_points(self.robot, theta)
+        T = self.robot.fk(theta)
+        with self.server.atomic():
+            for i, link in enumerate(self._links):
+                seg = segment(points[i], points[i + 1])
+                if seg.length < 1e-6:
+                    link.visible = False
+                    continue
+                link.height = seg.length
+                link.wxyz = seg.wxyz
+                link.position = seg.center
+                link.visible = True
+            for i, joint in enumerate(self._joints):
+                joint.position = points[i + 1]
+            self._hand.wxyz = quaternion_wxyz(T[:3, :3])
+            self._hand.position = T[:3, 3]
+            if goal is None or not np.all(np.isfinite(goal)):
+                self._goal.visible = False
+            else:
+                self._goal.wxyz = quaternion_wxyz(goal[:3, :3])
+                self._goal.position = goal[:3, 3]
+                self._goal.visible = True
+            if len(trail) >= 2:
+                segs = np.stack([trail[:-1], trail[1:]], axis=1).astype(np.float32)
+            else:
+                segs = np.zeros((1, 2, 3), dtype=np.float32)
+            self._trail.points = segs
