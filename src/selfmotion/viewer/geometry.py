@@ -142,11 +142,12 @@ def camera_for(points: FloatArray, fov_rad: float = math.radians(75.0)) -> Camer
     """A camera that sees every point of ``points`` ((N, P, 3) or (P, 3), z up), the hand in
     front.
 
-    It looks from 25° above the horizon, horizontally across the direction in which the
-    points spread most (over time for a run, over the links for one configuration), from the
-    side of the last point (the hand), so the elbow's swing is seen across the screen and the
-    hand is not hidden behind the arm.  The distance fits the bounding sphere into the field
-    of view ``fov_rad`` with a margin.
+    It looks from 25° above the horizon, horizontally at 45° to the direction in which the
+    points spread most (over time for a run: the elbow's swing; over the links for one
+    configuration: the arm's reach), from the side of the last point (the hand), so the swing
+    is seen across the screen, the arm is not edge-on, and the hand is not behind the arm.
+    At 1.5 bounding-sphere radii / sin(fov/2) the sphere fills about two thirds of the field
+    of view ``fov_rad`` (viser's default, 75°).
     """
     pts = np.asarray(points, dtype=np.float64)
     flat = pts.reshape(-1, 3)
@@ -160,12 +161,16 @@ def camera_for(points: FloatArray, fov_rad: float = math.radians(75.0)) -> Camer
     horizontal = spread[:, :2]
     cov = horizontal.T @ horizontal
     _, vecs = np.linalg.eigh(cov)
-    main = vecs[:, -1]
+    main = np.array([vecs[0, -1], vecs[1, -1], 0.0])
     across = np.array([-main[1], main[0], 0.0])
     hand = flat[-1] if pts.ndim == 2 else pts[0, -1]
     if float((hand - center) @ across) < 0:
         across = -across
+    if float((hand - center) @ main) < 0:
+        main = -main
+    # Half-way between across and along the spread: the swing and the arm's plane both show.
+    side = (across + main) / math.sqrt(2.0)
     elevation = math.radians(25.0)
-    direction = math.cos(elevation) * across + np.array([0.0, 0.0, math.sin(elevation)])
-    distance = 1.7 * radius / math.sin(fov_rad / 2.0)
+    direction = math.cos(elevation) * side + np.array([0.0, 0.0, math.sin(elevation)])
+    distance = 1.5 * radius / math.sin(fov_rad / 2.0)
     return CameraView(center + distance * direction, center)

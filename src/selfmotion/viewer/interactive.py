@@ -6,7 +6,7 @@ elbow while the hand stays (Sec. 2.4: the pose goal first, p second).
 
 Each tick j at wall time t₀ + j·dt: read the arm, ``step`` the controller, send the command,
 advance the arm by dt (drift-free; a tick more than 0.5 s late restarts the schedule instead
-of catching up).  The scene is redrawn at most :data:`DRAW_RATE_HZ`.
+of catching up).  The scene is redrawn at most :data:`DRAW_RATE_HZ`, and only what changed.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from ..lie import check_pose
 from .geometry import arm_points, camera_for, quaternion_wxyz, rotation_of_wxyz, up_rotation
 from .server import ArmScene, start_viser, stop_viser
 
-#: Scene redraws per second [Hz]; the readout text follows at a third of it.
+#: Scene and readout redraws per second at most [Hz].
 DRAW_RATE_HZ = 30.0
 
 #: Franka's "ready" pose (libfranka's examples, ``move_to_start``: 0, −π/4, 0, −3π/4, 0, π/2,
@@ -133,10 +133,8 @@ class InteractiveServer:
         robot = self.robot
         up = up_rotation(robot)
         points = arm_points(robot, start) @ up.T
-        reach = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
         floor = min(0.0, float(points[:, 2].min())) - 0.01
-        bounds = np.vstack([points, [[-reach, -reach, 0.0], [reach, reach, reach]]]) * 0.6
-        self.scene = ArmScene(self.server, robot, np.eye(4), start, floor, camera_for(bounds))
+        self.scene = ArmScene(self.server, robot, np.eye(4), start, floor, camera_for(points))
         gui = self.server.gui
         gui.add_markdown(
             f"**{robot.name}** · n = {robot.n}, k = {self.k}: drag the gizmo (the hand goal) "
@@ -166,6 +164,7 @@ class InteractiveServer:
                 max=math.pi,
                 step=0.01,
                 initial_value=0.0,
+                marks=((-math.pi, "−π"), (0.0, "0"), (math.pi, "π")),
             )
 
             def _on_p(_: Any, j: int = j, slider: Any = slider) -> None:
@@ -189,7 +188,8 @@ class InteractiveServer:
         origin = time.monotonic()
         j = 0
         last_draw = -math.inf
-        last_text = -math.inf
+        drawn: FloatArray | None = None
+        text = ""
         while not self._closed.is_set():
             due = origin + j * dt
             now = time.monotonic()
@@ -204,11 +204,21 @@ class InteractiveServer:
             now = time.monotonic()
             if now - last_draw >= 1.0 / DRAW_RATE_HZ:
                 last_draw = now
-                snap = self.state()
-                self.scene.show(snap.theta, snap.goal_pose, np.zeros((0, 3)))
-                if now - last_text >= 3.0 / DRAW_RATE_HZ:
-                    last_text = now
-                    self._readout.content = _readout(snap)
+                drawn, text = self._draw(drawn, text)
+
+    def _draw(self, drawn: FloatArray | None, text: str) -> tuple[FloatArray, str]:
+        """Redraw what changed since ``drawn`` (θ and T^G flattened) and ``text``: a browser
+        slower than the loop (software WebGL) must not fall behind a queue of redraws of an
+        arm standing still."""
+        snap = self.state()
+        now = np.concatenate([snap.theta, snap.goal_pose.ravel()])
+        if drawn is None or np.max(np.abs(now - drawn)) > 1e-6:
+            self.scene.show(snap.theta, snap.goal_pose, np.zeros((0, 3)))
+            drawn = now
+        new_text = _readout(snap)
+        if new_text != text:
+            self._readout.content = new_text
+        return drawn, new_text
 
     def _tick(self) -> None:
         with self._lock:
@@ -297,7 +307,6 @@ def _readout(snap: InteractiveState) -> str:
         f"p = {_fmt(snap.p)} rad (goal {_fmt(snap.goal_p)})" if snap.p.size else "k = 0: no p",
         f"hand to goal: {d * 1000:.1f} mm, {angle:.2f}°",
         f"status: {snap.status}",
-        f"t = {snap.time_s:.1f} s",
     ]
     if snap.error:
         lines.append(f"**stopped:** {snap.error}")

@@ -21,6 +21,8 @@ from .server import ArmScene, start_viser, stop_viser
 
 #: Redraws per second while playing [Hz].
 PLAY_RATE_HZ = 30.0
+#: Points of the hand's trail drawn at most.
+TRAIL_POINTS = 400
 
 
 @dataclass(frozen=True, eq=False)
@@ -139,12 +141,21 @@ class ReplayServer:
                 self._slider.value = t  # type: ignore[misc]  # viser's setter takes arrays too
             if not changed:
                 return
-            self.scene.show(run.theta[index], run.goal[index], self._trail_points[: index + 1])
+            self.scene.show(run.theta[index], run.goal[index], self._trail(index))
             self._readout.content = (
                 f"t = {run.time[index]:.2f} s  \n"
                 f"p = {_fmt(run.p[index])} rad (goal {_fmt(run.goal_p[index])})  \n"
                 f"cos μ = {run.cos_mu[index]:.4f}  \nε = {run.epsilon[index]:.4f}"
             )
+
+    def _trail(self, index: int) -> FloatArray:
+        """The hand's path up to ``index``, at most :data:`TRAIL_POINTS` points (evenly
+        thinned, last point kept): each redraw resends it."""
+        if index + 1 <= TRAIL_POINTS:
+            return self._trail_points[: index + 1]
+        keep = np.unique(np.linspace(0, index, TRAIL_POINTS).round().astype(int))
+        thinned: FloatArray = self._trail_points[keep]
+        return thinned
 
     def _play_loop(self) -> None:
         period = 1.0 / PLAY_RATE_HZ

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 ARM_RGB = (235, 120, 25)
 JOINT_RGB = (70, 70, 80)
 HAND_RGB = (220, 30, 220)
-TRAIL_RGB = (150, 40, 200)
+TRAIL_RGB = (0, 150, 150)
 GOAL_ORIGIN_RGB = (30, 170, 70)
 
 LINK_RADIUS_M = 0.035
@@ -105,12 +105,15 @@ class ArmScene:
         self.server = server
         self.robot = robot
         self.up = up_rotation(robot)
-        # The share button would open a tunnel through viser's public relay: not for a local view.
-        server.gui.configure_theme(
-            control_layout="fixed", control_width="medium", show_share_button=False
-        )
+        # (The share button would open a tunnel through viser's public relay: not for a local view.
+        server.gui.configure_theme(control_width="medium", show_share_button=False)
+        server.gui.main_panel.dock_right()  # beside the canvas, not over it
         scene = server.scene
         scene.set_up_direction("+z")
+        # Lights only, no HDRI environment map: with it, software WebGL (no GPU: SwiftShader in
+        # CI, many VMs) draws about 1 frame/s and the page falls seconds behind the server.
+        scene.configure_environment_map(None)
+        scene.add_light_hemisphere("/light/sky", intensity=1.2)
         scene.add_grid(
             "/floor",
             width=4.0,

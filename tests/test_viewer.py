@@ -1,0 +1,500 @@
+"""The browser view (selfmotion.viewer): its geometry, the run folder it replays, the servers'
+API, the command line, and the pages themselves in a headless Chromium.
+
+Tests that need viser, Playwright or Chromium skip (saying which is missing) without them; the
+browser tests are marked slow (``--run-slow``, as .ci/run runs).  Chromium is Debian's
+``chromium`` package driven through Playwright's ``executable_path`` with SwiftShader.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import selfmotion as sm
+from selfmotion.viewer import RunFolderError, load_run
+from selfmotion.viewer.geometry import (
+    arm_points,
+    camera_for,
+    quaternion_wxyz,
+    rotation_between,
+    rotation_of_wxyz,
+    segment,
+    up_rotation,
+)
+from selfmotion.viewer.interactive import KNOWN_STARTS, default_start
+
+SRC = Path(sm.__file__).resolve().parents[1]
+HAS_VISER = importlib.util.find_spec("viser") is not None
+HAS_PLAYWRIGHT = importlib.util.find_spec("playwright") is not None
+CHROMIUM = os.environ.get("SELFMOTION_CHROMIUM") or shutil.which("chromium")
+
+needs_viser = pytest.mark.skipif(
+    not HAS_VISER, reason="viser is not installed (pip install 'selfmotion[viewer]')"
+)
+needs_browser = [
+    needs_viser,
+    pytest.mark.skipif(
+        not HAS_PLAYWRIGHT,
+        reason="playwright is not installed (pip install 'selfmotion[browser-test]')",
+    ),
+    pytest.mark.skipif(
+        CHROMIUM is None,
+        reason="no chromium executable (apt-get install chromium, or set SELFMOTION_CHROMIUM)",
+    ),
+    pytest.mark.slow,
+]
+
+
+def _wait_for(predicate: Callable[[], bool], timeout_s: float, period_s: float = 0.05) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(period_s)
+    return predicate()
+
+
+# ---------------------------------------------------------------------- geometry
+
+
+def test_quaternion_wxyz_matches_scipy_and_inverts() -> None:
+    """quaternion_wxyz(R) is scipy's quaternion of R (sign fixed by w ≥ 0), and
+    rotation_of_wxyz brings R back, over random rotations and the half turns."""
+    rots = list(Rotation.random(200, random_state=1).as_matrix())
+    rots += [np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0]), np.diag([-1.0, -1.0, 1.0])]
+    for R in rots:
+        q = quaternion_wxyz(R)
+        x, y, z, w = Rotation.from_matrix(R).as_quat()
+        ref = np.array([w, x, y, z]) * (1.0 if w >= 0 else -1.0)
+        assert q[0] >= 0
+        assert np.allclose(q, ref, atol=1e-9) or (abs(q[0]) < 1e-9 and np.allclose(q, -ref))
+        assert np.allclose(rotation_of_wxyz(q), R, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "a, b",
+    [
+        ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        ([0.0, 0.0, 1.0], [0.0, 0.0, 1.0]),
+        ([0.0, 0.0, 1.0], [0.0, 0.0, -1.0]),
+        ([0.3, -0.2, 0.9], [-0.5, 0.4, 0.1]),
+    ],
+)
+def test_rotation_between_maps_a_onto_b(a: list[float], b: list[float]) -> None:
+    """R a = b for unit a, b (including a = b and a = −b), and R is a rotation."""
+    a_u, b_u = np.array(a) / np.linalg.norm(a), np.array(b) / np.linalg.norm(b)
+    R = rotation_between(a_u, b_u)
+    assert np.allclose(R @ a_u, b_u, atol=1e-12)
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-12) and np.isclose(np.linalg.det(R), 1.0)
+
+
+def test_segment_cylinder_spans_start_to_end() -> None:
+    """The cylinder of a segment has its length, is centred on its midpoint, and its local z
+    axis (viser's cylinder axis) points from start to end."""
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        seg = segment(a, b)
+        assert math.isclose(seg.length, float(np.linalg.norm(b - a)), rel_tol=1e-12)
+        assert np.allclose(seg.center, (a + b) / 2)
+        z = rotation_of_wxyz(seg.wxyz)[:, 2]
+        assert np.allclose(seg.center + z * seg.length / 2, b, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["panda", "rrc_k1207", "iiwa14", "ur5"])
+def test_arm_points_are_the_joint_origins_and_the_hand(name: str) -> None:
+    """arm_points: the world origin, the origins of U_i (Eqs. 56–57), then T(θ)'s origin;
+    a batch gives the same rows as one configuration at a time."""
+    robot = getattr(sm.models, name)()
+    thetas = robot.random_configurations(5, np.random.default_rng(3))
+    batch = arm_points(robot, thetas)
+    assert batch.shape == (5, robot.n + 2, 3)
+    for th, pts in zip(thetas, batch, strict=True):
+        assert np.allclose(arm_points(robot, th), pts)
+        assert np.allclose(pts[0], 0.0)
+        assert np.allclose(pts[1:-1], robot.partial_products(th)[:, :3, 3])
+        assert np.allclose(pts[-1], robot.fk(th)[:3, 3])
+
+
+def test_up_rotation_stands_the_first_joint_axis_up() -> None:
+    """The Panda's first axis is z already; the K-1207's (a roll joint along x, and turned by
+    experiment 3's base) becomes +z."""
+    assert np.allclose(up_rotation(sm.models.panda()), np.eye(3))
+    base = sm.experiment_file.base_rotation(np.array([-0.1745, 0.1301, 1.4110]))
+    robot = sm.models.rrc_k1207(base=base)
+    assert np.allclose(up_rotation(robot) @ base[:3, :3] @ [1.0, 0.0, 0.0], [0.0, 0.0, 1.0])
+
+
+def test_camera_sees_every_point_from_the_hand_side() -> None:
+    """Every point lies inside the camera's 75° cone around its line of sight, and the camera
+    stands on the hand's side of the centre it looks at (horizontally)."""
+    robot = sm.models.panda()
+    thetas = robot.random_configurations(30, np.random.default_rng(4))
+    pts = arm_points(robot, thetas)
+    cam = camera_for(pts)
+    axis = (cam.look_at - cam.position) / np.linalg.norm(cam.look_at - cam.position)
+    rays = pts.reshape(-1, 3) - cam.position
+    angles = np.arccos(rays @ axis / np.linalg.norm(rays, axis=1))
+    assert angles.max() < math.radians(75.0) / 2
+    hand = pts[0, -1]
+    assert float((hand - cam.look_at)[:2] @ (cam.position - cam.look_at)[:2]) >= 0.0
+
+
+@pytest.mark.parametrize("name", sm.models.__all__)
+def test_default_start_is_inside_the_limits_and_not_singular(name: str) -> None:
+    """The interactive start of every built-in robot is within its position limits and the
+    task Jacobian has full rank there; listed robots start at their listed pose."""
+    robot = getattr(sm.models, name)()
+    theta = default_start(robot)
+    lim = robot.position_limits
+    assert np.all(theta >= lim[:, 0]) and np.all(theta <= lim[:, 1])
+    assert np.linalg.svd(robot.task_jacobian(theta), compute_uv=False)[-1] > 1e-3
+    if name in KNOWN_STARTS:
+        assert np.allclose(theta, KNOWN_STARTS[name])
+
+
+def test_import_selfmotion_loads_neither_the_viewer_nor_viser() -> None:
+    """``import selfmotion`` (and its experiments) stays free of the viewer and viser."""
+    code = (
+        "import sys, selfmotion, selfmotion.experiments; "
+        "print(any(m == 'viser' or m.startswith(('viser.', 'selfmotion.viewer')) "
+        "for m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(SRC)},
+        check=True,
+    )
+    assert out.stdout.strip() == "False"
+
+
+# ---------------------------------------------------------------------- run folders
+
+
+@pytest.fixture(scope="module")
+def e3_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An experiment-3 run folder (lock-step, no figures)."""
+    out = tmp_path_factory.mktemp("e3")
+    sm.experiments.run("experiment3", out, quick=True, figures=False)
+    return out
+
+
+def test_load_run_rebuilds_the_robot_that_recorded_x(e3_run: Path) -> None:
+    """The robot rebuilt from run.json (K-1207 under experiment 3's base rotation) gives, at
+    the recorded θ, the recorded task vector x = [h; d] of every sample."""
+    run = load_run(e3_run)
+    assert run.robot.name == "rrc_k1207" and run.name == "experiment3"
+    x = run.samples.vector("x")
+    x_again = np.array([run.robot.task.coordinates(T) for T in run.hand])
+    assert np.allclose(x_again, x, atol=1e-9)
+    started = np.all(np.isfinite(run.goal.reshape(len(run.time), -1)), axis=1)
+    assert started[-1] and not started[0]
+    assert np.allclose(run.goal[-1], run.hand[0], atol=1e-9)  # experiment 3 holds the hand
+    assert run.index_at(2.0) == int(np.flatnonzero(run.time <= 2.0 + 1e-9)[-1])
+
+
+def test_load_run_says_what_is_missing(e3_run: Path, tmp_path: Path) -> None:
+    """A folder without run.json or samples.csv, or naming an unknown robot, raises
+    RunFolderError naming the problem."""
+    with pytest.raises(RunFolderError, match="not a folder"):
+        load_run(tmp_path / "nothing")
+    (tmp_path / "samples.csv").write_text((e3_run / "samples.csv").read_text())
+    with pytest.raises(RunFolderError, match=r"no run\.json"):
+        load_run(tmp_path)
+    text = (e3_run / "run.json").read_text().replace('"robot": "rrc_k1207"', '"robot": "r2d2"')
+    (tmp_path / "run.json").write_text(text)
+    with pytest.raises(RunFolderError, match="r2d2"):
+        load_run(tmp_path)
+
+
+# ---------------------------------------------------------------------- servers (no browser)
+
+
+@needs_viser
+def test_second_viewer_on_the_same_port_gets_port_in_use(e3_run: Path) -> None:
+    """A second server on a port a viewer holds raises PortInUseError (a SelfMotionError);
+    viser alone would have moved to the next port silently."""
+    from selfmotion.viewer import PortInUseError, ReplayServer
+
+    run = load_run(e3_run)
+    with ReplayServer(run, port=0) as first:
+        with pytest.raises(PortInUseError, match=str(first.port)) as info:
+            ReplayServer(run, port=first.port)
+        assert isinstance(info.value, sm.SelfMotionError)
+
+
+@needs_viser
+def test_replay_api_moves_time_and_plays_no_faster_than_real_time(e3_run: Path) -> None:
+    """set_time shows the sample at or before that time; play advances the replay time by at
+    most the wall time elapsed (1×) and pause stops it."""
+    from selfmotion.viewer import ReplayServer
+
+    run = load_run(e3_run)
+    with ReplayServer(run, port=0) as view:
+        view.set_time(2.0)
+        s = view.state()
+        assert s.index == run.index_at(2.0) and np.allclose(s.theta, run.theta[s.index])
+        t0, w0 = s.time_s, time.monotonic()
+        view.play()
+        assert _wait_for(lambda: view.state().time_s > t0 + 0.2, 10.0)
+        view.pause()
+        advanced, wall = view.state().time_s - t0, time.monotonic() - w0
+        assert 0.2 < advanced <= wall + 1e-6
+        held = view.state().time_s
+        time.sleep(0.3)
+        assert view.state().time_s == held and not view.state().playing
+
+
+@needs_viser
+def test_interactive_p_goal_swings_the_elbow_while_the_hand_holds() -> None:
+    """set_p(0.5) on the Panda brings the controller's p to 0.5 within 3 s; the joints move
+    (self-motion) while the hand stays within 1 mm of where it was; set_hand_pose then moves
+    the hand 5 cm."""
+    from selfmotion.viewer import InteractiveServer
+
+    with InteractiveServer(sm.models.panda(), port=0) as view:
+        start = view.state()
+        view.set_p([0.5])
+        assert _wait_for(lambda: abs(float(view.state().p[0]) - 0.5) < 1e-3, 3.0), view.state()
+        now = view.state()
+        assert now.error == ""
+        assert np.linalg.norm(now.theta - start.theta) > 0.1
+        assert np.linalg.norm(now.hand[:3, 3] - start.hand[:3, 3]) < 1e-3
+        goal = now.hand.copy()
+        goal[:3, 3] += [0.0, 0.05, 0.0]
+        view.set_hand_pose(goal)
+        assert _wait_for(
+            lambda: np.linalg.norm(view.state().hand[:3, 3] - goal[:3, 3]) < 1e-3, 5.0
+        ), view.state()
+
+
+@needs_viser
+def test_interactive_set_p_rejects_the_wrong_size() -> None:
+    """p with the wrong number of values raises InvalidInputError naming k."""
+    from selfmotion.viewer import InteractiveServer
+
+    with InteractiveServer(sm.models.panda(), port=0) as view:
+        with pytest.raises(sm.InvalidInputError, match="1 finite"):
+            view.set_p([0.1, 0.2])
+
+
+# ---------------------------------------------------------------------- the command line
+
+
+def _viewer_process(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "selfmotion.viewer", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(SRC)},
+    )
+
+
+@needs_viser
+def test_cli_prints_url_serves_and_exits_130_on_ctrl_c(e3_run: Path) -> None:
+    """``python -m selfmotion.viewer RUN_DIR`` prints its URL (3 s on an idle machine; 20 s
+    allowed here), serves the page, keeps serving after a client goes, and exits 130 on
+    SIGINT without a traceback; a second viewer on its port exits 1 with a message."""
+    import urllib.request
+
+    proc = _viewer_process(str(e3_run), "--port", "0")
+    try:
+        t0 = time.monotonic()
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        elapsed = time.monotonic() - t0
+        assert "http://127.0.0.1:" in line, line
+        assert elapsed < 20.0, f"URL after {elapsed:.1f} s"
+        url = line.split()[2]
+        for _ in range(2):  # two clients come and go; the server stays
+            with urllib.request.urlopen(url, timeout=10) as page:
+                assert page.status == 200 and b"<html" in page.read().lower()
+        port = url.rsplit(":", 1)[1]
+        second = _viewer_process(str(e3_run), "--port", port)
+        out, err = second.communicate(timeout=30)
+        assert second.returncode == 1, (out, err)
+        assert "in use" in err and port in err and "Traceback" not in err
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=15)
+        assert proc.returncode == 130, (out, err)
+        assert "Traceback" not in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_cli_without_a_run_or_robot_is_a_usage_error() -> None:
+    """Neither a run folder nor --robot: exit 2 with argparse's message."""
+    from selfmotion.viewer.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main([])
+    assert info.value.code == 2
+
+
+def test_cli_on_a_folder_that_is_not_a_run_exits_1(tmp_path: Path, capsys: Any) -> None:
+    """A folder that is not a run: exit 1, the reason on stderr."""
+    from selfmotion.viewer.cli import main
+
+    assert main([str(tmp_path), "--port", "0"]) == 1
+    assert "no run.json" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- in the browser
+# Colours are classified by hue: the arm is orange, the hand marker magenta (server.py).
+
+
+def _hsv(img: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rgb = img[..., :3].astype(np.float64) / 255.0
+    mx, mn = rgb.max(axis=-1), rgb.min(axis=-1)
+    delta = mx - mn
+    safe = np.where(delta > 0, delta, 1.0)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    hue = np.select(
+        [mx == r, mx == g],
+        [((g - b) / safe) % 6.0, (b - r) / safe + 2.0],
+        (r - g) / safe + 4.0,
+    )
+    hue = np.where(delta > 0, hue * 60.0, 0.0)
+    sat = np.where(mx > 0, delta / np.where(mx > 0, mx, 1.0), 0.0)
+    return hue, sat, mx
+
+
+def arm_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of the arm's orange (hue 15–40°, saturated, not dark)."""
+    hue, sat, val = _hsv(img)
+    return (hue > 15) & (hue < 40) & (sat > 0.45) & (val > 0.25)
+
+
+def hand_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of the hand marker's magenta (hue 285–315°)."""
+    hue, sat, val = _hsv(img)
+    return (hue > 285) & (hue < 315) & (sat > 0.5) & (val > 0.3)
+
+
+def _read_png(path: Path) -> np.ndarray:
+    import matplotlib.image
+
+    img = matplotlib.image.imread(str(path))
+    return np.asarray(np.round(img * 255.0), dtype=np.uint8)
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    """One headless Chromium (software WebGL) for the module's page tests."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(
+            executable_path=CHROMIUM,
+            args=["--headless=new", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
+        )
+        yield b
+        b.close()
+
+
+def _open(browser: Any, url: str) -> Any:
+    page = browser.new_page(viewport={"width": 880, "height": 600})
+    page.goto(url)
+    page.wait_for_selector("canvas", timeout=30_000)
+    # viser's "software WebGL" notice would cover part of the canvas.
+    page.add_style_tag(content=".mantine-Notification-root { display: none !important; }")
+    return page
+
+
+def _steady_canvas(page: Any, path: Path, tries: int = 8) -> np.ndarray:
+    """A screenshot of the 3D canvas once two in a row agree (the scene has settled)."""
+    canvas = page.locator("canvas").first
+    previous = None
+    for _ in range(tries):
+        canvas.screenshot(path=str(path))
+        img = _read_png(path)
+        if previous is not None and np.array_equal(img, previous):
+            return img
+        previous = img
+        time.sleep(0.3)
+    return previous  # type: ignore[return-value]
+
+
+def _set_number(page: Any, index: int, value: str) -> None:
+    """Type into viser's number box next to slider ``index`` and commit it."""
+    box = page.locator("input.mantine-NumberInput-input").nth(index)
+    box.fill(value)
+    box.press("Enter")
+
+
+@pytest.mark.parametrize("at_s", [2.0])
+def test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays(
+    browser: Any, e3_run: Path, tmp_path: Path, at_s: float
+) -> None:
+    """The experiment-3 replay page renders a non-blank scene with the arm's orange in it;
+    moving the page's time slider from 0 to 2 s changes the arm's pixels (the elbow swings,
+    p 0 → 1) while the hand marker's pixels stay (centroid within 3 px, overlap ≥ 70 %)."""
+    from selfmotion.viewer import ReplayServer
+
+    with ReplayServer(load_run(e3_run), port=0) as view:
+        page = _open(browser, view.url)
+        page.get_by_text("t = 0.00 s").wait_for(timeout=20_000)
+        before = _steady_canvas(page, tmp_path / "replay_t0.png")
+        _set_number(page, 0, f"{at_s:g}")
+        page.get_by_text(f"t = {at_s:.2f} s").wait_for(timeout=20_000)
+        assert view.state().index == view.run.index_at(at_s)
+        after = _steady_canvas(page, tmp_path / "replay_t2.png")
+        page.close()
+    assert (tmp_path / "replay_t0.png").stat().st_size > 0
+    assert before.shape == after.shape and before[..., :3].std() > 10.0  # not blank
+    arm0, arm2 = arm_mask(before), arm_mask(after)
+    assert arm0.sum() > 2000 and arm2.sum() > 2000, (arm0.sum(), arm2.sum())
+    changed = int((arm0 ^ arm2).sum())
+    assert changed > 0.1 * min(arm0.sum(), arm2.sum()), changed
+    hand0, hand2 = hand_mask(before), hand_mask(after)
+    assert hand0.sum() > 50 and hand2.sum() > 50, (hand0.sum(), hand2.sum())
+    c0 = np.array(np.nonzero(hand0)).mean(axis=1)
+    c2 = np.array(np.nonzero(hand2)).mean(axis=1)
+    assert np.linalg.norm(c0 - c2) < 3.0, (c0, c2)
+    assert (hand0 & hand2).sum() >= 0.7 * max(hand0.sum(), hand2.sum())
+
+
+def test_interactive_page_p_slider_drives_the_controller(browser: Any, tmp_path: Path) -> None:
+    """On the Panda's interactive page, typing 0.5 into the p slider's box brings the
+    controller's p to 0.5 within 3 s, and the page then shows p = +0.500; the arm is drawn."""
+    from selfmotion.viewer import InteractiveServer
+
+    with InteractiveServer(sm.models.panda(), port=0) as view:
+        page = _open(browser, view.url)
+        page.get_by_text("status:", exact=False).wait_for(timeout=20_000)
+        _set_number(page, 0, "0.5")
+        t0 = time.monotonic()
+        reached = _wait_for(lambda: abs(float(view.state().p[0]) - 0.5) < 1e-3, 3.0)
+        assert reached, (time.monotonic() - t0, view.state())
+        page.get_by_text("p = +0.500 rad").wait_for(timeout=10_000)
+        img = _steady_canvas(page, tmp_path / "interactive_p05.png")
+        page.close()
+    assert arm_mask(img).sum() > 500 and hand_mask(img).sum() > 20
+
+
+for _test in (
+    test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays,
+    test_interactive_page_p_slider_drives_the_controller,
+):
+    for _mark in needs_browser:
+        _mark(_test)
