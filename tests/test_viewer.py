@@ -448,7 +448,8 @@ def test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays(
 ) -> None:
     """The experiment-3 replay page renders a non-blank scene with the arm's orange in it;
     moving the page's time slider from 0 to 2 s changes the arm's pixels (the elbow swings,
-    p 0 → 1) while the hand marker's pixels stay (centroid within 3 px, overlap ≥ 70 %)."""
+    p 0 → 1) while the hand marker's pixels stay (centroid within 3 px, overlap ≥ 70 %); the
+    page's Play button plays on from there and Pause stops."""
     from selfmotion.viewer import ReplayServer
 
     with ReplayServer(load_run(e3_run), port=0) as view:
@@ -459,13 +460,19 @@ def test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays(
         page.get_by_text(f"t = {at_s:.2f} s").wait_for(timeout=20_000)
         assert view.state().index == view.run.index_at(at_s)
         after = _steady_canvas(page, tmp_path / "replay_t2.png")
+        page.get_by_role("button", name="Play (1×)").click()
+        assert _wait_for(lambda: view.state().time_s > at_s + 0.1, 10.0), view.state()
+        page.get_by_role("button", name="Pause").click()
+        assert _wait_for(lambda: not view.state().playing, 10.0)
         page.close()
     assert (tmp_path / "replay_t0.png").stat().st_size > 0
     assert before.shape == after.shape and before[..., :3].std() > 10.0  # not blank
     arm0, arm2 = arm_mask(before), arm_mask(after)
     assert arm0.sum() > 2000 and arm2.sum() > 2000, (arm0.sum(), arm2.sum())
     changed = int((arm0 ^ arm2).sum())
-    assert changed > 0.1 * min(arm0.sum(), arm2.sum()), changed
+    # A third of the arm's pixels: the joint spheres alone, moving over still links, change
+    # about a seventh (checked by freezing the links).
+    assert changed > 0.3 * min(arm0.sum(), arm2.sum()), changed
     hand0, hand2 = hand_mask(before), hand_mask(after)
     assert hand0.sum() > 50 and hand2.sum() > 50, (hand0.sum(), hand2.sum())
     c0 = np.array(np.nonzero(hand0)).mean(axis=1)
@@ -474,9 +481,12 @@ def test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays(
     assert (hand0 & hand2).sum() >= 0.7 * max(hand0.sum(), hand2.sum())
 
 
-def test_interactive_page_p_slider_drives_the_controller(browser: Any, tmp_path: Path) -> None:
+def test_interactive_page_p_slider_drives_the_controller_and_the_hand_follows_its_goal(
+    browser: Any, tmp_path: Path
+) -> None:
     """On the Panda's interactive page, typing 0.5 into the p slider's box brings the
-    controller's p to 0.5 within 3 s, and the page then shows p = +0.500; the arm is drawn."""
+    controller's p to 0.5 within 3 s and the page then shows p = +0.500; a hand goal 10 cm
+    higher (set through the server's API, as the gizmo does) moves the drawn hand marker."""
     from selfmotion.viewer import InteractiveServer
 
     with InteractiveServer(sm.models.panda(), port=0) as view:
@@ -487,14 +497,26 @@ def test_interactive_page_p_slider_drives_the_controller(browser: Any, tmp_path:
         reached = _wait_for(lambda: abs(float(view.state().p[0]) - 0.5) < 1e-3, 3.0)
         assert reached, (time.monotonic() - t0, view.state())
         page.get_by_text("p = +0.500 rad").wait_for(timeout=10_000)
-        img = _steady_canvas(page, tmp_path / "interactive_p05.png")
+        page.get_by_text("status: reached").wait_for(timeout=10_000)
+        held = _steady_canvas(page, tmp_path / "interactive_p05.png")
+        goal = view.state().hand.copy()
+        goal[2, 3] += 0.10
+        view.set_hand_pose(goal)
+        assert _wait_for(
+            lambda: np.linalg.norm(view.state().hand[:3, 3] - goal[:3, 3]) < 1e-3, 5.0
+        ), view.state()
+        page.get_by_text("status: reached").wait_for(timeout=10_000)
+        moved = _steady_canvas(page, tmp_path / "interactive_up10cm.png")
         page.close()
-    assert arm_mask(img).sum() > 500 and hand_mask(img).sum() > 20
+    assert arm_mask(held).sum() > 500 and hand_mask(held).sum() > 20
+    c0 = np.array(np.nonzero(hand_mask(held))).mean(axis=1)
+    c1 = np.array(np.nonzero(hand_mask(moved))).mean(axis=1)
+    assert c0[0] - c1[0] > 5.0, (c0, c1)  # image rows grow downwards: up is fewer rows
 
 
 for _test in (
     test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays,
-    test_interactive_page_p_slider_drives_the_controller,
+    test_interactive_page_p_slider_drives_the_controller_and_the_hand_follows_its_goal,
 ):
     for _mark in needs_browser:
         _mark(_test)
