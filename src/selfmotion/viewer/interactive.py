@@ -68,8 +68,10 @@ def default_start(robot: Chain, candidates: int = 400, seed: int = 0) -> FloatAr
 class InteractiveState:
     """A snapshot: simulated ``time_s`` [s], measured joints ``theta`` [rad], the controller's
     ``p`` and its goal ``goal_p`` [rad], the ``hand`` pose T(θ) and ``goal_pose`` T^G (4×4),
-    the controller's ``status`` and ``detail``, ``steps`` taken, and ``error`` (the message of
-    an error that stopped the loop, else "")."""
+    the controller's ``status`` and ``detail``, its ``translation_error`` [m] and
+    ``orientation_error`` [rad] (of the task the robot has: a point task ignores the rest of
+    T^G), ``steps`` taken, and ``error`` (the message of an error that stopped the loop, else
+    "")."""
 
     time_s: float
     theta: FloatArray
@@ -79,6 +81,8 @@ class InteractiveState:
     goal_pose: FloatArray
     status: str
     detail: str
+    translation_error: float
+    orientation_error: float
     steps: int
     error: str
 
@@ -118,6 +122,7 @@ class InteractiveServer:
         self._goal_pose = robot.fk(start)
         self._goal_p = np.zeros(self.k)
         self._status, self._detail, self._error = "idle", "", ""
+        self._errors = (0.0, 0.0)
         self._steps = 0
         self.server = start_viser(host, port, f"selfmotion · {robot.name} (interactive)")
         try:
@@ -235,6 +240,7 @@ class InteractiveServer:
         with self._lock:
             self._state = state
             self._status, self._detail = info.status, info.detail
+            self._errors = (info.translation_error, info.orientation_error)
             self._steps += 1
 
     # ------------------------------------------------------------------ API
@@ -280,6 +286,8 @@ class InteractiveServer:
                 goal_pose=self._goal_pose.copy(),
                 status=self._status,
                 detail=self._detail,
+                translation_error=self._errors[0],
+                orientation_error=self._errors[1],
                 steps=self._steps,
                 error=self._error,
             )
@@ -299,13 +307,10 @@ class InteractiveServer:
 
 
 def _readout(snap: InteractiveState) -> str:
-    hand, goal = snap.hand, snap.goal_pose
-    d = float(np.linalg.norm(hand[:3, 3] - goal[:3, 3]))
-    c = (float(np.trace(goal[:3, :3].T @ hand[:3, :3])) - 1.0) / 2.0
-    angle = math.degrees(math.acos(min(1.0, max(-1.0, c))))
     lines = [
         f"p = {_fmt(snap.p)} rad (goal {_fmt(snap.goal_p)})" if snap.p.size else "k = 0: no p",
-        f"hand to goal: {d * 1000:.1f} mm, {angle:.2f}°",
+        f"hand to goal: {snap.translation_error * 1000:.1f} mm, "
+        f"{math.degrees(snap.orientation_error):.2f}°",
         f"status: {snap.status}",
     ]
     if snap.error:
