@@ -184,6 +184,28 @@ def test_import_selfmotion_loads_neither_the_viewer_nor_viser() -> None:
     assert out.stdout.strip() == "False"
 
 
+def test_only_the_command_line_imports_the_viewer() -> None:
+    """Layer 7: no module of the package outside selfmotion/viewer imports it, except cli.py;
+    and viser is imported nowhere else."""
+    import ast
+
+    package = SRC / "selfmotion"
+    for path in package.rglob("*.py"):
+        if path.is_relative_to(package / "viewer") or path == package / "cli.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""] + [a.name for a in node.names]
+            for name in names:
+                assert "viewer" not in name.split(".") and "viser" not in name.split("."), (
+                    path,
+                    name,
+                )
+
+
 # ---------------------------------------------------------------------- run folders
 
 
@@ -449,7 +471,8 @@ def test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays(
     """The experiment-3 replay page renders a non-blank scene with the arm's orange in it;
     moving the page's time slider from 0 to 2 s changes the arm's pixels (the elbow swings,
     p 0 → 1) while the hand marker's pixels stay (centroid within 3 px, overlap ≥ 70 %); the
-    page's Play button plays on from there and Pause stops."""
+    page's Play button plays on from there and Pause stops; after the page closes, a new one
+    opens at the time the replay holds."""
     from selfmotion.viewer import ReplayServer
 
     with ReplayServer(load_run(e3_run), port=0) as view:
@@ -464,6 +487,9 @@ def test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays(
         assert _wait_for(lambda: view.state().time_s > at_s + 0.1, 10.0), view.state()
         page.get_by_role("button", name="Pause").click()
         assert _wait_for(lambda: not view.state().playing, 10.0)
+        page.close()  # the browser goes; the server stays and serves the next one
+        page = _open(browser, view.url)
+        page.get_by_text(f"t = {view.run.time[view.state().index]:.2f} s").wait_for(timeout=20_000)
         page.close()
     assert (tmp_path / "replay_t0.png").stat().st_size > 0
     assert before.shape == after.shape and before[..., :3].std() > 10.0  # not blank
