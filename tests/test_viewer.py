@@ -381,6 +381,21 @@ def test_cli_on_a_folder_that_is_not_a_run_exits_1(tmp_path: Path, capsys: Any) 
     assert "no run.json" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "theta0, message",
+    [(["0", "0"], "has 7 joints"), (["0", "0", "0", "0", "0", "0", "0"], "position limits")],
+)
+def test_cli_interactive_with_bad_start_joints_exits_1(
+    theta0: list[str], message: str, capsys: Any
+) -> None:
+    """--theta0 of the wrong size, or outside the Panda's limits (joint 4 < −0.0698 rad),
+    exits 1 with the reason before any server starts."""
+    from selfmotion.viewer.cli import main
+
+    assert main(["--robot", "panda", "--theta0", *theta0, "--port", "0"]) == 1
+    assert message in capsys.readouterr().err
+
+
 # ---------------------------------------------------------------------- in the browser
 # Colours are classified by hue: the arm is orange, the hand marker magenta (server.py).
 

@@ -53,6 +53,7 @@ class ReplayServer:
         self._closed = threading.Event()
         self._playing = False
         self._time = 0.0
+        self._clock = 0.0  # time.monotonic() of the last advance while playing
         self._index = -1
         self.server = start_viser(host, port, f"selfmotion · {run.name}")
         try:
@@ -158,19 +159,18 @@ class ReplayServer:
         return thinned
 
     def _play_loop(self) -> None:
-        period = 1.0 / PLAY_RATE_HZ
-        last = time.monotonic()
-        while not self._closed.wait(period):
-            now = time.monotonic()
-            dt, last = now - last, now
-            if not self._playing:
-                continue
-            t = self._time + dt
-            if t >= self.run.duration_s:
-                t = self.run.duration_s
-                self._playing = False
-                self._play.label = "Play (1×)"
-            self._seek(t, from_slider=False)
+        """While playing, advance the time by the wall time since the last advance (1×)."""
+        while not self._closed.wait(1.0 / PLAY_RATE_HZ):
+            with self._lock:
+                if not self._playing:
+                    continue
+                now = time.monotonic()
+                t = self._time + (now - self._clock)
+                self._clock = now
+                if t >= self.run.duration_s:
+                    t = self.run.duration_s
+                    self.pause()
+                self._seek(t, from_slider=False)
 
     # ------------------------------------------------------------------ API
     @property
@@ -189,14 +189,17 @@ class ReplayServer:
 
     def play(self) -> None:
         """Play at 1× from the current time (from the start if at the end)."""
-        if self._time >= self.run.duration_s:
-            self._seek(float(self.run.time[0]), from_slider=False)
-        self._playing = True
+        with self._lock:
+            if self._time >= self.run.duration_s:
+                self._seek(float(self.run.time[0]), from_slider=False)
+            self._clock = time.monotonic()
+            self._playing = True
         self._play.label = "Pause"
 
     def pause(self) -> None:
         """Stop at the current time."""
-        self._playing = False
+        with self._lock:
+            self._playing = False
         self._play.label = "Play (1×)"
 
     def state(self) -> ReplayState:
