@@ -472,6 +472,25 @@ def _steady_canvas(page: Any, path: Path, tries: int = 8) -> np.ndarray:
     return previous  # type: ignore[return-value]
 
 
+def _drag_gizmo_x_arrow(page: Any, img: np.ndarray, dx_px: float) -> None:
+    """Drag the transform gizmo's x arrow (drei's pink, hue 335–352°) by ``dx_px`` pixels,
+    grabbing it 12 px in from its leftmost pixel (outside the corner axes widget)."""
+    hue, sat, val = _hsv(img)
+    pink = (hue > 335) & (hue < 352) & (sat > 0.6) & (val > 0.5)
+    pink[-90:, :90] = False
+    ys, xs = np.nonzero(pink)
+    assert xs.size > 50, "the gizmo's x arrow is not in the screenshot"
+    i = int(np.argmin(xs))
+    box = page.locator("canvas").first.bounding_box()
+    x0, y0 = box["x"] + float(xs[i]) + 12.0, box["y"] + float(ys[i])
+    page.mouse.move(x0, y0)
+    page.mouse.down()
+    for step in range(1, 11):
+        page.mouse.move(x0 + dx_px * step / 10, y0)
+        time.sleep(0.05)
+    page.mouse.up()
+
+
 def _set_number(page: Any, index: int, value: str) -> None:
     """Type into viser's number box next to slider ``index`` and commit it."""
     box = page.locator("input.mantine-NumberInput-input").nth(index)
@@ -522,12 +541,13 @@ def test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays(
     assert (hand0 & hand2).sum() >= 0.7 * max(hand0.sum(), hand2.sum())
 
 
-def test_interactive_page_p_slider_drives_the_controller_and_the_hand_follows_its_goal(
+def test_interactive_page_p_slider_and_hand_gizmo_drive_the_controller(
     browser: Any, tmp_path: Path
 ) -> None:
     """On the Panda's interactive page, typing 0.5 into the p slider's box brings the
-    controller's p to 0.5 within 3 s and the page then shows p = +0.500; a hand goal 10 cm
-    higher (set through the server's API, as the gizmo does) moves the drawn hand marker."""
+    controller's p to 0.5 within 3 s and the page then shows p = +0.500; dragging the hand
+    gizmo's x arrow with the mouse moves the goal T^G, the hand follows it and so does the
+    drawn hand marker."""
     from selfmotion.viewer import InteractiveServer
 
     with InteractiveServer(sm.models.panda(), port=0) as view:
@@ -540,24 +560,27 @@ def test_interactive_page_p_slider_drives_the_controller_and_the_hand_follows_it
         page.get_by_text("p = +0.500 rad").wait_for(timeout=10_000)
         page.get_by_text("status: reached").wait_for(timeout=10_000)
         held = _steady_canvas(page, tmp_path / "interactive_p05.png")
-        goal = view.state().hand.copy()
-        goal[2, 3] += 0.10
-        view.set_hand_pose(goal)
+        before = view.state().goal_pose
+        _drag_gizmo_x_arrow(page, held, dx_px=-40.0)
         assert _wait_for(
-            lambda: np.linalg.norm(view.state().hand[:3, 3] - goal[:3, 3]) < 1e-3, 5.0
+            lambda: np.linalg.norm(view.state().goal_pose[:3, 3] - before[:3, 3]) > 0.01, 5.0
+        ), view.state().goal_pose
+        dragged_goal = view.state().goal_pose
+        assert _wait_for(
+            lambda: np.linalg.norm(view.state().hand[:3, 3] - dragged_goal[:3, 3]) < 1e-3, 5.0
         ), view.state()
         page.get_by_text("status: reached").wait_for(timeout=10_000)
-        moved = _steady_canvas(page, tmp_path / "interactive_up10cm.png")
+        dragged = _steady_canvas(page, tmp_path / "interactive_dragged.png")
         page.close()
     assert arm_mask(held).sum() > 500 and hand_mask(held).sum() > 20
     c0 = np.array(np.nonzero(hand_mask(held))).mean(axis=1)
-    c1 = np.array(np.nonzero(hand_mask(moved))).mean(axis=1)
-    assert c0[0] - c1[0] > 5.0, (c0, c1)  # image rows grow downwards: up is fewer rows
+    c1 = np.array(np.nonzero(hand_mask(dragged))).mean(axis=1)
+    assert np.linalg.norm(c1 - c0) > 5.0, (c0, c1)  # the drawn hand went with the goal
 
 
 for _test in (
     test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays,
-    test_interactive_page_p_slider_drives_the_controller_and_the_hand_follows_its_goal,
+    test_interactive_page_p_slider_and_hand_gizmo_drive_the_controller,
 ):
     for _mark in needs_browser:
         _mark(_test)
