@@ -316,6 +316,29 @@ def test_interactive_set_p_rejects_the_wrong_size() -> None:
             view.set_p([0.1, 0.2])
 
 
+@needs_viser
+@pytest.mark.slow
+def test_live_view_follows_a_running_multi_process_system(tmp_path: Path) -> None:
+    """Experiment 3 run as the multi-process system with the live view attached: the view
+    reads the controller's state record while the system runs, sees p swing to +1 and −1
+    (within 0.05), draws more than one frame per second of the run, and ends at the state
+    the controller wrote last (the recorder's final samples agree on θ within 0.05 rad)."""
+    from selfmotion.experiment_file import load_experiment
+    from selfmotion.recording import Samples
+    from selfmotion.viewer.live import LiveServer, run_live
+
+    spec = load_experiment(3)
+    with LiveServer(spec, port=0) as view:
+        outcome = run_live(spec, tmp_path, view)
+        live = view.state()
+    assert outcome.ok, outcome.reason
+    assert live.finished and live.count > 0
+    assert live.p_max[0] > 0.95 and live.p_min[0] < -0.95, (live.p_min, live.p_max)
+    assert live.frames > spec.duration_s, live.frames
+    recorded = Samples.read_csv(tmp_path / "samples.csv").vector("theta")
+    assert np.abs(recorded[-1] - live.theta).max() < 0.05
+
+
 # ---------------------------------------------------------------------- the command line
 
 
@@ -364,12 +387,16 @@ def test_cli_prints_url_serves_and_exits_130_on_ctrl_c(e3_run: Path) -> None:
             proc.wait()
 
 
-def test_cli_without_a_run_or_robot_is_a_usage_error() -> None:
-    """Neither a run folder nor --robot: exit 2 with argparse's message."""
+@pytest.mark.parametrize(
+    "argv",
+    [[], ["runs/x", "--robot", "panda"], ["--live", "3"], ["--robot", "panda", "--out", "x"]],
+)
+def test_cli_needs_exactly_one_source_and_out_with_live(argv: list[str]) -> None:
+    """Not exactly one of run folder, --robot, --live (or --live without --out): exit 2."""
     from selfmotion.viewer.cli import main
 
     with pytest.raises(SystemExit) as info:
-        main([])
+        main(argv)
     assert info.value.code == 2
 
 

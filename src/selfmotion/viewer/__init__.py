@@ -2,7 +2,9 @@
 
 ``python -m selfmotion.viewer RUN_DIR`` replays a run folder (:mod:`.replay`);
 ``python -m selfmotion.viewer --robot panda`` drives :class:`selfmotion.Controller` with a
-hand gizmo and p sliders (:mod:`.interactive`).  From Python::
+hand gizmo and p sliders (:mod:`.interactive`); ``python -m selfmotion.viewer --live 3 --out
+DIR`` runs an experiment as the multi-process system and draws it from its records
+(:mod:`.live`).  From Python::
 
     from selfmotion.viewer import InteractiveServer, ReplayServer, load_run
     with ReplayServer(load_run("runs/e3"), port=0) as view:
@@ -21,11 +23,14 @@ from .run_folder import RecordedRun, load_run
 
 if TYPE_CHECKING:
     from .interactive import InteractiveServer, InteractiveState
+    from .live import LiveServer, LiveState
     from .replay import ReplayServer, ReplayState
 
 __all__ = [
     "InteractiveServer",
     "InteractiveState",
+    "LiveServer",
+    "LiveState",
     "PortInUseError",
     "RecordedRun",
     "ReplayServer",
@@ -39,6 +44,8 @@ __all__ = [
 _LAZY = {
     "InteractiveServer": "interactive",
     "InteractiveState": "interactive",
+    "LiveServer": "live",
+    "LiveState": "live",
     "ReplayServer": "replay",
     "ReplayState": "replay",
 }

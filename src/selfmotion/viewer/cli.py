@@ -3,11 +3,14 @@
 ```
 python -m selfmotion.viewer runs/e3                 # replay a run folder
 python -m selfmotion.viewer --robot panda           # drive the controller (a models name)
+python -m selfmotion.viewer --live 3 --out runs/l3   # run an experiment as the multi-process
+                                                    # system and watch it live
 python -m selfmotion.viewer runs/e3 --port 0        # a free port; --host to listen elsewhere
 ```
 
 The URL is printed as soon as the server listens.  The server runs until Ctrl-C (closing
-the browser tab does not stop it).  Exit status: 130 after Ctrl-C, 1 when the package reports
+the browser tab does not stop it; a live run's page stays up after the run ends, showing its
+last state).  Exit status: 130 after Ctrl-C, 1 when the package reports
 an error (the port is taken, the folder is not a run, ...; the message goes to stderr), 2 for
 bad arguments (argparse).
 """
@@ -30,6 +33,7 @@ from .errors import ViewerError
 
 if TYPE_CHECKING:
     from .interactive import InteractiveServer
+    from .live import LiveServer
     from .replay import ReplayServer
 
 #: The exit status after Ctrl-C (128 + SIGINT), as shells report it.
@@ -50,6 +54,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--theta0", type=float, nargs="+", metavar="RAD", help="interactive: start joints [rad]"
     )
+    parser.add_argument(
+        "--live",
+        metavar="EXPERIMENT",
+        help="run an experiment (1-5 or a TOML file) as the multi-process system, shown live",
+    )
+    parser.add_argument("--out", type=Path, help="--live: the run folder (samples.csv, ...)")
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
     parser.add_argument("--port", type=int, default=8080, help="port (8080; 0: any free port)")
     return parser
@@ -59,8 +69,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the view for ``argv`` (default ``sys.argv[1:]``) until Ctrl-C; the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
-    if (args.run_dir is None) == (args.robot is None):
-        parser.error("give a run folder or --robot NAME (not both)")
+    given = [args.run_dir is not None, args.robot is not None, args.live is not None]
+    if sum(given) != 1:
+        parser.error("give one of: a run folder, --robot NAME, --live EXPERIMENT")
+    if (args.live is None) != (args.out is None):
+        parser.error("--live EXPERIMENT goes with --out DIR")
     if args.theta0 is not None and args.robot is None:
         parser.error("--theta0 goes with --robot")
     if threading.current_thread() is threading.main_thread():
@@ -74,6 +87,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     try:
         print(f"selfmotion view: {server.url}  (Ctrl-C to stop)", flush=True)
+        if args.live is not None:
+            from .live import LiveServer, run_live
+
+            assert isinstance(server, LiveServer)
+            outcome = run_live(server.spec, args.out, server)
+            if outcome.exit_code >= 128:  # the launcher stopped the system on a signal
+                print(f"selfmotion view: stopped ({outcome.reason})", flush=True)
+                return outcome.exit_code
+            where = sys.stdout if outcome.ok else sys.stderr
+            print(f"selfmotion view: the run ended: {outcome.reason}", file=where, flush=True)
         threading.Event().wait()
     except KeyboardInterrupt:
         print("selfmotion view: stopped", flush=True)
@@ -83,7 +106,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer:
+def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer | LiveServer:
+    if args.live is not None:
+        from ..experiment_file import load_experiment
+        from .live import LiveServer
+
+        return LiveServer(load_experiment(args.live), host=args.host, port=args.port)
     if args.run_dir is not None:
         from .replay import ReplayServer
         from .run_folder import load_run
