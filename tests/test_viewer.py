@@ -605,9 +605,38 @@ def test_interactive_page_p_slider_and_hand_gizmo_drive_the_controller(
     assert np.linalg.norm(c1 - c0) > 5.0, (c0, c1)  # the drawn hand went with the goal
 
 
+def test_live_page_shows_the_running_system(browser: Any, tmp_path: Path) -> None:
+    """The live page of experiment 3 run as the multi-process system shows the controller's
+    steps as they come (two different step counts), then that the run finished; the arm is
+    drawn."""
+    import threading
+
+    from selfmotion.experiment_file import load_experiment
+    from selfmotion.viewer.live import LiveServer, run_live
+
+    spec = load_experiment(3)
+    with LiveServer(spec, port=0) as view:
+        page = _open(browser, view.url)
+        page.get_by_text("waiting for the system").wait_for(timeout=20_000)
+        runner = threading.Thread(target=run_live, args=(spec, tmp_path / "run", view))
+        runner.start()
+        try:
+            readout = page.get_by_text("step ", exact=False)
+            readout.wait_for(timeout=20_000)
+            first = readout.inner_text()
+            assert _wait_for(lambda: readout.inner_text() != first, 10.0), first
+            page.get_by_text("run finished").wait_for(timeout=30_000)
+            img = _steady_canvas(page, tmp_path / "live_end.png")
+        finally:
+            runner.join(timeout=60)
+        page.close()
+    assert arm_mask(img).sum() > 2000 and hand_mask(img).sum() > 50
+
+
 for _test in (
     test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays,
     test_interactive_page_p_slider_and_hand_gizmo_drive_the_controller,
+    test_live_page_shows_the_running_system,
 ):
     for _mark in needs_browser:
         _mark(_test)
