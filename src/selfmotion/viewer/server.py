@@ -19,7 +19,7 @@ import numpy as np
 from .._validate import FloatArray
 from ..kinematics import Chain
 from .errors import PortInUseError, ViewerError, ViewerUnavailableError
-from .geometry import CameraView, quaternion_wxyz, segment, up_rotation
+from .geometry import CameraView, arm_points, quaternion_wxyz, segment, up_rotation
 
 if TYPE_CHECKING:
     import viser
@@ -105,7 +105,7 @@ class ArmScene:
         self.server = server
         self.robot = robot
         self.up = up_rotation(robot)
-        # (The share button would open a tunnel through viser's public relay: not for a local view.
+        # No share button: it opens a tunnel through viser's public relay, not for a local view.
         server.gui.configure_theme(control_width="medium", show_share_button=False)
         server.gui.main_panel.dock_right()  # beside the canvas, not over it
         scene = server.scene
@@ -174,8 +174,6 @@ class ArmScene:
     def show(self, theta: FloatArray, goal: FloatArray | None, trail: FloatArray) -> None:
         """Draw the arm at joints θ, the goal pose (4×4; None or NaN hides it) and the hand's
         trail (P, 3) [m]."""
-        from .geometry import arm_points
-
         points = arm_points(self.robot, theta)
         T = self.robot.fk(theta)
         with self.server.atomic():
