@@ -568,3 +568,19 @@ def test_a_cold_cache_compile_is_announced_and_a_cached_load_is_quiet(tmp_path: 
     cache = str(tmp_path / "numba")
     assert _python(code, NUMBA_CACHE_DIR=cache).stdout.split() == ["1", "True"]
     assert _python(code, NUMBA_CACHE_DIR=cache).stdout.split() == ["0", "False"]
+
+
+def test_compiled_fk_takes_read_only_and_strided_joint_arrays() -> None:
+    """A read-only joint vector (a JointCommand's values, an ArmGoal's arrays) or a strided
+    view gives the NumPy result on the compiled backend (the kernel needs writable C arrays,
+    so the chain copies such input)."""
+    pytest.importorskip("numba")
+    robot = sm.models.panda()
+    theta = np.array([0.1, -0.3, 0.2, -1.8, 0.1, 1.6, 0.3])
+    frozen = theta.copy()
+    frozen.flags.writeable = False
+    strided = np.repeat(theta, 2)[::2]
+    for th in (frozen, strided, sm.JointCommand("position", theta).values):
+        T, J = robot.fk_and_jacobian(th, backend="compiled")
+        T0, J0 = robot.fk_and_jacobian(theta, backend="numpy")
+        assert np.max(np.abs(T - T0)) < 1e-12 and np.max(np.abs(J - J0)) < 1e-12

@@ -106,8 +106,10 @@ def _imports(name: str, path: Path, known: set[str]) -> set[str]:
             if mod.split(".")[0] != PACKAGE:
                 return
             for alias in node.names:
-                resolve(f"{mod}.{alias.name}")
-                resolve(mod)
+                if f"{mod}.{alias.name}" in known:  # a submodule: an edge to it alone
+                    resolve(f"{mod}.{alias.name}")
+                else:  # a name defined in (or re-exported by) the module
+                    resolve(mod)
         visit(node)
 
     visit(tree)

@@ -63,6 +63,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     _output_flags(run)
 
+    sub.add_parser(
+        "view",
+        help="the browser view: replay a run folder, drive a robot, or watch a live run "
+        "(extra 'viewer'; 'selfmotion view --help')",
+        add_help=False,
+    )
     rep = sub.add_parser("report", help="write the Markdown report comparing runs with the paper")
     rep.add_argument("runs", type=Path, help="folder holding run folders (or one run folder)")
     rep.add_argument("--out", required=True, type=Path, help="report file (Markdown)")
@@ -89,7 +95,12 @@ def _terminate(signum: int, frame: object) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``); return the exit status."""
-    args = _parser().parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    if words[:1] == ["view"]:
+        from .viewer.cli import main as view_main
+
+        return view_main(words[1:])
+    args = _parser().parse_args(words)
     main_thread = threading.current_thread() is threading.main_thread()
     # SIGTERM ends a run as Ctrl-C does: run.json says "interrupted" and the exit status is 143.
     previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None

@@ -143,7 +143,9 @@ def run(
             writer.close()
             bar.close()
     except KeyboardInterrupt as exc:
-        rows = 0 if writer is None else writer.rows
+        # The rows in the file, not the writer's count: the signal may fall between a row's
+        # flush and the count's increment.
+        rows = 0 if writer is None else len(Samples.read_csv(writer.path))
         _write_interrupted(spec, out, "lockstep", signal_of(exc), "run", started, rows, {})
         raise Interrupted(signal_of(exc), out) from exc
     simulated = time.perf_counter() - started

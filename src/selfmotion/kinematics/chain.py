@@ -299,6 +299,7 @@ class Chain:
             and theta.ndim == 1
             and theta.shape[0] == n
             and theta.flags.c_contiguous
+            and theta.flags.writeable
         ):
             theta = self.check_joints(theta)
             if theta.ndim != 1:
@@ -307,7 +308,7 @@ class Chain:
                         f"theta: the compiled backend takes one configuration, got {theta.shape}"
                     )
                 return None
-            theta = np.ascontiguousarray(theta)
+            theta = np.require(theta, np.float64, ["C", "W"])  # the kernel takes writable C arrays
         T = np.empty((4, 4))
         J = np.empty((6, n)) if with_jacobian else _NO_JACOBIAN
         if kernel(self._fk_data, theta, T, J, with_jacobian, MAX_JOINT_VALUE):
