@@ -573,6 +573,8 @@ def _experiment_cases() -> list[Case]:
         ),
         "goal_unknown_key": _with("p = [0.0]", "p = [0.0]\nspeed = 1.0"),
         "unknown_top_key": "colour = 'red'\n" + GOOD_EXPERIMENT,
+        "arm_backend_unknown": 'arm_backend = "gazebo"\n' + GOOD_EXPERIMENT,
+        "arm_backend_number": "arm_backend = 2\n" + GOOD_EXPERIMENT,
         "rates_not_table": _with(
             "[rates]\ncontroller_hz = 60.0\nrecord_hz = 20.0\n", "rates = 3\n"
         ),

@@ -196,3 +196,45 @@ def test_bad_input_raises_named_errors(make: object, error: type[Exception]) -> 
     """Bad robots, joints, options and times raise the project's named errors."""
     with pytest.raises(error):
         make()  # type: ignore[operator]
+
+
+@pytest.mark.parametrize("number", [1, 2, 3, 4, 5])
+def test_the_papers_experiments_run_on_the_physics_arm(number: int, tmp_path: object) -> None:
+    """Experiments 1–5 on MujocoArm (arm_backend="mujoco"): every goal reached, no joint at a
+    position limit, the applied torques within their limits, and the closed cycles of
+    experiments 1–4 back at their start joints to 1e-3 rad (printed with the torque
+    saturations, the steps in which a drive had to be limited)."""
+    from pathlib import Path
+
+    from selfmotion import experiments
+
+    result = experiments.run(
+        number, Path(str(tmp_path)), figures=False, arm_backend="mujoco", progress=False
+    )
+    assert result.lockstep is not None
+    arm = result.lockstep.arm
+    assert isinstance(arm, MujocoArm)
+    theta = result.samples.vector("theta")
+    back = float(np.max(np.abs(theta[-1] - theta[0])))
+    print(
+        f"experiment {number}: {result.lockstep.info.status}, joints back {back:.1e} rad, "
+        f"torque saturations {arm.torque_saturations}, limit stops {arm.limit_stops}"
+    )
+    assert result.lockstep.info.status == "reached"
+    assert arm.limit_stops == 0
+    assert np.all(np.abs(arm.torques) <= arm.torque_limits)
+    if number <= 4:
+        assert back < 1e-3
+
+
+def test_a_stale_command_stops_the_physics_arm_by_itself() -> None:
+    """A time-stamped velocity command runs only for ArmOptions.command_validity_s: then the
+    arm stops by itself (counted in command_expiries), as the simulated arm does."""
+    robot = sm.models.panda()
+    arm = MujocoArm(robot, THETA, ArmOptions(command_validity_s=0.1))
+    arm.send(sm.JointCommand("velocity", np.full(7, 0.2)), sent_s=0.0)
+    arm.advance(0.08)
+    assert np.all(arm.read().theta_dot > 0.15)
+    arm.advance(0.5)
+    assert arm.command_expiries == 1
+    assert np.max(np.abs(arm.read().theta_dot)) < 1e-6

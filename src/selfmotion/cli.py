@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import __version__
-from .errors import SelfMotionError
+from .errors import ExperimentError, SelfMotionError
 
 if TYPE_CHECKING:
     from .experiments import RunResult
@@ -85,6 +85,13 @@ def _output_flags(parser: argparse.ArgumentParser) -> None:
         "--gif", action="store_true", help="also write experiment 3's arm animation (slow)"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--arm",
+        choices=["simulated", "mujoco"],
+        default=None,
+        help="the arm host interface (default: the file's arm_backend, else simulated; "
+        "mujoco: the physics arm, extra 'mujoco'; lock-step runs)",
+    )
 
 
 def _terminate(signum: int, frame: object) -> None:
@@ -125,14 +132,25 @@ def _command(args: argparse.Namespace) -> int:
             numbers = range(1, 6) if args.which == "all" else [int(args.which)]
             for k in numbers:
                 out = args.out / f"experiment{k}" if args.which == "all" else args.out
-                result = experiments.run(k, out, progress=False if args.quiet else None, **output)
+                result = experiments.run(
+                    k, out, progress=False if args.quiet else None, arm_backend=args.arm, **output
+                )
                 _print_run(result)
         elif args.command == "run":
             if args.processes:
+                if args.arm == "mujoco":
+                    raise ExperimentError(
+                        "--arm mujoco runs lock-step only: the multi-process system's arm "
+                        "module is the simulated arm"
+                    )
                 result = experiments.run_multiprocess(args.file, args.out, **output)
             else:
                 result = experiments.run(
-                    args.file, args.out, progress=False if args.quiet else None, **output
+                    args.file,
+                    args.out,
+                    progress=False if args.quiet else None,
+                    arm_backend=args.arm,
+                    **output,
                 )
             _print_run(result)
         else:

@@ -103,8 +103,12 @@ TOP_KEYS = (
     "rates",
     "controller",
     "arm",
+    "arm_backend",
     "goals",
 )
+#: The arm host interfaces an experiment can run on (``arm_backend``): the kinematic
+#: :class:`~selfmotion.arm.SimulatedArm` or the physics :class:`~selfmotion.mujoco_arm.MujocoArm`.
+ARM_BACKENDS = ("simulated", "mujoco")
 #: The keys of its ``[rates]`` table.
 RATE_KEYS = ("controller_hz", "record_hz")
 #: The keys of one ``[[goals]]`` entry.
@@ -150,6 +154,7 @@ class ExperimentSpec:
     schedule: tuple[GoalEvent, ...]
     source: str
     robot_base_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arm_backend: str = "simulated"
 
 
 def builtin_path(name: str) -> Path:
@@ -509,7 +514,16 @@ def parse_experiment(text: str, source: str = "<string>") -> ExperimentSpec:
         robot_base_rpy=(0.0, 0.0, 0.0)
         if base_rpy is None
         else (float(base_rpy[0]), float(base_rpy[1]), float(base_rpy[2])),
+        arm_backend=_arm_backend(doc.get("arm_backend", "simulated"), source),
     )
+
+
+def _arm_backend(value: Any, source: str) -> str:
+    if value not in ARM_BACKENDS:
+        raise ExperimentError(
+            f"{source}: arm_backend: expected one of {list(ARM_BACKENDS)}, got {value!r}"
+        )
+    return str(value)
 
 
 def load_experiment(name_or_path: str | Path | int) -> ExperimentSpec:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import FloatArray, is_number
-from .arm import ArmOptions, SimulatedArm
+from .arm import ArmOptions, HostInterface, SimulatedArm
 from .control import ArmGoal, Controller, ControllerOptions, ControllerState, StepInfo
 from .errors import InvalidInputError
 from .kinematics import Chain
@@ -57,7 +57,7 @@ class LockstepResult:
     state: ControllerState
     info: StepInfo
     theta: FloatArray
-    arm: SimulatedArm
+    arm: HostInterface
 
 
 def goal_at(schedule: Sequence[GoalEvent], time_s: float) -> ArmGoal | None:
@@ -67,6 +67,20 @@ def goal_at(schedule: Sequence[GoalEvent], time_s: float) -> ArmGoal | None:
         if event.time_s <= time_s + 1e-9:
             current = event.goal
     return current
+
+
+def make_arm(
+    backend: str, robot: Chain, theta0: FloatArray, options: ArmOptions | None
+) -> HostInterface:
+    """The arm host interface ``backend`` ("simulated": :class:`SimulatedArm`; "mujoco":
+    :class:`~selfmotion.mujoco_arm.MujocoArm`, the extra ``mujoco``) at θ₀."""
+    if backend == "simulated":
+        return SimulatedArm(robot, theta0, options)
+    if backend == "mujoco":
+        from .mujoco_arm import MujocoArm
+
+        return MujocoArm(robot, theta0, options)
+    raise InvalidInputError(f"arm_backend: expected 'simulated' or 'mujoco', got {backend!r}")
 
 
 def run_lockstep(
@@ -80,6 +94,7 @@ def run_lockstep(
     record_rate_hz: float | None = 20.0,
     sink: Callable[[Sequence[float]], None] | None = None,
     progress: Callable[[float, float], None] | None = None,
+    arm_backend: str = "simulated",
 ) -> LockstepResult:
     """Run the schedule for ``duration_s`` seconds (see the module docstring).
 
@@ -123,7 +138,7 @@ def run_lockstep(
     for event in schedule:
         event.goal.check_for(robot)
     ctrl = Controller(robot, controller_options)
-    arm = SimulatedArm(robot, theta0, arm_options)
+    arm = make_arm(arm_backend, robot, theta0, arm_options)
     state = ctrl.start(arm.read().theta)
     dt = 1.0 / controller_rate_hz
     k0 = max(robot.n - robot.m, 0)

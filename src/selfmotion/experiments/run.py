@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ExperimentError
-from ..experiment_file import ExperimentSpec, builtin_number, load_experiment
+from ..experiment_file import ARM_BACKENDS, ExperimentSpec, builtin_number, load_experiment
 from ..lockstep import LockstepResult, run_lockstep
 from ..recording import Samples, SampleWriter, sample_columns
 from .figures import write_arm_animation, write_figures
@@ -101,6 +101,7 @@ def run(
     figures: bool = True,
     gif: bool = False,
     progress: bool | None = None,
+    arm_backend: str | None = None,
 ) -> RunResult:
     """Run an experiment lock-step and write its folder (module docstring).
 
@@ -109,6 +110,7 @@ def run(
     images (no matplotlib needed); ``gif=True`` also writes experiment 3's arm animation.
     ``progress``: a progress bar on stderr once the run takes more than a few seconds
     (:mod:`~selfmotion.experiments.progress`); None shows it when stderr is a terminal.
+    ``arm_backend``: "simulated" or "mujoco" instead of the file's ``arm_backend``.
 
     The folder's previous run is cleared first and the samples are streamed to samples.csv
     (:mod:`~selfmotion.experiments.run_folder`).  On an interrupt (KeyboardInterrupt, or
@@ -116,6 +118,12 @@ def run(
     "interrupted" and :class:`Interrupted` is raised.
     """
     spec = load_experiment(name_or_path)
+    if arm_backend is not None:
+        if arm_backend not in ARM_BACKENDS:
+            raise ExperimentError(
+                f"arm_backend: expected one of {list(ARM_BACKENDS)}, got {arm_backend!r}"
+            )
+        spec = dataclasses.replace(spec, arm_backend=arm_backend)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     clear_run_folder(out)
@@ -138,6 +146,7 @@ def run(
                 spec.record_rate_hz,
                 sink=writer.write,
                 progress=bar.update,
+                arm_backend=spec.arm_backend,
             )
         finally:
             writer.close()
@@ -339,6 +348,7 @@ def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
         "duration_s": spec.duration_s,
         "controller_rate_hz": spec.controller_rate_hz,
         "record_rate_hz": spec.record_rate_hz,
+        "arm_backend": spec.arm_backend,
         "controller": dataclasses.asdict(spec.controller_options),
         "arm": dataclasses.asdict(spec.arm_options),
         "goals": goals,
