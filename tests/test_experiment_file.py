@@ -118,16 +118,19 @@ def test_the_shipped_experiments_are_within_the_limits() -> None:
 
 
 def test_lockstep_runner_bounds_its_work() -> None:
-    """run_lockstep itself refuses more controller or servo steps than MAX_* before running."""
+    """run_lockstep itself refuses more controller or servo steps than MAX_* before running
+    (and ArmOptions refuses a servo rate beyond its stated bound outright)."""
     robot = sm.models.planar3r()
     theta0 = np.array([0.1, 0.2, 0.3])
     with time_limit(10.0), pytest.raises(InvalidInputError, match="controller steps"):
         run_lockstep(robot, theta0, (), 1e9)
     with time_limit(10.0), pytest.raises(InvalidInputError, match="controller steps"):
         run_lockstep(robot, theta0, (), 10.0, controller_rate_hz=2 * MAX_CONTROLLER_TICKS)
-    arm = ArmOptions(servo_rate_hz=1e9)
+    with pytest.raises(sm.OptionsError, match="servo_rate_hz"):
+        ArmOptions(servo_rate_hz=1e9)  # beyond the stated 100 kHz: refused when built
+    arm = ArmOptions(servo_rate_hz=100_000.0)
     with time_limit(10.0), pytest.raises(InvalidInputError, match="servo steps"):
-        run_lockstep(robot, theta0, (), 1.0, arm_options=arm)
+        run_lockstep(robot, theta0, (), 1000.0, arm_options=arm)
 
 
 def _urdf_text(first_velocity: str) -> str:
