@@ -366,6 +366,19 @@ def main() -> None:
     for name, (share, us) in sorted(random_states(ctrl).items(), key=lambda kv: -kv[1][0]):
         print(f"  {name:32s} {100 * share:5.1f} %  {us:8.2f}")
 
+    print("\ntracking mode (goals with feed-forward, selfmotion.tracking):")
+    moving = sm.ArmGoal(pose=goal.pose, p=goal.p, twist=np.full(6, 0.01), p_rate=[0.05])
+    ws = ctrl.start_arrays(THETA0)
+    ws.set_goal(moving)
+    paths = []
+    t0 = time.perf_counter()
+    for k in range(200):
+        ctrl.step_arrays(ws, THETA0 + 1e-4 * k, DT)
+        paths.append(ws.path)
+    us = (time.perf_counter() - t0) / 200 * 1e6
+    share = sum(p == fast.PATH_REFERENCE for p in paths) / len(paths)
+    print(f"  steps on the reference (its tracking law): {100 * share:5.1f} %, {us:8.2f} µs each")
+
     print("\nwhere the fast step's time goes (µs per step):")
     call = dispatch_ns(ctrl) / 1000
     print(f"  Python wrapper (step_arrays)          {lean - ours['kernel']:6.2f}")
