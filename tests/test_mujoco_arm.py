@@ -238,3 +238,42 @@ def test_a_stale_command_stops_the_physics_arm_by_itself() -> None:
     arm.advance(0.5)
     assert arm.command_expiries == 1
     assert np.max(np.abs(arm.read().theta_dot)) < 1e-6
+
+
+def test_the_multi_process_system_runs_on_the_physics_arm(tmp_path: object) -> None:
+    """arm_backend = "mujoco" puts MujocoArm behind the runtime's arm module: a two-goal run
+    of the five processes completes (exit 0) and its last recorded sample reaches the goal
+    (x within 1e-3 of FK, status reached)."""
+    from pathlib import Path
+
+    from selfmotion.control.codes import StatusCode
+    from selfmotion.experiment_file import load_experiment
+    from selfmotion.recording import Samples
+    from selfmotion.runtime import run_processes
+
+    folder = Path(str(tmp_path))
+    text = """
+name = "mujoco_processes"
+robot = "iiwa14"
+theta0 = [0.2, 0.6, 0.1, -1.3, 0.2, 0.9, 0.1]
+duration_s = 3.0
+arm_backend = "mujoco"
+[rates]
+controller_hz = 60.0
+record_hz = 20.0
+[[goals]]
+t = 0.0
+dx = [0.0, 0.0, 0.0, 0.0, 0.02, 0.0]
+p = [0.3]
+"""
+    (folder / "mj.toml").write_text(text)
+    spec = load_experiment(folder / "mj.toml")
+    assert spec.arm_backend == "mujoco"
+    outcome = run_processes(spec, folder / "run")
+    assert outcome.ok, outcome.reason
+    samples = Samples.read_csv(outcome.samples_path)
+    assert samples["status"][-1] == StatusCode.REACHED
+    theta = samples.vector("theta")[-1]
+    x = samples.vector("x")[-1]
+    np.testing.assert_allclose(x, spec.robot.task_coordinates(theta), atol=1e-9)
+    assert abs(samples["p_1"][-1] - 0.3) < 1e-3

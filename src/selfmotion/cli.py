@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import __version__
-from .errors import ExperimentError, SelfMotionError
+from .errors import SelfMotionError
 
 if TYPE_CHECKING:
     from .experiments import RunResult
@@ -138,12 +138,9 @@ def _command(args: argparse.Namespace) -> int:
                 _print_run(result)
         elif args.command == "run":
             if args.processes:
-                if args.arm == "mujoco":
-                    raise ExperimentError(
-                        "--arm mujoco runs lock-step only: the multi-process system's arm "
-                        "module is the simulated arm"
-                    )
-                result = experiments.run_multiprocess(args.file, args.out, **output)
+                result = experiments.run_multiprocess(
+                    args.file, args.out, arm_backend=args.arm, **output
+                )
             else:
                 result = experiments.run(
                     args.file,

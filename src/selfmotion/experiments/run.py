@@ -117,13 +117,7 @@ def run(
     :class:`~selfmotion.experiments.run_folder.Interrupted`) run.json is written with status
     "interrupted" and :class:`Interrupted` is raised.
     """
-    spec = load_experiment(name_or_path)
-    if arm_backend is not None:
-        if arm_backend not in ARM_BACKENDS:
-            raise ExperimentError(
-                f"arm_backend: expected one of {list(ARM_BACKENDS)}, got {arm_backend!r}"
-            )
-        spec = dataclasses.replace(spec, arm_backend=arm_backend)
+    spec = _with_arm(load_experiment(name_or_path), arm_backend)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     clear_run_folder(out)
@@ -175,14 +169,16 @@ def run_multiprocess(
     quick: bool = False,
     figures: bool = True,
     gif: bool = False,
+    arm_backend: str | None = None,
 ) -> RunResult:
     """Run an experiment as the multi-process system (:func:`selfmotion.runtime.run_processes`),
     then write the tables, figures and ``run.json`` from the ``samples.csv`` its recorder wrote.
     The folder is cleared first; a run the launcher reports as interrupted (exit code 128 +
-    signal) writes run.json with status "interrupted" and raises :class:`Interrupted`."""
+    signal) writes run.json with status "interrupted" and raises :class:`Interrupted`.
+    ``arm_backend`` as for :func:`run`."""
     from ..runtime import run_processes
 
-    spec = load_experiment(name_or_path)
+    spec = _with_arm(load_experiment(name_or_path), arm_backend)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     clear_run_folder(out)
@@ -214,6 +210,17 @@ def run_multiprocess(
     return _finish(
         spec, samples, out, quick, figures, gif, "processes", elapsed, extra, None, data, files
     )
+
+
+def _with_arm(spec: ExperimentSpec, arm_backend: str | None) -> ExperimentSpec:
+    """``spec`` on the arm back-end ``arm_backend`` (None: the file's own)."""
+    if arm_backend is None:
+        return spec
+    if arm_backend not in ARM_BACKENDS:
+        raise ExperimentError(
+            f"arm_backend: expected one of {list(ARM_BACKENDS)}, got {arm_backend!r}"
+        )
+    return dataclasses.replace(spec, arm_backend=arm_backend)
 
 
 def _document(spec: ExperimentSpec, mode: str, quick: bool, status: str) -> dict[str, Any]:

@@ -1,4 +1,6 @@
-"""The host interface module (``arm``): :class:`~selfmotion.arm.SimulatedArm` in real time.
+"""The host interface module (``arm``): the experiment's arm host interface in real time —
+:class:`~selfmotion.arm.SimulatedArm`, or :class:`~selfmotion.mujoco_arm.MujocoArm` for
+``arm_backend = "mujoco"`` (both :class:`~selfmotion.arm.HostInterface`).
 
 Each tick, in this order:
 
@@ -20,10 +22,10 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-from ...arm import SimulatedArm
 from ...control import JointCommand
 from ...control.codes import ModeCode
 from ...errors import JointLimitError
+from ...lockstep import make_arm
 from ..layout import CONTROL, HOST_COMMAND, JOINTS
 from ..loops import Clock, Tick
 from ..options import ModuleConfig
@@ -36,7 +38,9 @@ class ArmModule(ModuleBody):
 
     def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
         super().__init__(config, records)
-        self.arm = SimulatedArm(self.spec.robot, self.spec.theta0, self.spec.arm_options)
+        self.arm = make_arm(
+            self.spec.arm_backend, self.spec.robot, self.spec.theta0, self.spec.arm_options
+        )
         self.host = RecordReader(records[HOST_COMMAND])
         self.control = RecordReader(records[CONTROL])
         self.joints = records[JOINTS]
