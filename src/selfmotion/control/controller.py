@@ -43,6 +43,15 @@ halved until it does, at most ``MAX_HALVINGS`` (10) times, else dropped; ``step_
 reports the factor (1 on every approach to the tests' reachable goals).  Skipped once the
 goal is reached.
 
+**Tracking.**  A goal with feed-forward (``ArmGoal.twist``, ``p_rate``: a moving setpoint of
+:mod:`selfmotion.paths`, streamed by :mod:`selfmotion.tracking`) gets the law
+θ̇ = E (Q_ff + gain Q) + F (ṗ_ff + self_motion_gain (p^G − p)) in velocity mode, without the
+descent check (:mod:`selfmotion.control.law`).  With ``prediction_s`` > 0 the law is evaluated
+at θ̂ = θ + θ̇_measured · prediction_s (θ̇ from this and the last step's joints, clipped to the
+limits): where the arm will be while the host interface executes the command, which a 28 Hz
+interface latches late and holds for a period.  The tracker, the errors and the status stay
+those of the measured θ.
+
 **Status.**  ``reached`` (all tolerances met), ``moving``, ``joint_limit``, ``singular`` (J has
 lost rank or is damped: the task directions it cannot produce are dropped or slowed) and
 ``unreachable`` (no 1 % improvement of the goal error for ``stall_steps`` steps; ``detail``

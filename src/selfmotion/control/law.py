@@ -5,17 +5,18 @@
     Δθ = E Q + F q̇,  E = J⁺ (damped near singularities),  F = V = Bᵀ     (Eqs. 25, 37–38)
     θ̇  = gain · E Q + self_motion_gain · F q̇                (before speed scaling and limits)
 
-and, for a moving setpoint with feed-forward (the goal's ``twist`` Q_ff and ``p_rate`` ṗ_ff),
-
-    θ̇  = E (Q_ff + gain · Q) + F (ṗ_ff + self_motion_gain · q̇)
-
-— then the command stays in velocity mode (a position command toward a setpoint that moves
-would lag it) and the descent check is skipped (it judges a step against a fixed goal).
-
 with the goal time max_i |Δθ_i| / θ̇_max,i [s], the speed-limit factor s = max(1, max_i
 |θ̇_i| / θ̇_max,i), the command mode (position when the goal time is below
 ``position_mode_time``) and the look-ahead h of the limits and the command.  The fast kernel's
 section ``# ---- law`` computes the same (``selfmotion.fast`` lists the pairs).
+
+For a moving setpoint with feed-forward (the goal's ``twist`` Q_ff and ``p_rate`` ṗ_ff) the rate is
+
+    θ̇  = E (Q_ff + gain · Q) + F (ṗ_ff + self_motion_gain · q̇)
+
+and the command stays in velocity mode (a position command toward a setpoint that moves would
+lag it); the controller then skips the descent check (it judges a step against a fixed goal)
+and the fast path hands the step to this reference.
 """
 
 from __future__ import annotations
