@@ -47,7 +47,8 @@ class HostInterface(Protocol):
 class TrackingResult:
     """A tracking run, one row per controller step: ``time`` [s], the setpoint clock ``tau``
     [s], measured ``theta`` (N, n), the measured hand pose ``hand`` (N, 4, 4) and the setpoint
-    ``setpoint`` (N, 4, 4), ``p`` and ``p_setpoint`` (N, k), the speed ``scale`` (N,), and the
+    at τ ``setpoint`` (N, 4, 4; the controller is given the one at τ + prediction_s), ``p`` and
+    ``p_setpoint`` (N, k), the speed ``scale`` (N,), and the
     last step's ``info``."""
 
     time: FloatArray
@@ -137,8 +138,9 @@ def track(
     info: StepInfo | None = None
     for step in range(max_steps):
         reading = host.read()
-        sp = trajectory.sample(min(tau + lead, end))
-        goal = sp.goal(robot.task)
+        sp = trajectory.sample(min(tau, end))
+        ahead = trajectory.sample(min(tau + lead, end)) if lead > 0.0 else sp
+        goal = ahead.goal(robot.task)
         command, state, info = ctrl.step(state, goal, reading.theta, dt)
         rows["time"].append(t)
         rows["tau"].append(tau)
