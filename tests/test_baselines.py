@@ -350,7 +350,9 @@ def test_psi_gradient_matches_finite_differences(robot: sm.Chain, seed: int) -> 
     except bl.SingularConfigurationError:
         assume(False)
     assume(abs(abs(psi) - np.pi) > 1e-3 and np.linalg.norm(g) < 1e3)
-    fd = central_difference(lambda t: np.array(bl.elbow_angle(robot, t, ref)), theta)
+    # h = 1e-5: ψ carries ~1e-12 of rounding (atan2 of cross products of S, E, W), which a
+    # 1e-6 step turns into ~5e-7 of difference noise (hypothesis found seed 403 on the Panda).
+    fd = central_difference(lambda t: np.array(bl.elbow_angle(robot, t, ref)), theta, h=1e-5)
     np.testing.assert_allclose(g, fd, atol=1e-7 * max(1.0, float(np.linalg.norm(g))))
 
 
