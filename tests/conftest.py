@@ -1,10 +1,13 @@
-"""Shared test data (paths) and the --run-slow switch for the tests marked slow."""
+"""Shared test data (paths), the --run-slow switch for the tests marked slow, and the fixed
+hypothesis seed of CI runs."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 DATA = Path(__file__).parent / "data"
 PANDA_URDF = DATA / "panda_arm.urdf"
@@ -14,6 +17,14 @@ PANDA_URDF = DATA / "panda_arm.urdf"
 def panda_urdf() -> Path:
     """The kinematic-only Panda URDF (panda_link0 … panda_link8, plus hand and camera branches)."""
     return PANDA_URDF
+
+
+# CI (CI=true) draws hypothesis examples from a fixed seed, so a landing does not depend on a
+# rare example found by chance; a developer's runs keep exploring (and keep what they find in
+# .hypothesis/).
+settings.register_profile("ci", derandomize=True, database=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
