@@ -29,7 +29,7 @@ from .._validate import FloatArray
 from ..coordinates import SelfMotionTracker
 from ..nullspace import NullSpace
 from .options import ControllerOptions
-from .records import CommandMode
+from .records import CommandMode, has_feed_forward
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,24 +122,19 @@ def control_law(
     first = opts.gain * EQ + null_motion
     goal_time = float(np.max(np.abs(correction) / speed))
     scale = max(1.0, float(np.max(np.abs(first) / speed)))
-    near = goal_time < opts.position_mode_time
+    tracking = has_feed_forward(twist, p_rate)
+    near = goal_time < opts.position_mode_time and not tracking
     if near and opts.self_motion_gain > 0.0 and opts.self_motion_gain != opts.gain:
         null_motion = F @ (opts.gain * dp)
         first = opts.gain * EQ + null_motion
     task_rate = opts.gain * Q
-    tracking = bool(
-        (twist is not None and np.any(twist != 0.0))
-        or (p_rate is not None and np.any(p_rate != 0.0))
-    )
+    if twist is not None and tracking:
+        task_rate = task_rate + twist
+        first = first + E @ twist
+    if p_rate is not None and tracking:
+        null_motion = null_motion + F @ p_rate
+        first = first + F @ p_rate
     if tracking:
-        near = False
-        null_motion = F @ (opts.self_motion_gain * dp)
-        if twist is not None:
-            task_rate = task_rate + twist
-        if p_rate is not None:
-            null_motion = null_motion + F @ p_rate
-        E_ff = E @ twist if twist is not None else 0.0
-        first = opts.gain * EQ + E_ff + null_motion
         scale = max(1.0, float(np.max(np.abs(first) / speed)))
     horizon = 1.0 / opts.gain if near else max(float(dt), opts.command_hold_s)
     return Law(

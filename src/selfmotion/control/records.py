@@ -43,6 +43,14 @@ def _read_only(arr: FloatArray) -> FloatArray:
     return out
 
 
+def has_feed_forward(twist: FloatArray | None, p_rate: FloatArray | None) -> bool:
+    """True when a goal's feed-forward (twist, ṗ) is present and not all zero."""
+    return bool(
+        (twist is not None and np.any(twist != 0.0))
+        or (p_rate is not None and np.any(p_rate != 0.0))
+    )
+
+
 @dataclass(frozen=True, eq=False, init=False)
 class ArmGoal:
     """A goal for the hand and the self-motion (the paper's aGoal, Sec. 3; Fig. 1).
@@ -121,10 +129,7 @@ class ArmGoal:
     @property
     def moving(self) -> bool:
         """True when the goal carries a nonzero feed-forward (a moving setpoint)."""
-        return bool(
-            (self.twist is not None and np.any(self.twist != 0.0))
-            or (self.p_rate is not None and np.any(self.p_rate != 0.0))
-        )
+        return has_feed_forward(self.twist, self.p_rate)
 
     def target_pose(self, robot: Chain) -> FloatArray:
         """T^G for ``robot``: the pose, or the pose of x in the robot's task space."""
