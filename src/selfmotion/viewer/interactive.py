@@ -26,7 +26,7 @@ from ..errors import InvalidInputError, SelfMotionError
 from ..kinematics import Chain
 from ..lie import check_pose
 from .geometry import arm_points, camera_for, quaternion_wxyz, rotation_of_wxyz, up_rotation
-from .server import ArmScene, start_viser, stop_viser
+from .server import ArmScene, BackgroundServer, start_viser, stop_viser
 
 #: Scene and readout redraws per second at most [Hz].
 DRAW_RATE_HZ = 30.0
@@ -93,7 +93,7 @@ def _fmt(values: FloatArray) -> str:
     return "(" + ", ".join(f"{float(v):+.3f}" for v in values) + ")"
 
 
-class InteractiveServer:
+class InteractiveServer(BackgroundServer):
     """The interactive view of ``robot`` on ``host:port`` (0: a free port); see the module
     docstring.  ``theta0`` defaults to :func:`default_start`.  Use it as a context manager
     or call :meth:`close`."""
@@ -130,8 +130,8 @@ class InteractiveServer:
         except BaseException:
             stop_viser(self.server)
             raise
-        self._loop = threading.Thread(target=self._run, name="interactive-control", daemon=True)
-        self._loop.start()
+        self._worker = threading.Thread(target=self._run, name="interactive-control", daemon=True)
+        self._worker.start()
 
     # ------------------------------------------------------------------ page
     def _build(self, start: FloatArray) -> None:
@@ -291,19 +291,6 @@ class InteractiveServer:
                 steps=self._steps,
                 error=self._error,
             )
-
-    def close(self) -> None:
-        """Stop the control loop and the server."""
-        if not self._closed.is_set():
-            self._closed.set()
-            self._loop.join(timeout=2.0)
-            stop_viser(self.server)
-
-    def __enter__(self) -> InteractiveServer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _readout(snap: InteractiveState) -> str:

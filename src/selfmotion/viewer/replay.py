@@ -17,7 +17,7 @@ import numpy as np
 from .._validate import FloatArray
 from .geometry import arm_points, camera_for, up_rotation
 from .run_folder import RecordedRun
-from .server import ArmScene, start_viser, stop_viser
+from .server import ArmScene, BackgroundServer, start_viser, stop_viser
 
 #: Redraws per second while playing [Hz].
 PLAY_RATE_HZ = 30.0
@@ -43,7 +43,7 @@ def _fmt(values: FloatArray) -> str:
     return "(" + ", ".join(f"{float(v):+.3f}" for v in values) + ")"
 
 
-class ReplayServer:
+class ReplayServer(BackgroundServer):
     """A viser server replaying ``run`` on ``host:port`` (0: a free port); see the module
     docstring.  Use it as a context manager or call :meth:`close`."""
 
@@ -61,8 +61,8 @@ class ReplayServer:
         except BaseException:
             stop_viser(self.server)
             raise
-        self._player = threading.Thread(target=self._play_loop, name="replay-player", daemon=True)
-        self._player.start()
+        self._worker = threading.Thread(target=self._play_loop, name="replay-player", daemon=True)
+        self._worker.start()
 
     # ------------------------------------------------------------------ building
     def _build(self) -> None:
@@ -209,19 +209,6 @@ class ReplayServer:
             return ReplayState(
                 self._time, i, self._playing, self.run.theta[i].copy(), self.run.p[i].copy()
             )
-
-    def close(self) -> None:
-        """Stop the player and the server."""
-        if not self._closed.is_set():
-            self._closed.set()
-            self._player.join(timeout=2.0)
-            stop_viser(self.server)
-
-    def __enter__(self) -> ReplayServer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _step(times: FloatArray) -> float:

@@ -12,7 +12,8 @@ import contextlib
 import errno
 import io
 import socket
-from typing import TYPE_CHECKING, Any
+import threading
+from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
 
@@ -201,3 +202,25 @@ class ArmScene:
             else:
                 segs = np.zeros((1, 2, 3), dtype=np.float32)
             self._trail.points = segs
+
+
+class BackgroundServer:
+    """A viser ``server`` with one background ``_worker`` thread that runs until ``_closed`` is
+    set: :meth:`close` stops the thread, then the server (idempotent); a context manager."""
+
+    server: viser.ViserServer
+    _closed: threading.Event
+    _worker: threading.Thread
+
+    def close(self) -> None:
+        """Stop the background thread and the server."""
+        if not self._closed.is_set():
+            self._closed.set()
+            self._worker.join(timeout=2.0)
+            stop_viser(self.server)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
