@@ -34,7 +34,6 @@ from ..coordinates import SelfMotionTracker
 from ..errors import InvalidInputError
 from ..kinematics import Chain
 from ..lie import check_pose
-from ..nullspace import null_space
 from .manifold import Layers, task_residual, trace_layers
 from .search import SearchResult, cheapest_path
 
@@ -107,27 +106,27 @@ def _poses(poses: ArrayLike) -> FloatArray:
 
 
 def ik_seeds(robot: Chain, T: FloatArray, count: int, rng: np.random.Generator) -> FloatArray:
-    """Up to ``count`` distinct IK solutions of pose T within the limits, from random starts
-    (damped Gauss–Newton on the task error, minimum-norm steps)."""
-    found: list[FloatArray] = []
-    starts = robot.random_configurations(count * 4, rng, margin=0.0)
+    """Up to ``count`` distinct IK solutions of pose T within the limits, from 4·count random
+    starts (damped Gauss–Newton on the task error, minimum-norm steps, all starts batched)."""
+    th = robot.random_configurations(count * 4, rng, margin=0.0)
     lower, upper = robot.position_limits[:, 0], robot.position_limits[:, 1]
-    for th in starts:
-        for _ in range(60):
-            Tc, J6 = robot.fk_and_jacobian(th)
-            Q = task_residual(robot, T, Tc[None])[0]
-            if float(np.max(np.abs(Q))) < 1e-12:
-                break
-            J = robot.task.jacobian(J6[None], Tc[None])[0]
-            step = np.linalg.lstsq(J, Q, rcond=1e-9)[0]
-            big = float(np.max(np.abs(step)))
-            th = th + (step * (0.3 / big) if big > 0.3 else step)
-        else:
-            continue
-        if np.any(th < lower) or np.any(th > upper):
-            continue
-        if all(float(np.max(np.abs(th - f))) > 1e-6 for f in found):
-            found.append(th)
+    converged = np.zeros(th.shape[0], dtype=bool)
+    for _ in range(60):
+        Tc, J6 = robot._fk_and_jacobian(th)
+        Q = task_residual(robot, T, Tc)
+        converged = np.max(np.abs(Q), axis=1) < 1e-12
+        if converged.all():
+            break
+        J = robot.task.jacobian(J6, Tc)
+        step = np.einsum("sij,sj->si", np.linalg.pinv(J, rcond=1e-9), Q)
+        big = np.max(np.abs(step), axis=1)
+        step *= np.minimum(1.0, 0.3 / np.maximum(big, 1e-300))[:, None]
+        th = th + np.where(converged[:, None], 0.0, step)
+    found: list[FloatArray] = []
+    inside = np.all((th >= lower) & (th <= upper), axis=1)
+    for t in th[converged & inside]:
+        if all(float(np.max(np.abs(t - f))) > 1e-6 for f in found):
+            found.append(t)
         if len(found) >= count:
             break
     return np.array(found).reshape(-1, robot.n)
@@ -250,8 +249,8 @@ def _search(
         if X.shape[0] == 0:
             return None, flat, index
     bound = np.where(robot.is_revolute, opts.revolute_step, opts.prismatic_step)
-    band = math.ceil(float(np.abs(layers.C[0]) @ bound) / opts.p_step) + 1
-    grid_index = [jb[:, 0] for jb in index]
+    band = np.ceil(np.abs(layers.C) @ bound / opts.p_step).astype(int) + 1
+    grid_index = [layers.grid_index[jb[:, 0]] for jb in index]
     result = cheapest_path(flat, grid_index, costs, bound, band, opts.motion_weight, closed)
     return result, flat, index
 
@@ -261,7 +260,7 @@ def path_metrics(
 ) -> dict[str, float]:
     """Max position [m] / rotation [rad] error of θ against the poses (forward kinematics),
     max joint step, limit and step-bound violations, joint path length Σ‖Δθ‖ [rad]."""
-    T = robot.fk(theta)
+    T, J6 = robot._fk_and_jacobian(theta)
     pos = 0.0
     rot = 0.0
     for i in range(theta.shape[0]):
@@ -285,12 +284,7 @@ def path_metrics(
         "limit_violations": int(np.sum((theta < lim[:, 0]) | (theta > lim[:, 1]))),
         "path_length_rad": float(np.sum(np.linalg.norm(np.diff(theta, axis=0), axis=1))),
         "min_epsilon": float(
-            np.min(
-                [
-                    null_space(robot.task.jacobian(J[None], Tt[None])[0]).epsilon
-                    for Tt, J in zip(*robot.fk_and_jacobian(theta), strict=True)
-                ]
-            )
+            np.min(np.linalg.svd(robot.task.jacobian(J6, T), compute_uv=False)[:, -1])
         ),
     }
 

@@ -1,10 +1,12 @@
 """The dynamic program over the layers of nodes: the cheapest joint path through the waypoints.
 
 Nodes of layer w are solutions θ_{w,a} on the self-motion manifolds of waypoint w, each at a
-grid index j_a of p (:mod:`.manifold`).  An edge joins θ_{w,a} and θ_{w+1,b} when every joint
-moves at most its step bound (|Δθ_i| ≤ β_i: 7° revolute, 2 cm prismatic by default).  Since
-|Δp| = |C Δθ| ≤ Σ_i |C_i| β_i, no edge joins nodes more than ``band`` = ⌈Σ|C_i|β_i / Δp_grid⌉
-grid steps apart, so only those pairs are evaluated (a banded graph; nothing is lost).  With
+grid point j_a of p (:mod:`.manifold`; k integer coordinates).  An edge joins θ_{w,a} and
+θ_{w+1,b} when every joint moves at most its step bound (|Δθ_i| ≤ β_i: 7° revolute, 2 cm
+prismatic by default).  Since
+|Δp_d| = |C_d Δθ| ≤ Σ_i |C_di| β_i for each row d of C, no edge joins nodes more than
+``band_d`` = ⌈Σ_i |C_di| β_i / Δp_d⌉ grid steps apart in coordinate d, so only those pairs are
+evaluated (a banded graph; nothing is lost).  With
 node costs c(θ) and edge costs λ ‖Δθ‖², the DP is
 
     V_0(a) = c(θ_{0,a}),   V_{w+1}(b) = c(θ_{w+1,b}) + min_a [V_w(a) + λ ‖θ_{w+1,b} − θ_{w,a}‖²],
@@ -32,16 +34,25 @@ class SearchResult:
     edge_evaluations: int
 
 
-def _pairs(ja: np.ndarray, jb: np.ndarray, band: int) -> tuple[np.ndarray, np.ndarray]:
-    """All (a, b) with |ja[a] − jb[b]| ≤ band, grouped by b (b ascending)."""
-    order = np.argsort(ja, kind="stable")
-    sorted_j = ja[order]
-    lo = np.searchsorted(sorted_j, jb - band, side="left")
-    hi = np.searchsorted(sorted_j, jb + band, side="right")
+def band_pairs(
+    ja: np.ndarray, jb: np.ndarray, band: int | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """All (a, b) with |ja[a, d] − jb[b, d]| ≤ band[d] in every grid coordinate d, grouped by b
+    (b ascending); ``ja`` (M_a,) or (M_a, k) grid coordinates, ``band`` an int or (k,)."""
+    A = ja.reshape(ja.shape[0], -1)
+    Bj = jb.reshape(jb.shape[0], -1)
+    bands = np.broadcast_to(np.asarray(band, dtype=int), (A.shape[1],))
+    order = np.argsort(A[:, 0], kind="stable")
+    sorted_j = A[order, 0]
+    lo = np.searchsorted(sorted_j, Bj[:, 0] - bands[0], side="left")
+    hi = np.searchsorted(sorted_j, Bj[:, 0] + bands[0], side="right")
     counts = hi - lo
-    b_idx = np.repeat(np.arange(jb.size), counts)
+    b_idx = np.repeat(np.arange(Bj.shape[0]), counts)
     offsets = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
     a_idx = order[np.repeat(lo, counts) + offsets]
+    if A.shape[1] > 1:
+        near = np.all(np.abs(A[a_idx, 1:] - Bj[b_idx, 1:]) <= bands[1:], axis=1)
+        a_idx, b_idx = a_idx[near], b_idx[near]
     return a_idx, b_idx
 
 
@@ -50,7 +61,7 @@ def cheapest_path(
     grid_index: list[np.ndarray],
     node_costs: list[FloatArray],
     step_bound: FloatArray,
-    band: int,
+    band: int | np.ndarray,
     motion_weight: float = 1.0,
     closed: bool = False,
     close_tol: float = 1e-6,
@@ -69,7 +80,7 @@ def cheapest_path(
     back: list[np.ndarray] = []
     for w in range(W - 1):
         Xa, Xb = layers[w], layers[w + 1]
-        a_idx, b_idx = _pairs(grid_index[w], grid_index[w + 1], band)
+        a_idx, b_idx = band_pairs(grid_index[w], grid_index[w + 1], band)
         evaluations += a_idx.size
         diff = Xb[b_idx] - Xa[a_idx]
         ok = np.all(np.abs(diff) <= step_bound, axis=1)
@@ -104,4 +115,4 @@ def cheapest_path(
     return SearchResult(nodes, best_cost, evaluations)
 
 
-__all__ = ["SearchResult", "cheapest_path"]
+__all__ = ["SearchResult", "band_pairs", "cheapest_path"]
