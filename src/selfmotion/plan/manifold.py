@@ -12,9 +12,9 @@ e = 0 exactly at the pose).  Newton's method on K = [J; C] (the paper's square m
 K Δθ = [e; p_j − C (θ − θ_ref)], converges quadratically; it is run for every grid value and
 branch of a waypoint at once (one batched solve).  Nodes come by continuation: along p at the
 first waypoint from each seed, then from each node of waypoint i to waypoint i + 1 at the same
-p, and along p again (from a grid neighbour, ±1 in one coordinate of p) where the reachable p
-region widens.  Each seed's traced set is a *branch*; seeds that land on the same solutions
-share one.
+p (started at the linear prediction 2θ_i − θ_{i−1}), and along p again (from a grid
+neighbour, ±1 in one coordinate of p) where the reachable p region widens.  Each seed's
+traced set is a *branch*; seeds that land on the same solutions share one.
 
 The grid is a product of k axes (a line for k = 1, a rectangle for k = 2), stored flat:
 ``p_grid`` (P, k) and its integer coordinates ``grid_index`` (P, k).
@@ -111,11 +111,13 @@ def newton_on_manifold(
     theta_ref: FloatArray,
     p: FloatArray,
     theta: FloatArray,
+    iterations: int = NEWTON_ITERATIONS,
 ) -> FloatArray:
     """Solutions (N, n) of F = 0 (module docstring) for the values p (N, k) from the starts
     θ (N, n), batched; ``T_goal`` (4, 4) one pose for all rows or (N, 4, 4) one per row.  Rows
     that did not converge, or converged outside the position limits, are NaN.  Rows whose
-    start is NaN stay NaN."""
+    start is NaN stay NaN.  A row whose residual grows after its third iteration is given up
+    (it is not converging to a nearby solution)."""
     lower = robot.position_limits[:, 0]
     upper = robot.position_limits[:, 1]
     th = np.array(theta, dtype=np.float64)
@@ -124,7 +126,8 @@ def newton_on_manifold(
     active = ~np.isnan(th[:, 0])
     done = np.zeros(th.shape[0], dtype=bool)
     k = C.shape[0]
-    for _ in range(NEWTON_ITERATIONS):
+    last = np.full(th.shape[0], np.inf)
+    for it in range(iterations):
         idx = np.flatnonzero(active & ~done)
         if idx.size == 0:
             break
@@ -136,7 +139,11 @@ def newton_on_manifold(
         err = np.maximum(np.max(np.abs(e), axis=1), np.max(np.abs(dp), axis=1, initial=0.0))
         conv = err < NEWTON_TOLERANCE
         done[idx[conv]] = True
-        go = ~conv
+        if it >= 3:
+            growing = err > last[idx]
+            active[idx[growing & ~conv]] = False
+        last[idx] = err
+        go = ~conv & active[idx]
         if not go.any():
             continue
         G = int(go.sum())
@@ -255,13 +262,17 @@ def trace_layers(
     theta = np.full((W, P, len(keep), n), np.nan)
     theta[0] = first[:, keep]
     for w in range(1, W):
+        start = theta[w - 1]
+        if w >= 2:  # linear prediction along the path where both previous nodes exist
+            predicted = 2.0 * theta[w - 1] - theta[w - 2]
+            start = np.where(np.isnan(predicted[..., :1]), start, predicted)
         flat = newton_on_manifold(
             robot,
             poses[w],
             C,
             theta_ref,
             np.repeat(grid, len(keep), axis=0),
-            theta[w - 1].reshape(-1, n),
+            start.reshape(-1, n),
         )
         theta[w] = flat.reshape(P, len(keep), n)
         fill_along_p(robot, poses[w], C, theta_ref, grid, neighbours, theta[w])

@@ -12,7 +12,7 @@ node costs c(θ) and edge costs λ ‖Δθ‖², the DP is
     V_0(a) = c(θ_{0,a}),   V_{w+1}(b) = c(θ_{w+1,b}) + min_a [V_w(a) + λ ‖θ_{w+1,b} − θ_{w,a}‖²],
 
 and backtracking gives the path.  A closed path (last pose = first pose) must also end on the
-node it started from: the DP is run from every start node at once, V (starts × nodes).
+node it started from: exact branch and bound over the start nodes (:func:`cheapest_path`).
 ``edge_evaluations`` counts the node pairs whose edge was evaluated.
 """
 
@@ -56,6 +56,54 @@ def band_pairs(
     return a_idx, b_idx
 
 
+@dataclass(frozen=True, eq=False)
+class _Edges:
+    """The admissible edges of one layer pair: node indices and costs λ‖Δθ‖², grouped by b."""
+
+    a: np.ndarray
+    b: np.ndarray
+    cost: FloatArray
+    groups: np.ndarray
+    starts: np.ndarray
+
+
+def _layer_edges(
+    Xa: FloatArray,
+    Xb: FloatArray,
+    ja: np.ndarray,
+    jb: np.ndarray,
+    band: int | np.ndarray,
+    step_bound: FloatArray,
+    motion_weight: float,
+    blocked: np.ndarray | None,
+) -> tuple[_Edges, int]:
+    a_idx, b_idx = band_pairs(ja, jb, band)
+    evaluated = int(a_idx.size)
+    diff = Xb[b_idx] - Xa[a_idx]
+    ok = np.all(np.abs(diff) <= step_bound, axis=1)
+    if blocked is not None and blocked.size:
+        ok &= ~np.isin(a_idx.astype(np.int64) * Xb.shape[0] + b_idx, blocked)
+    a_idx, b_idx, diff = a_idx[ok], b_idx[ok], diff[ok]
+    groups, starts = np.unique(b_idx, return_index=True)
+    cost = motion_weight * np.einsum("pi,pi->p", diff, diff)
+    return _Edges(a_idx, b_idx, cost, groups, starts), evaluated
+
+
+def _relax(V: FloatArray, e: _Edges, Mb: int, cb: FloatArray) -> tuple[FloatArray, np.ndarray]:
+    """One DP step: V (S, M_a) → (S, M_b) and the arg-min predecessors (S, M_b)."""
+    newV = np.full((V.shape[0], Mb), np.inf)
+    arg = np.zeros((V.shape[0], Mb), dtype=np.int64)
+    if e.a.size:
+        vals = V[:, e.a] + e.cost[None, :]
+        best = np.minimum.reduceat(vals, e.starts, axis=1)
+        spread = np.repeat(best, np.diff(np.append(e.starts, e.b.size)), axis=1)
+        first = np.where(vals == spread, np.arange(e.b.size)[None, :], e.b.size)
+        pick = np.minimum(np.minimum.reduceat(first, e.starts, axis=1), e.b.size - 1)
+        newV[:, e.groups] = best + cb[e.groups][None, :]
+        arg[:, e.groups] = e.a[pick]
+    return newV, arg
+
+
 def cheapest_path(
     layers: list[FloatArray],
     grid_index: list[np.ndarray],
@@ -65,53 +113,83 @@ def cheapest_path(
     motion_weight: float = 1.0,
     closed: bool = False,
     close_tol: float = 1e-6,
+    blocked: list[np.ndarray] | None = None,
 ) -> SearchResult | None:
     """The DP of the module docstring over ``layers`` (each (M_w, n)) with the nodes' p grid
-    indices ``grid_index``; None if no path exists.  For ``closed`` the last layer's node must
-    equal the first's (within ``close_tol`` [rad])."""
+    coordinates ``grid_index``; None if no path exists.  For ``closed`` the last layer's node
+    must equal the first's (within ``close_tol`` [rad]).  ``blocked[w]`` lists edges of layer
+    pair (w, w + 1) that are excluded (keys a·M_{w+1} + b, e.g. found in collision).
+
+    A closed path is exact branch and bound: a backward pass gives every start node s the
+    cost F(s) of its cheapest open path, a lower bound of its cheapest cycle; starts are
+    expanded in increasing F, in chunks, until F(s) ≥ the best cycle found.
+    """
     W = len(layers)
     evaluations = 0
-    M0 = layers[0].shape[0]
-    if closed:
-        V = np.full((M0, M0), np.inf)
-        V[np.arange(M0), np.arange(M0)] = node_costs[0]
-    else:
-        V = node_costs[0][None, :].copy()
-    back: list[np.ndarray] = []
+    edges: list[_Edges] = []
     for w in range(W - 1):
-        Xa, Xb = layers[w], layers[w + 1]
-        a_idx, b_idx = band_pairs(grid_index[w], grid_index[w + 1], band)
-        evaluations += a_idx.size
-        diff = Xb[b_idx] - Xa[a_idx]
-        ok = np.all(np.abs(diff) <= step_bound, axis=1)
-        a_idx, b_idx, diff = a_idx[ok], b_idx[ok], diff[ok]
-        Mb = Xb.shape[0]
-        newV = np.full((V.shape[0], Mb), np.inf)
-        arg = np.zeros((V.shape[0], Mb), dtype=int)
-        if a_idx.size:
-            vals = V[:, a_idx] + motion_weight * np.einsum("pi,pi->p", diff, diff)[None, :]
-            groups, starts = np.unique(b_idx, return_index=True)
-            best = np.minimum.reduceat(vals, starts, axis=1)
-            spread = np.repeat(best, np.diff(np.append(starts, b_idx.size)), axis=1)
-            first = np.where(vals == spread, np.arange(b_idx.size)[None, :], b_idx.size)
-            pick = np.minimum.reduceat(first, starts, axis=1)
-            pick = np.minimum(pick, b_idx.size - 1)
-            newV[:, groups] = best + node_costs[w + 1][groups][None, :]
-            arg[:, groups] = a_idx[pick]
-        V = newV
-        back.append(arg)
+        e, count = _layer_edges(
+            layers[w],
+            layers[w + 1],
+            grid_index[w],
+            grid_index[w + 1],
+            band,
+            step_bound,
+            motion_weight,
+            None if blocked is None else blocked[w],
+        )
+        edges.append(e)
+        evaluations += count
+    M0 = layers[0].shape[0]
+
+    def forward(V: FloatArray, keep: bool) -> tuple[FloatArray, list[np.ndarray]]:
+        back: list[np.ndarray] = []
+        for w in range(W - 1):
+            V, arg = _relax(V, edges[w], layers[w + 1].shape[0], node_costs[w + 1])
+            if keep:
+                back.append(arg)
+        return V, back
+
     if closed:
-        dist = np.max(np.abs(layers[-1][None, :, :] - layers[0][:, None, :]), axis=-1)
-        V = np.where(dist <= close_tol, V, np.inf)
-    flat = int(np.argmin(V))
-    s, end = np.unravel_index(flat, V.shape)
-    best_cost = float(V[s, end])
+        match = np.max(np.abs(layers[-1][None, :, :] - layers[0][:, None, :]), axis=-1)
+        match = match <= close_tol  # (M0, M_last): end node equals start node
+        G = node_costs[-1].copy()
+        for w in range(W - 2, -1, -1):
+            e = edges[w]
+            Ga = np.full(layers[w].shape[0], np.inf)
+            np.minimum.at(Ga, e.a, e.cost + G[e.b])
+            G = Ga + node_costs[w]
+        order = np.argsort(G, kind="stable")
+        best, best_s = np.inf, -1
+        chunk = 32
+        for lo in range(0, M0, chunk):
+            starts = order[lo : lo + chunk]
+            starts = starts[G[starts] < best]
+            if starts.size == 0:
+                break
+            V = np.full((starts.size, M0), np.inf)
+            V[np.arange(starts.size), starts] = node_costs[0][starts]
+            V, _ = forward(V, False)
+            cyc = np.min(np.where(match[starts], V, np.inf), axis=1)
+            i = int(np.argmin(cyc))
+            if cyc[i] < best:
+                best, best_s = float(cyc[i]), int(starts[i])
+        if best_s < 0:
+            return None
+        V = np.full((1, M0), np.inf)
+        V[0, best_s] = node_costs[0][best_s]
+        V, back = forward(V, True)
+        V = np.where(match[best_s][None, :], V, np.inf)
+    else:
+        V, back = forward(node_costs[0][None, :].copy(), True)
+    end = int(np.argmin(V[0]))
+    best_cost = float(V[0, end])
     if not np.isfinite(best_cost):
         return None
     nodes = np.empty(W, dtype=int)
     nodes[-1] = end
     for w in range(W - 2, -1, -1):
-        nodes[w] = back[w][s, nodes[w + 1]]
+        nodes[w] = back[w][0, nodes[w + 1]]
     return SearchResult(nodes, best_cost, evaluations)
 
 
