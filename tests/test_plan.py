@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 import selfmotion as sm
-from selfmotion.kinematics import TaskSpace
-from selfmotion.kinematics.builders import translation
+from _kw4r import circle_poses, kazerounian_wang_4r
 from selfmotion.plan import (
     PlanOptions,
     cheapest_path,
@@ -18,33 +17,6 @@ from selfmotion.plan import (
     plan_path,
     task_residual,
 )
-
-
-def kazerounian_wang_4r() -> sm.Chain:
-    """The planar 4R of Kazerounian and Wang: links 7, 7, 4, 1.5; task (yaw, x, y)."""
-    ex, ez = np.eye(3)[0], np.eye(3)[2]
-    return sm.Chain.from_poe(
-        [ez] * 4,
-        [0 * ex, 7.0 * ex, 7.0 * ex, 4.0 * ex],
-        tool=translation(1.5 * ex),
-        position_limits=[[-2 * np.pi, 2 * np.pi]] * 4,
-        speed_limits=np.ones(4),
-        task=TaskSpace("planar"),
-        name="kw4r",
-    )
-
-
-def circle_poses(waypoints: int) -> np.ndarray:
-    """The circle of radius 4 about (6, 4) with the hand yaw held at −60°, closed."""
-    yaw = math.radians(-60.0)
-    c, s = math.cos(yaw), math.sin(yaw)
-    out = []
-    for a in np.linspace(0.0, 2 * np.pi, waypoints + 1):
-        T = np.eye(4)
-        T[:2, :2] = [[c, -s], [s, c]]
-        T[:2, 3] = [6 + 4 * math.cos(a), 4 + 4 * math.sin(a)]
-        out.append(T)
-    return np.array(out)
 
 
 def _dense_dp(layers, costs, bound, closed):  # type: ignore[no-untyped-def]
@@ -138,7 +110,7 @@ def test_the_4r_circle_plan_is_valid_closed_and_no_worse_than_any_constant_p_pat
     most that of every constant-p path on one branch that exists."""
     robot = kazerounian_wang_4r()
     poses = circle_poses(72)
-    opts = PlanOptions(p_step=0.1, seeds=8)
+    opts = PlanOptions(p_step=0.1, seeds=8, refine=False)
     plan = plan_path(robot, poses, options=opts)
     print(
         f"4R circle: valid {plan.valid}, cost {plan.cost}, counts {plan.counts}, "
@@ -192,3 +164,77 @@ def test_bad_planning_input_raises_named_errors(make: object, match: str) -> Non
     """Wrong robots, scenes, poses, starts and options raise InvalidInputError naming them."""
     with pytest.raises(sm.InvalidInputError, match=match):
         make()  # type: ignore[operator]
+
+
+def _centre_term(X: np.ndarray) -> np.ndarray:
+    """0.9 exp(−d² / 2), d the distance from the circle's centre to the 4R's link segments."""
+    from _kw4r import PlanarLinks
+
+    p0, p1 = PlanarLinks(kazerounian_wang_4r()).capsule_axes(X)
+    c = np.array([6.0, 4.0, 0.0])
+    d = p1 - p0
+    t = np.clip(np.einsum("bci,bci->bc", c - p0, d) / np.einsum("bci,bci->bc", d, d), 0, 1)
+    dist = np.linalg.norm(p0 + t[..., None] * d - c, axis=-1).min(axis=1)
+    return np.asarray(0.9 * np.exp(-(dist**2) / 2.0))
+
+
+@pytest.mark.parametrize(
+    ("motion_weight", "term", "coarse", "fine"),
+    [
+        (1.0, None, 0.1, 0.025),
+        pytest.param(0.1, _centre_term, 0.05, 0.025, marks=pytest.mark.slow),
+    ],
+    ids=["motion", "motion+obstacle"],
+)
+def test_refined_4r_circle_is_within_one_percent_of_a_finer_grid_optimum(
+    motion_weight: float, term: object, coarse: float, fine: float
+) -> None:
+    """The refined plan on a coarse p grid (72 waypoints) costs at most 1 % more than the exact
+    DP optimum on a grid 2–4× finer (and less than its own DP), stays valid and closed, and is
+    a local minimum: moving p by 10⁻³ at any single waypoint (re-projected onto its pose)
+    saves less than 10⁻⁶ of the cost, unless the move breaks a step bound."""
+    robot = kazerounian_wang_4r()
+    poses = circle_poses(72)
+    plan = plan_path(
+        robot,
+        poses,
+        options=PlanOptions(p_step=coarse, seeds=8, motion_weight=motion_weight),
+        node_cost=term,  # type: ignore[arg-type]
+    )
+    fine_plan = plan_path(
+        robot,
+        poses,
+        options=PlanOptions(p_step=fine, seeds=8, motion_weight=motion_weight, refine=False),
+        node_cost=term,  # type: ignore[arg-type]
+    )
+    best = fine_plan.cost["total"]
+    print(
+        f"refined {plan.cost['total']:.6f} (DP {plan.cost['dp_total']:.6f}), fine grid "
+        f"{best:.6f}: gap {100 * (plan.cost['total'] / best - 1):+.3f} %; counts {plan.counts}"
+    )
+    assert plan.valid and fine_plan.valid
+    assert plan.cost["total"] <= 1.01 * best
+    assert plan.cost["total"] < plan.cost["dp_total"]
+    np.testing.assert_allclose(plan.theta[-1], plan.theta[0], atol=1e-12)
+    assert plan.metrics["max_position_error_m"] < 1e-9
+
+    def total(theta: np.ndarray) -> float:
+        value = motion_weight * float(np.sum(np.diff(theta, axis=0) ** 2))
+        return value + (0.0 if term is None else float(np.sum(term(theta[:-1]))))  # type: ignore[operator]
+
+    assert total(plan.theta) == pytest.approx(plan.cost["total"], rel=1e-12)
+    C = sm.SelfMotionTracker.start(robot, plan.theta[0]).C
+    rng = np.random.default_rng(3)
+    checked = 0
+    for w in rng.choice(np.arange(1, 72), size=6, replace=False):
+        for dp in (-1e-3, 1e-3):
+            moved = plan.theta.copy()
+            p_w = (plan.theta[w] - plan.theta[0]) @ C.T + dp
+            node = newton_on_manifold(robot, poses[w], C, plan.theta[0], p_w[None], moved[w][None])
+            moved[w] = node[0]
+            if np.max(np.abs(np.diff(moved, axis=0))) > math.radians(7.0):
+                continue
+            checked += 1
+            assert total(moved) >= plan.cost["total"] * (1 - 1e-6)
+    print(f"{checked} feasible single-waypoint moves, none cheaper")
+    assert checked >= 4

@@ -84,7 +84,7 @@ class PlanOptions:
     safety_margin: float = 0.0
     edge_max_move: float = 0.01
     refine: bool = True
-    refine_iterations: int = 40
+    refine_iterations: int = 100
     collision_rounds: int = 200
 
     def __post_init__(self) -> None:

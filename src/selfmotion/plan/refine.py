@@ -19,11 +19,16 @@ A the block-bidiagonal Jacobian of the residuals r_w = θ_{w+1} − θ_w (blocks
 g_c and H_c (diagonal, clipped at 0) the gradient and curvature of the node costs along the
 manifold by central differences of c(θ(p ± h e_d)).  A step is taken only if f decreases, every
 node projects (Newton converged, limits held), every joint step stays within its bound and
-the caller's ``accept`` (e.g. collision-free edges) holds; otherwise μ grows.
+the caller's ``accept`` (e.g. collision-free edges) holds; otherwise μ grows.  So that steps
+can slide along active step bounds |Δθ_i| ≤ β_i, the first iterations add the barrier
+−κ Σ log(1 − Δθ_i² / β_i²) (its gradient and curvature enter like the motion term's), with κ
+decaying ×0.1 each time an iteration gains less than 10⁻⁶ of f, from 10⁻³ λ min β² to 10⁻¹⁰ λ min β² (there it stays, so a
+Gauss–Newton step never pushes an active bound outwards; it moves f by < 10⁻⁹ relative).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -35,6 +40,13 @@ from .._validate import FloatArray
 from ..kinematics import Chain
 from .manifold import newton_on_manifold
 
+#: The step-bound barrier's first weight κ / (λ β²) and its decay per iteration.
+BARRIER_START = 1e-3
+BARRIER_DECAY = 0.1
+#: Relative decrease of f below which an iteration counts as converged for the current κ.
+BARRIER_SETTLED = 1e-6
+#: Its last weight κ / (λ β²), kept so that steps at a bound never push through it.
+BARRIER_END = 1e-10
 #: Central-difference step [rad of p] for the node costs' derivatives along the manifold.
 DIFFERENCE_STEP = 1e-4
 
@@ -91,17 +103,27 @@ def refine_path(
         nxt = np.roll(th, -1, axis=0) if closed else th[1:]
         return nxt - th if closed else nxt - th[:-1]
 
-    def objective(th: FloatArray) -> float:
+    beta2 = np.asarray(step_bound, dtype=np.float64) ** 2
+
+    def objective(th: FloatArray, kappa: float = 0.0) -> float:
         r = residuals(th)
-        return float(lam * np.sum(r * r) + np.sum(node_cost(th)))
+        value = float(lam * np.sum(r * r) + np.sum(node_cost(th)))
+        if kappa > 0.0:
+            u = 1.0 - r * r / beta2
+            if np.any(u <= 0.0):
+                return math.inf
+            value -= kappa * float(np.sum(np.log(u)))
+        return value
 
     def within(th: FloatArray) -> bool:
         return bool(np.all(np.abs(residuals(th)) <= step_bound + 1e-12))
 
     th = np.array(theta[:M], dtype=np.float64)
     p = (th - theta_ref) @ C.T
-    f = objective(th)
-    f0 = f
+    f0 = objective(th)
+    kappa = BARRIER_START * lam * float(np.min(beta2)) if lam > 0 else 0.0
+    kappa_end = kappa * BARRIER_END / BARRIER_START
+    f = objective(th, kappa)
     mu = 1e-6
     free = np.ones(M, dtype=bool)
     if fixed_start:
@@ -116,17 +138,21 @@ def refine_path(
         nxt = (rows + 1) % M
         # A: residual w depends on p_{w+1} through T_{w+1} and on p_w through −T_w.
         Tn, Tw = Tg[nxt], Tg[rows]
+        # Half the gradient and curvature of λ r² − κ log(1 − r²/β²) per residual element.
+        slack = beta2 - r * r
+        q = lam * r + kappa * r / slack
+        wgt = lam + kappa * (beta2 + r * r) / slack**2
         g = np.zeros((M, k))
-        np.add.at(g, nxt, np.einsum("rnk,rn->rk", Tn, r))
-        np.add.at(g, rows, -np.einsum("rnk,rn->rk", Tw, r))
+        np.add.at(g, nxt, np.einsum("rnk,rn->rk", Tn, q))
+        np.add.at(g, rows, -np.einsum("rnk,rn->rk", Tw, q))
         H4 = np.zeros((M, k, M, k))
-        H4[nxt, :, nxt, :] += np.einsum("rnk,rnl->rkl", Tn, Tn)
-        H4[rows, :, rows, :] += np.einsum("rnk,rnl->rkl", Tw, Tw)
-        cross = -np.einsum("rnk,rnl->rkl", Tw, Tn)
+        H4[nxt, :, nxt, :] += np.einsum("rnk,rn,rnl->rkl", Tn, wgt, Tn)
+        H4[rows, :, rows, :] += np.einsum("rnk,rn,rnl->rkl", Tw, wgt, Tw)
+        cross = -np.einsum("rnk,rn,rnl->rkl", Tw, wgt, Tn)
         H4[rows, :, nxt, :] += cross
         H4[nxt, :, rows, :] += np.transpose(cross, (0, 2, 1))
-        g = lam * g.reshape(-1)
-        H = lam * H4.reshape(M * k, M * k)
+        g = g.reshape(-1)
+        H = H4.reshape(M * k, M * k)
         # Node costs along the manifold: central differences in each coordinate of p.
         c0 = node_cost(th)
         for d in range(k):
@@ -147,6 +173,7 @@ def refine_path(
         H[fixed, fixed] = 1.0
         scale = np.maximum(np.diag(H), 1e-12)
         improved = False
+        rel = 0.0
         while mu < 1e8:
             system = sparse.csc_matrix(H + mu * np.diag(scale))
             step = np.asarray(sparse_linalg.spsolve(system, -g)).reshape(M, k)
@@ -155,17 +182,22 @@ def refine_path(
             if (
                 not np.isnan(cand).any()
                 and within(cand)
-                and (fc := objective(cand)) < f
+                and (fc := objective(cand, kappa)) < f
                 and (accept is None or accept(_full(cand, closed)))
             ):
                 improved = True
                 rel = (f - fc) / max(abs(f), 1e-300)
-                th, p, f = cand, p + step, fc
+                th, p = cand, p + step
                 mu = max(mu / 3.0, 1e-9)
                 break
             mu *= 4.0
-        if not improved or rel < rtol:
+        settled = not improved or rel < BARRIER_SETTLED
+        if kappa > kappa_end and settled:  # converged for this κ: the barrier fades
+            kappa = max(kappa * BARRIER_DECAY, kappa_end)
+            mu = max(mu, 1e-6)
+        elif kappa <= kappa_end and (not improved or rel < rtol):
             break
+        f = objective(th, kappa)
     return Refinement(_full(th, closed), _full(p, closed), f0, f, done, tries)
 
 
@@ -174,4 +206,11 @@ def _full(x: FloatArray, closed: bool) -> FloatArray:
     return np.vstack([x, x[:1]]) if closed else x
 
 
-__all__ = ["DIFFERENCE_STEP", "Refinement", "refine_path"]
+__all__ = [
+    "BARRIER_DECAY",
+    "BARRIER_END",
+    "BARRIER_START",
+    "DIFFERENCE_STEP",
+    "Refinement",
+    "refine_path",
+]
