@@ -22,8 +22,9 @@ node projects (Newton converged, limits held), every joint step stays within its
 the caller's ``accept`` (e.g. collision-free edges) holds; otherwise μ grows.  So that steps
 can slide along active step bounds |Δθ_i| ≤ β_i, the first iterations add the barrier
 −κ Σ log(1 − Δθ_i² / β_i²) (its gradient and curvature enter like the motion term's), with κ
-decaying ×0.1 each time an iteration gains less than 10⁻⁶ of f, from 10⁻³ λ min β² to 10⁻¹⁰ λ min β² (there it stays, so a
-Gauss–Newton step never pushes an active bound outwards; it moves f by < 10⁻⁹ relative).
+decaying ×0.1 each time an iteration gains less than 10⁻⁶ of f, from 10⁻³ λ min β² to
+10⁻¹⁰ λ min β² (there it stays, so a Gauss–Newton step never pushes an active bound outwards;
+it moves f by < 10⁻⁹ relative).
 """
 
 from __future__ import annotations
