@@ -1,9 +1,10 @@
 """Kinematics: chains as products of A matrices, FK and the spatial Jacobian (Sec. 2.3).
 
 Modules, each importing only those listed before it: :mod:`.task` (task spaces), :mod:`.joint`
-(one joint, the bounds), :mod:`.builders` (DH / POE descriptions, :class:`ChainOptions`),
-:mod:`.urdf` (URDF descriptions), :mod:`._compiled` (the single-configuration FK + J kernel,
-numba), :mod:`.chain` (:class:`Chain`: FK, U_i, J).
+(one joint, the bounds), :mod:`.links` (link frames, inertias, collision primitives),
+:mod:`.builders` (DH / POE descriptions, :class:`ChainOptions`), :mod:`.urdf` (URDF
+descriptions), :mod:`._compiled` (the single-configuration FK + J kernel, numba), :mod:`.chain`
+(:class:`Chain`: FK, U_i, link frames, J).
 
 Single-configuration ``fk`` / ``jacobian`` calls run a compiled kernel when numba (the ``fast``
 extra) is installed: :func:`set_compiled` (False) or ``SELFMOTION_COMPILED_KINEMATICS=0`` keeps
@@ -17,6 +18,7 @@ from ._compiled import status as compiled_status
 from .builders import ChainDescription, ChainOptions, rot_x, rot_z, translation
 from .chain import MAX_JOINT_VALUE, Chain, Joint, JointKind
 from .joint import MAX_JOINTS
+from .links import CollisionGeometry, Inertial, LinkFrame
 from .task import TaskKind, TaskSpace
 from .urdf import UrdfOptions
 
@@ -26,10 +28,13 @@ __all__ = [
     "Chain",
     "ChainDescription",
     "ChainOptions",
+    "CollisionGeometry",
     "CompilingWarning",
+    "Inertial",
     "Joint",
     "JointKind",
     "KernelStatus",
+    "LinkFrame",
     "TaskKind",
     "TaskSpace",
     "UrdfOptions",

@@ -21,6 +21,7 @@ from .._validate import FloatArray, as_finite_array
 from ..errors import InvalidInputError, ModelError
 from ..lie import check_pose
 from .joint import Joint, JointKind, check_joint_count
+from .links import LinkFrame
 from .task import TaskSpace
 
 
@@ -51,12 +52,15 @@ class ChainOptions(TypedDict, total=False):
 @dataclass(frozen=True, eq=False)
 class ChainDescription:
     """What a chain is made of: its joints (base folded into the first origin), the tool
-    transform T_tool [m], the task space and a name (``Chain(*fields)`` builds it)."""
+    transform T_tool [m], the task space, a name and the link frames (empty: the chain's
+    default ``base``, ``link1`` … ``linkn``, ``tool``; see :mod:`.links`).
+    ``Chain(*fields)`` builds it."""
 
     joints: tuple[Joint, ...]
     tool: FloatArray
     task: TaskSpace
     name: str
+    links: tuple[LinkFrame, ...] = ()
 
 
 def check_options(options: dict[str, Any], allowed: frozenset[str], where: str) -> None:

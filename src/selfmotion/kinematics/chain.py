@@ -40,6 +40,7 @@ from ..lie import check_pose, hat, hat_se3
 from . import _compiled
 from .builders import ChainDescription, ChainOptions, describe_dh, describe_poe
 from .joint import MAX_JOINTS, Joint, JointKind, check_joint_count
+from .links import LinkFrame, check_links, default_links
 from .task import TaskSpace
 from .urdf import UrdfOptions, describe_urdf
 
@@ -94,7 +95,10 @@ class Chain:
     """A serial chain T(θ) = Π A_i(θ_i) · T_tool (Eq. 54) with its task space.
 
     Build one with :meth:`from_dh`, :meth:`from_poe`, :meth:`from_urdf` or from ``Joint`` s.
-    The base transform is folded into the first joint's origin.
+    The base transform is folded into the first joint's origin.  ``links`` are the frames of
+    the chain's links (:class:`~selfmotion.kinematics.links.LinkFrame`, evaluated by
+    :meth:`link_poses`): every URDF link below the base for :meth:`from_urdf`; left empty, the
+    chain has ``base``, ``link1`` … ``linkn`` (the frames U_i) and ``tool``.
 
     Example (the paper's prismatic–revolute arm, Sec. 2.1: x = θ₁ + 0.5 cos θ₂)::
 
@@ -108,6 +112,7 @@ class Chain:
     tool: FloatArray = field(default_factory=lambda: np.eye(4))
     task: TaskSpace = field(default_factory=TaskSpace)
     name: str = "chain"
+    links: tuple[LinkFrame, ...] = ()
     _origins: FloatArray = field(init=False, repr=False)
     _axes: FloatArray = field(init=False, repr=False)
     _offsets: FloatArray = field(init=False, repr=False)
@@ -127,6 +132,9 @@ class Chain:
             object.__setattr__(self, "tool", check_pose(self.tool, "tool"))
         except InvalidInputError as exc:
             raise ModelError(str(exc)) from exc
+        links = tuple(self.links) or default_links(len(self.joints), self.tool)
+        check_links(links, len(self.joints), f"chain {self.name!r}")
+        object.__setattr__(self, "links", links)
         if self.task.m > len(self.joints):
             raise ModelError(
                 f"task dimension m = {self.task.m} exceeds the joint count n = {len(self.joints)}"
@@ -211,7 +219,7 @@ class Chain:
             if sl.shape != (self.n,):
                 raise ModelError(f"speed_limits: expected shape ({self.n},), got {sl.shape}")
             joints = [_replace(j, speed_limit=float(s)) for j, s in zip(joints, sl, strict=True)]
-        return Chain(tuple(joints), self.tool, self.task, self.name)
+        return Chain(tuple(joints), self.tool, self.task, self.name, self.links)
 
     def _motions(self, theta: FloatArray) -> FloatArray:
         """M_i(θ_i) for every joint: (N, n, 4, 4) for θ of shape (N, n)."""
@@ -330,6 +338,38 @@ class Chain:
         T = U[:, -1] @ self.tool
         return T[0] if th.ndim == 1 else T
 
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """The names of the chain's links (:attr:`links`), base first."""
+        return tuple(link.name for link in self.links)
+
+    def link(self, name: str) -> LinkFrame:
+        """The :class:`~selfmotion.kinematics.links.LinkFrame` named ``name``
+        (:class:`InvalidInputError` naming the links otherwise)."""
+        for link in self.links:
+            if link.name == name:
+                return link
+        raise InvalidInputError(
+            f"link {name!r} is not a link of chain {self.name!r} (links: {list(self.link_names)})"
+        )
+
+    def link_poses(self, theta: Any) -> dict[str, FloatArray]:
+        """The pose of every link in the base frame, T_link = U_k(θ) · F_link (Eqs. 56–57;
+        :mod:`selfmotion.kinematics.links`): {link name: (B, 4, 4)}.
+
+        Always batched: θ of shape (B, n) gives (B, 4, 4) arrays, θ of shape (n,) gives
+        (1, 4, 4) arrays (one pass over the partial products serves every link).
+        """
+        th = np.atleast_2d(self.check_joints(theta))
+        U = self._partial_products(th)
+        out: dict[str, FloatArray] = {}
+        for link in self.links:
+            if link.joint_index < 0:
+                out[link.name] = np.broadcast_to(link.offset, (th.shape[0], 4, 4)).copy()
+            else:
+                out[link.name] = U[:, link.joint_index] @ link.offset
+        return out
+
     def jacobian(self, theta: Any, backend: Backend = "auto") -> FloatArray:
         """The 6×n spatial Jacobian J, columns Q_i = [w_i; v_i] (Eqs. 51–53); batched (N, 6, n).
         ``backend`` as in :meth:`fk`."""
@@ -407,7 +447,7 @@ class Chain:
     def from_description(cls, description: ChainDescription) -> Chain:
         """The chain of a builder's :class:`~selfmotion.kinematics.builders.ChainDescription`."""
         d = description
-        return cls(d.joints, d.tool, d.task, d.name)
+        return cls(d.joints, d.tool, d.task, d.name, d.links)
 
     @classmethod
     def from_dh(
@@ -455,8 +495,11 @@ class Chain:
         Fixed joints are folded into the constant transforms; ``continuous`` joints get no
         position limits; URDF ``velocity`` limits become speed limits.  Keyword-only
         ``options`` (:class:`~selfmotion.kinematics.urdf.UrdfOptions`): task, tool, name,
-        allow_gripper_joints.  A path that passes gripper finger joints, a file that is not a
-        tree or is too large raise :class:`ModelError` (see :mod:`selfmotion.kinematics.urdf`).
+        allow_gripper_joints, locked_joints ({joint name: value}: joints held fixed, e.g. a
+        torso or a gripper).  Every link below ``base_link`` keeps its frame
+        (:meth:`link_poses`), its ``<inertial>`` and its ``<collision>`` primitives.  A path
+        that passes gripper finger joints, a file that is not a tree or is too large raise
+        :class:`ModelError` (see :mod:`selfmotion.kinematics.urdf`).
         """
         return cls.from_description(describe_urdf(source, base_link, tip_link, **options))
 
