@@ -10,7 +10,7 @@ and the link.  :meth:`Chain.link_poses` evaluates every kept link this way for a
 
 Each link also keeps its place in the URDF tree (``parent`` and whether the joint to it is
 movable in the URDF, locked or not), which is what "adjacent links" means for collision
-checking (:func:`adjacent_groups`), and, for a URDF, its ``<inertial>`` (:class:`Inertial`)
+checking (:func:`adjacent_pairs`), and, for a URDF, its ``<inertial>`` (:class:`Inertial`)
 and its ``<collision>`` primitives (:class:`CollisionGeometry`).
 
 This module sits below :mod:`.urdf` and :mod:`.chain`, which both import it.
@@ -96,9 +96,9 @@ class LinkFrame:
     """One link of a chain: T_link(θ) = U_k(θ) · ``offset`` with k = ``joint_index`` (0-based; −1
     for a link fixed to the base, T_link = ``offset``).
 
-    ``parent``: the link above it (None for the chain's base link); ``movable_parent_joint``:
-    True when the URDF joint from the parent is revolute, continuous or prismatic (also when it
-    is locked), which is what makes two links non-adjacent (:func:`adjacent_groups`).
+    ``parent``: the link above it (None for the chain's base link; a link and its parent are
+    *adjacent*, :func:`adjacent_pairs`); ``movable_parent_joint``: True when the URDF joint
+    from the parent is revolute, continuous or prismatic (also when it is locked).
     ``inertial``: the URDF ``<inertial>`` (None when the link has none or the chain was not read
     from a URDF); ``collisions``: the URDF ``<collision>`` elements.
     """
@@ -152,28 +152,10 @@ def default_links(n: int, tool: FloatArray) -> tuple[LinkFrame, ...]:
     return tuple(links)
 
 
-def adjacent_groups(links: Sequence[LinkFrame]) -> tuple[dict[str, int], set[tuple[int, int]]]:
-    """Rigid groups of links and which groups are adjacent.
-
-    Links joined by URDF ``fixed`` joints form one group (one rigid body); two groups are
-    adjacent when one URDF joint that is movable (revolute, continuous or prismatic, locked or
-    not) joins them.  Returns (link name → group id, the set of adjacent (a, b) group pairs with
-    a < b).  Two links are *adjacent* when they are in one group or in adjacent groups.
-    """
-    group: dict[str, int] = {}
-    parent_group_link: dict[int, str | None] = {}
-    for link in links:
-        if link.parent is not None and not link.movable_parent_joint:
-            group[link.name] = group[link.parent]
-        else:
-            group[link.name] = len(parent_group_link)
-            parent_group_link[group[link.name]] = link.parent
-    pairs: set[tuple[int, int]] = set()
-    for g, parent in parent_group_link.items():
-        if parent is not None:
-            a, b = sorted((g, group[parent]))
-            pairs.add((a, b))
-    return group, pairs
+def adjacent_pairs(links: Sequence[LinkFrame]) -> set[frozenset[str]]:
+    """The pairs of links joined by one URDF joint (parent and child, whatever the joint's
+    type): the links "adjacent in the chain" that collision checking leaves out."""
+    return {frozenset((link.name, link.parent)) for link in links if link.parent is not None}
 
 
 __all__ = [
@@ -181,7 +163,7 @@ __all__ = [
     "GeometryKind",
     "Inertial",
     "LinkFrame",
-    "adjacent_groups",
+    "adjacent_pairs",
     "check_links",
     "default_links",
 ]
