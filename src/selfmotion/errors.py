@@ -36,6 +36,11 @@ class OptionsError(InvalidInputError):
     """A field of an ``*Options`` dataclass is invalid."""
 
 
+class ProblemError(InvalidInputError):
+    """A path problem (TORM / CppFlow format: YAML, path CSV, capsules) is malformed, or names
+    a robot, frame or file that does not exist."""
+
+
 class ExperimentError(SelfMotionError):
     """An experiment file is malformed or an experiment run failed."""
 

@@ -1,20 +1,25 @@
 """Path-wise choice of the self-motion coordinate p along a Cartesian path (:func:`plan_path`).
 
 See :mod:`.planner` for the method, :mod:`.manifold` for the nodes on the self-motion
-manifolds and :mod:`.search` for the dynamic program.
+manifolds and :mod:`.search` for the dynamic program; :mod:`.problem` loads the TORM / CppFlow
+benchmark problems (:func:`load_problem`).
 """
 
 from .manifold import Layers, newton_on_manifold, task_residual, trace_layers
 from .planner import PathPlan, PlanOptions, ik_seeds, path_metrics, plan_path
+from .problem import PathProblem, ValidityThresholds, load_problem
 from .search import SearchResult, cheapest_path
 
 __all__ = [
     "Layers",
     "PathPlan",
+    "PathProblem",
     "PlanOptions",
     "SearchResult",
+    "ValidityThresholds",
     "cheapest_path",
     "ik_seeds",
+    "load_problem",
     "newton_on_manifold",
     "path_metrics",
     "plan_path",
