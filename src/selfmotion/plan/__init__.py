@@ -2,13 +2,15 @@
 
 See :mod:`.planner` for the method, :mod:`.manifold` for the nodes on the self-motion
 manifolds and :mod:`.search` for the dynamic program; :mod:`.problem` loads the TORM / CppFlow
-benchmark problems (:func:`load_problem`).
+benchmark problems (:func:`load_problem`) and :mod:`.validity` checks a joint path against one
+without the planner (:func:`check_path_validity`).
 """
 
 from .manifold import Layers, newton_on_manifold, task_residual, trace_layers
 from .planner import PathPlan, PlanOptions, ik_seeds, path_metrics, plan_path
 from .problem import PathProblem, ValidityThresholds, load_problem
 from .search import SearchResult, cheapest_path
+from .validity import ValidityReport, check_path_validity
 
 __all__ = [
     "Layers",
@@ -16,8 +18,10 @@ __all__ = [
     "PathProblem",
     "PlanOptions",
     "SearchResult",
+    "ValidityReport",
     "ValidityThresholds",
     "cheapest_path",
+    "check_path_validity",
     "ik_seeds",
     "load_problem",
     "newton_on_manifold",
