@@ -6,6 +6,7 @@ selfmotion experiment all --out runs         # all five, into runs/experiment1 â
 selfmotion run my.toml --out runs/x          # any experiment file, lock-step
 selfmotion run my.toml --out runs/x --processes   # ... as the multi-process system
 selfmotion report runs --out report.md       # our tables next to the paper's
+selfmotion plan problems/panda__1cube.yaml --out runs/plan   # a TORM/CppFlow path problem
 ```
 
 ``--quick`` draws smaller figures; ``--no-figures`` draws none (no matplotlib needed);
@@ -75,7 +76,32 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument(
         "--no-baselines", action="store_true", help="skip the baseline comparison section"
     )
+    plan = sub.add_parser(
+        "plan", help="plan a TORM/CppFlow path problem (YAML): plan.csv, metrics.json, plan.png"
+    )
+    plan.add_argument("problem", type=Path, help="problem file (root/problems/NAME.yaml)")
+    plan.add_argument("--out", required=True, type=Path, help="output folder")
+    plan.add_argument(
+        "--root", type=Path, default=None, help="benchmark folder (default: the file's grandparent)"
+    )
+    plan.add_argument("--no-figures", action="store_true", help="write no image")
     return parser
+
+
+def _plan_command(args: argparse.Namespace) -> None:
+    from .plan.run_folder import plan_problem
+
+    run = plan_problem(args.problem, args.out, root=args.root, figures=not args.no_figures)
+    times = ", ".join(f"{k} {v:.2f} s" for k, v in run.plan.timings_s.items())
+    valid = run.report is not None and run.report.valid
+    print(
+        f"{run.problem.name}: {run.problem.poses.shape[0]} waypoints, {run.problem.robot.n} "
+        f"joints; valid (independent check): {valid}; planner stages: {times or 'none'}; "
+        f"wrote {', '.join(f.name for f in run.files)} in {args.out}"
+    )
+    if not valid:
+        why = "; ".join(run.report.failures) if run.report else "no joint path"
+        print(f"selfmotion: warning: {run.problem.name}: plan not valid ({why})", file=sys.stderr)
 
 
 def _output_flags(parser: argparse.ArgumentParser) -> None:
@@ -122,6 +148,9 @@ def _command(args: argparse.Namespace) -> int:
     from . import experiments
 
     try:
+        if args.command == "plan":
+            _plan_command(args)
+            return 0
         if args.command in ("experiment", "run"):
             output = {
                 "quick": args.quick,
