@@ -10,11 +10,24 @@ with gravity, joint damping and rotor armature, driven by joint torques within s
 **The model** (:func:`build_mjcf`).  One MuJoCo body per joint, nested as the chain's A matrices
 (Eq. 54): body i sits at L_i · M_i(offset_i) in its parent and carries a hinge (revolute) or
 slide (prismatic) joint about a_i, so MuJoCo's qpos is θ and body i's world pose is U_i(θ)
-(Eqs. 56–57); a site at the tool marks the hand.  The inertia of each link comes from a capsule
-along the segment to the next joint origin (to the tool for the last link), radius
-``link_radius_m``, mass ``link_density_kg_m`` × length (at least ``min_link_mass_kg``), through
-MuJoCo's ``inertiafromgeom`` — documented estimates, not the vendors' data (the chains here
-carry no inertial data; URDF inertias are not used yet).  Contacts are off (the arm alone).
+(Eqs. 56–57); a site at the tool marks the hand.  Each body's mass properties
+(:func:`body_inertias`):
+
+* **URDF inertias** where the chain came from a URDF (``PhysicsOptions.urdf_inertias``, on by
+  default): body i carries every kept URDF link that rides on U_i (the child link of joint i
+  and the links fixed, or locked, to it), each link's ``<inertial>`` (mass m_k, centre c_k,
+  tensor I_k about c_k, all in the link frame F_k) moved into the body frame and summed:
+  m = Σ m_k, c = Σ m_k (F_k c_k) / m, I = Σ [R_k I_k R_kᵀ + m_k (‖d_k‖² E − d_k d_kᵀ)] with
+  d_k = F_k c_k − c (parallel axes).  Links left out of the chain (behind joints neither on the
+  path nor locked, e.g. unlocked fingers) carry no mass here; the base's links do not move.
+* **Capsule estimates** otherwise (chains from DH / POE tables, or a body whose links have no
+  ``<inertial>`` with mass > 0): a capsule along the segment to the next joint origin (to the
+  tool for the last link), radius ``link_radius_m``, mass ``link_density_kg_m`` × length (at
+  least ``min_link_mass_kg``), through MuJoCo's inertia from geoms — documented estimates, not
+  the vendors' data.
+
+Either way the capsules are drawn (massless when URDF inertias are used).  Contacts are off
+(the arm alone).
 
 **The servos** behave like an industrial host interface's joint loops.  From the latched
 command a target velocity θ̇* is formed exactly as in :class:`~selfmotion.arm.SimulatedArm`
@@ -96,6 +109,8 @@ class PhysicsOptions:
         order of magnitude).
     gravity_m_s2: the gravity vector in the base frame ((0, 0, −9.81)).
     torque_limits_nm: per-joint torque limits [N·m or N]; None takes :func:`torque_limits`.
+    urdf_inertias: use the URDF ``<inertial>`` data a chain from a URDF keeps (True); False
+        takes the capsule estimates for every body.
     """
 
     link_radius_m: float = 0.045
@@ -105,8 +120,13 @@ class PhysicsOptions:
     armature_kgm2: float = 0.05
     gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81)
     torque_limits_nm: tuple[float, ...] | None = None
+    urdf_inertias: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.urdf_inertias, bool):
+            raise InvalidInputError(
+                f"urdf_inertias must be True or False, got {self.urdf_inertias!r}"
+            )
         for name in ("link_radius_m", "link_density_kg_m", "min_link_mass_kg"):
             check_number(getattr(self, name), name, low=0.0, low_open=True)
         for name in ("damping_nms_rad", "armature_kgm2"):
@@ -148,16 +168,66 @@ def _body_frames(robot: Chain) -> list[FloatArray]:
     return frames
 
 
+@dataclass(frozen=True, eq=False)
+class BodyInertia:
+    """The mass properties of body i (frame U_i): ``mass`` [kg], ``com`` (3,) [m] and ``inertia``
+    (3, 3) about the centre of mass [kg m²] in the body frame; ``source`` "urdf" (with the
+    ``links`` summed) or "capsule" (the estimate, computed by MuJoCo from the geom: mass, com and
+    inertia are then None's stand-ins, NaN)."""
+
+    mass: float
+    com: FloatArray
+    inertia: FloatArray
+    source: str
+    links: tuple[str, ...] = ()
+
+
+def body_inertias(robot: Chain, physics: PhysicsOptions | None = None) -> list[BodyInertia]:
+    """Each body's mass properties and where they come from (module docstring)."""
+    opts = physics or PhysicsOptions()
+    out = []
+    for i in range(robot.n):
+        riding = [
+            link
+            for link in robot.links
+            if link.joint_index == i and link.inertial is not None and link.inertial.mass > 0.0
+        ]
+        if not opts.urdf_inertias or not riding:
+            nan = np.full(3, np.nan)
+            out.append(BodyInertia(math.nan, nan, np.full((3, 3), np.nan), "capsule"))
+            continue
+        masses = np.array([link.inertial.mass for link in riding if link.inertial is not None])
+        centres = np.array(
+            [
+                link.offset[:3, :3] @ link.inertial.com + link.offset[:3, 3]
+                for link in riding
+                if link.inertial is not None
+            ]
+        )
+        mass = float(masses.sum())
+        com = masses @ centres / mass
+        inertia = np.zeros((3, 3))
+        for link, m_k, c_k in zip(riding, masses, centres, strict=True):
+            assert link.inertial is not None
+            R = link.offset[:3, :3]
+            d = c_k - com
+            inertia += R @ link.inertial.inertia @ R.T + m_k * (d @ d * np.eye(3) - np.outer(d, d))
+        out.append(BodyInertia(mass, com, inertia, "urdf", tuple(link.name for link in riding)))
+    return out
+
+
 def build_mjcf(robot: Chain, physics: PhysicsOptions | None = None) -> str:
     """The MJCF text of ``robot``'s model (module docstring): nested bodies, one joint each,
-    capsule links, the hand site ``hand`` at the tool, contacts off."""
+    capsule links, URDF inertias or capsule estimates (:func:`body_inertias`), the hand site
+    ``hand`` at the tool, contacts off."""
     opts = physics or PhysicsOptions()
     frames = _body_frames(robot)
+    inertias = body_inertias(robot, opts)
     n = robot.n
     ends = [robot.joints[i + 1].origin[:3, 3] for i in range(n - 1)] + [robot.tool[:3, 3]]
     lines = [
         f"<mujoco model={quoteattr(robot.name)}>",
-        '  <compiler angle="radian" inertiafromgeom="true" autolimits="true"/>',
+        '  <compiler angle="radian" inertiafromgeom="auto" autolimits="true"/>',
         f'  <option gravity="{_fmt(opts.gravity_m_s2)}"><flag contact="disable"/></option>',
         "  <worldbody>",
     ]
@@ -178,6 +248,15 @@ def build_mjcf(robot: Chain, physics: PhysicsOptions | None = None) -> str:
         end = ends[i]
         length = float(np.linalg.norm(end))
         mass = max(opts.min_link_mass_kg, opts.link_density_kg_m * length)
+        body = inertias[i]
+        if body.source == "urdf":
+            I = body.inertia
+            full = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
+            lines.append(
+                f'{indent}  <inertial pos="{_fmt(body.com)}" mass="{body.mass!r}" '
+                f'fullinertia="{_fmt(full)}"/>'
+            )
+            mass = 0.0
         if length > 1e-3:
             lines.append(
                 f'{indent}  <geom type="capsule" fromto="0 0 0 {_fmt(end)}" '
@@ -306,9 +385,11 @@ class MujocoArm(HostInterface):
 
 __all__ = [
     "PUBLISHED_TORQUE_LIMITS_NM",
+    "BodyInertia",
     "MujocoArm",
     "MujocoUnavailableError",
     "PhysicsOptions",
+    "body_inertias",
     "build_mjcf",
     "torque_limits",
 ]
