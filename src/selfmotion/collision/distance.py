@@ -126,7 +126,20 @@ def segment_box_distance(
     t_star = np.clip(t_star, lo, hi)
     e = c0 + t_star[..., None] * c1
     gap = np.sqrt(np.min(np.sum(e * e, axis=-1), axis=-1))
-    # Penetration: max over t of depth(t) = min_i (h_i − |x_i(t)|), at the candidates.
+    gap = np.asarray(gap, dtype=np.float64)
+    # Penetration, only where the segment touches the box (the rare case; see the docstring).
+    touching = gap <= 0.0
+    out = gap.copy()
+    if np.any(touching):
+        depth = _deepest(x0[touching], dx[touching], half[touching], safe[touching])
+        out[touching] = -np.maximum(depth, 0.0)
+    return out
+
+
+def _deepest(x0: FloatArray, dx: FloatArray, half: FloatArray, safe: FloatArray) -> FloatArray:
+    """max over t ∈ [0, 1] of depth(x(t)) = min_i (h_i − |x_i(t)|) for (K, 3) segments in box
+    frames: at an end, a kink x_i = 0, or where two of its lines cross (module docstring)."""
+    shape = x0.shape[:-1]
     cand = [np.zeros(shape), np.ones(shape)]
     with np.errstate(divide="ignore", invalid="ignore"):
         for i in range(3):
@@ -145,8 +158,7 @@ def segment_box_distance(
                         )
     tc = np.clip(np.stack(cand, axis=-1), 0.0, 1.0)
     xc = x0[..., None, :] + tc[..., None] * dx[..., None, :]
-    depth = np.max(np.min(half[..., None, :] - np.abs(xc), axis=-1), axis=-1)
-    return np.asarray(np.where(gap > 0.0, gap, -np.maximum(depth, 0.0)), dtype=np.float64)
+    return np.asarray(np.max(np.min(half[..., None, :] - np.abs(xc), axis=-1), axis=-1))
 
 
 __all__ = ["point_box_distance", "segment_box_distance", "segment_segment_distance"]
