@@ -620,6 +620,62 @@ def _arm_cases() -> list[Case]:
     return cases
 
 
+def _body_and_problem_cases(tmp: Path) -> list[Case]:
+    """Locked joints, RobotBody, load_problem and check_path_validity (issue 12)."""
+    from selfmotion.collision import RobotBody, Scene
+    from selfmotion.plan import check_path_validity, load_problem
+
+    urdf = Path(__file__).parent / "data" / "panda_arm.urdf"
+    row = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.1, 0.05]]
+
+    def from_urdf(**locked: Any) -> object:
+        return sm.Chain.from_urdf(urdf, "panda_link0", "panda_link8", **locked)
+
+    def body(**kwargs: Any) -> object:
+        return RobotBody.from_capsules(PANDA, kwargs.pop("capsules", {"link2": row}), **kwargs)
+
+    good = RobotBody.from_capsules(PANDA, {"link2": row, "link6": row})
+    (tmp / "p.yaml").write_text("robot: panda\n")
+    bad: dict[str, Callable[[], object]] = {
+        "locked_not_mapping": lambda: from_urdf(locked_joints=[("panda_joint1", 0.0)]),
+        "locked_unknown": lambda: from_urdf(locked_joints={"nope": 0.0}),
+        "locked_int_key": lambda: from_urdf(locked_joints={1: 0.0}),
+        "locked_nan": lambda: from_urdf(locked_joints={"panda_joint1": math.nan}),
+        "locked_list_value": lambda: from_urdf(locked_joints={"panda_joint1": [0.0]}),
+        "locked_beyond": lambda: from_urdf(locked_joints={"panda_joint1": 10.0}),
+        "capsules_not_mapping": lambda: body(capsules=[row]),
+        "capsules_strings": lambda: body(capsules={"link2": "abc"}),
+        "capsules_ragged": lambda: body(capsules={"link2": [[0.0] * 7, [0.0] * 6]}),
+        "capsules_unknown_link": lambda: body(capsules={"nope": row}),
+        "capsules_int_link": lambda: body(capsules={3: row}),
+        "ignore_int": lambda: body(ignore=5),
+        "ignore_string": lambda: body(ignore="link2"),
+        "ignore_triple": lambda: body(ignore=[("link2", "link3", "link4")]),
+        "ignore_environment_string": lambda: body(ignore_environment="link2"),
+        "robot_not_chain": lambda: RobotBody.from_capsules("panda", {"link2": row}),  # type: ignore[arg-type]
+        "distances_short": lambda: good.distances(np.zeros(6)),
+        "distances_nan": lambda: good.distances(np.full(7, np.nan)),
+        "distances_scene_list": lambda: good.distances(THETA, [1]),  # type: ignore[arg-type]
+        "distances_empty_scene": lambda: good.distances(THETA, Scene()),
+        "load_problem_missing": lambda: load_problem(tmp / "missing.yaml"),
+        "load_problem_fields": lambda: load_problem(tmp / "p.yaml"),
+    }
+    cases = [
+        Case(f"body_problem[{k}]", v, accept=k == "distances_empty_scene") for k, v in bad.items()
+    ]
+    problem = None
+    bench = Path("/work/shared/benchmarks/paths/problems/panda__1cube_mini.yaml")
+    if bench.exists():
+        problem = load_problem(bench)
+        cases += [
+            Case(
+                "check_path_validity[rows]", lambda: check_path_validity(problem, np.zeros((3, 7)))
+            ),
+            Case("check_path_validity[strings]", lambda: check_path_validity(problem, "x")),  # type: ignore[arg-type]
+        ]
+    return cases
+
+
 def _all_cases(tmp: Path) -> list[Case]:
     return (
         _joint_cases()
@@ -631,6 +687,7 @@ def _all_cases(tmp: Path) -> list[Case]:
         + _urdf_cases(tmp)
         + _experiment_cases()
         + _arm_cases()
+        + _body_and_problem_cases(tmp)
     )
 
 
