@@ -261,3 +261,49 @@ def test_bad_configurations_and_scenes_are_refused() -> None:
             body.distances(bad)
     with pytest.raises(InvalidInputError, match="Scene"):
         body.distances(np.zeros(7), scene=[Box(size=(1, 1, 1))])  # type: ignore[arg-type]
+
+
+@needs_data
+@pytest.mark.parametrize("robot", ["panda", "fetch"])
+def test_sweep_bound_bounds_the_motion_of_every_capsule_point(robot: str) -> None:
+    """Along straight joint interpolations between random configurations (Panda; the 8-joint
+    Fetch with its prismatic torso), no capsule end point moves farther (sampled at 200 steps)
+    than sweep_bound says; the bound is not loose by more than ~10x on average."""
+    if robot == "panda":
+        chain, caps = _panda()
+    else:
+        chain = sm.Chain.from_urdf(
+            PATHS / "robots" / "fetch" / "fetch_formatted.urdf",
+            "base_link",
+            "gripper_link",
+            locked_joints={"head_pan_joint": 0.0, "head_tilt_joint": 0.0},
+        )
+        caps = {
+            f.stem.removesuffix("_collision"): [
+                [float(v) for v in f.read_text().replace(",", " ").split()]
+            ]
+            for f in (PATHS / "robots" / "fetch" / "capsules").glob("*.txt")
+        }
+    body = RobotBody.from_capsules(chain, caps)
+    rng = np.random.default_rng(4)
+    a = chain.random_configurations(30, rng)
+    b = a + rng.normal(scale=0.1, size=a.shape)
+    b = np.clip(b, chain.position_limits[:, 0], chain.position_limits[:, 1])
+    bound = body.sweep_bound(a, b)
+    s = np.linspace(0.0, 1.0, 201)
+    ratios = []
+    for k in range(a.shape[0]):
+        path = a[k] + s[:, None] * (b[k] - a[k])
+        p0, p1 = body.capsule_axes(path)
+        moved = np.maximum(
+            np.linalg.norm(p0 - p0[:1], axis=-1).max(axis=0),
+            np.linalg.norm(p1 - p1[:1], axis=-1).max(axis=0),
+        )
+        assert np.all(moved <= bound[k] + 1e-12)
+        mask = moved > 1e-6
+        ratios.extend(bound[k][mask] / moved[mask])
+    print(
+        f"{robot}: bound / sampled displacement: median {np.median(ratios):.2f}, "
+        f"max {np.max(ratios):.1f}"
+    )
+    assert np.median(ratios) < 10.0

@@ -94,6 +94,7 @@ class RobotBody:
     _q0: FloatArray = field(repr=False)  # F_L q₀ in the frame U_j
     _q1: FloatArray = field(repr=False)
     _env: NDArray[np.bool_] = field(repr=False)
+    _levers: FloatArray = field(repr=False)
 
     @classmethod
     def from_capsules(
@@ -231,6 +232,7 @@ class RobotBody:
         return cls(
             robot=robot,
             links=tuple(names),
+            _levers=_readonly(_levers(robot, frame, q0, q1)),
             p0=_readonly(table[:, :3]),
             p1=_readonly(table[:, 3:6]),
             radius=_readonly(table[:, 6]),
@@ -247,6 +249,32 @@ class RobotBody:
     def pair_links(self) -> tuple[tuple[str, str], ...]:
         """The link names of each checked pair (P,), in the order of :attr:`pairs`."""
         return tuple((self.links[i], self.links[j]) for i, j in self.pairs)
+
+    @property
+    def levers(self) -> FloatArray:
+        """(C, n): ℓ_cj, a bound [m per rad, or 1 for a prismatic joint] on how fast any point of
+        capsule c moves per unit of joint j, valid at every configuration (0 for joints after the
+        capsule's link).  For a revolute joint j the speed is the point's distance to the axis,
+        at most its distance to the origin o_j of U_j, and that is at most the sum of the
+        translations ‖t(L_i)‖ of the joints i between j and the capsule's frame plus the largest
+        |q| of its axis end points (plus the reach of any prismatic joint between: its largest
+        |limit|); see :meth:`sweep_bound`."""
+        return self._levers
+
+    def sweep_bound(self, theta_a: ArrayLike, theta_b: ArrayLike) -> FloatArray:
+        """An upper bound [m] on how far any point of each capsule moves along the straight joint
+        interpolation θ(s) = θ_a + s (θ_b − θ_a), s ∈ [0, 1]: Σ_j ℓ_cj |Δθ_j| (:attr:`levers`),
+        since ṗ = Σ_j J_j(p) Δθ_j with ‖J_j(p)‖ ≤ ℓ_cj.  Batched: (B, C) for θ of shape (B, n),
+        (1, C) for (n,).  Sampling the segment every radius / bound keeps each capsule within its
+        radius of a sample."""
+        a = np.atleast_2d(self.robot.check_joints(theta_a, "theta_a"))
+        b = np.atleast_2d(self.robot.check_joints(theta_b, "theta_b"))
+        if a.shape != b.shape and a.shape[0] != 1 and b.shape[0] != 1:
+            raise InvalidInputError(
+                f"theta_a, theta_b: expected shapes alike (or one of them (n,)), got "
+                f"{a.shape} and {b.shape}"
+            )
+        return np.asarray(np.abs(b - a) @ self._levers.T, dtype=np.float64)
 
     def capsule_axes(self, theta: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """The capsule axes p₀, p₁ in the base frame [m]: two (B, C, 3) arrays (B = 1 for θ of
@@ -295,6 +323,26 @@ class RobotBody:
         i, j = self.pairs[:, 0], self.pairs[:, 1]
         d = segment_segment_distance(p0[:, i], p1[:, i], p0[:, j], p1[:, j])
         return np.asarray(d - self.radius[i] - self.radius[j], dtype=np.float64)
+
+
+def _levers(robot: Chain, frame: NDArray[np.intp], q0: FloatArray, q1: FloatArray) -> FloatArray:
+    """(C, n) the lever bounds of :attr:`RobotBody.levers`."""
+    n = robot.n
+    reach = np.array([float(np.linalg.norm(j.origin[:3, 3])) for j in robot.joints])
+    slide = np.array(
+        [max(abs(j.lower), abs(j.upper)) if j.kind == "prismatic" else 0.0 for j in robot.joints]
+    )
+    ends = np.maximum(np.linalg.norm(q0, axis=1), np.linalg.norm(q1, axis=1))
+    out = np.zeros((len(frame), n))
+    for c, f in enumerate(frame):
+        k = int(f) - 1  # the capsule rides on U_k (k = −1: the base, which never moves)
+        for j in range(k + 1):
+            if robot.joints[j].kind == "prismatic":
+                out[c, j] = 1.0
+            else:
+                between = slice(j + 1, k + 1)
+                out[c, j] = reach[between].sum() + slide[between].sum() + ends[c]
+    return out
 
 
 def _check_scene(scene: object) -> Scene | None:
