@@ -134,11 +134,15 @@ class RobotBody:
             names += [link] * arr.shape[0]
             rows.append(arr)
         table = np.concatenate(rows) if rows else np.zeros((0, 7))
-        for what, value in (("ignore", ignore), ("ignore_environment", ignore_environment)):
-            if isinstance(value, str | bytes) or not isinstance(value, Iterable):
+        collections: tuple[tuple[str, object], ...] = (
+            ("ignore", ignore),
+            ("ignore_environment", ignore_environment),
+        )
+        for what, given in collections:
+            if isinstance(given, str | bytes) or not isinstance(given, Iterable):
                 raise InvalidInputError(
                     f"{what}: expected a collection of "
-                    f"{'link pairs' if what == 'ignore' else 'link names'}, got {value!r}"
+                    f"{'link pairs' if what == 'ignore' else 'link names'}, got {given!r}"
                 )
         ignored: set[frozenset[str]] = set()
         for pair in ignore:
