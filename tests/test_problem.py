@@ -66,6 +66,25 @@ def test_fetch_arm_hello_offsets_from_the_torso_and_locks_it() -> None:
     assert "base_link" not in problem.body.environment_links
 
 
+def test_the_jrl_capsule_set_leaves_out_the_head_pan_only() -> None:
+    """capsule_set="jrl": the Fetch's body loses head_pan_link and exactly the pairs with it;
+    the Panda's is the same either way; an unknown set is refused."""
+    file = ROOT / "problems" / "fetch_arm__hello.yaml"
+    every, jrl = load_problem(file), load_problem(file, capsule_set="jrl")
+    assert set(every.body.links) - set(jrl.body.links) == {"head_pan_link"}
+    a = {frozenset(p) for p in every.body.pair_links}
+    b = {frozenset(p) for p in jrl.body.pair_links}
+    print(f"pairs: all {len(a)}, jrl {len(b)}")
+    assert b < a and all("head_pan_link" in p for p in a - b)
+    panda = ROOT / "problems" / "panda__1cube.yaml"
+    assert (
+        load_problem(panda, capsule_set="jrl").body.pair_links
+        == load_problem(panda).body.pair_links
+    )
+    with pytest.raises(ProblemError, match="capsule_set"):
+        load_problem(panda, capsule_set="some")  # type: ignore[arg-type]
+
+
 def _copy_root(tmp_path: Path) -> Path:
     root = tmp_path / "bench"
     shutil.copytree(ROOT / "robots", root / "robots")

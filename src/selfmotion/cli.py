@@ -85,13 +85,26 @@ def _parser() -> argparse.ArgumentParser:
         "--root", type=Path, default=None, help="benchmark folder (default: the file's grandparent)"
     )
     plan.add_argument("--no-figures", action="store_true", help="write no image")
+    plan.add_argument(
+        "--capsules",
+        choices=["all", "jrl"],
+        default="all",
+        help="collision capsules checked: every file (all) or jrl's set (the Fetch without the "
+        "head pan's)",
+    )
     return parser
 
 
 def _plan_command(args: argparse.Namespace) -> None:
     from .plan.run_folder import plan_problem
 
-    run = plan_problem(args.problem, args.out, root=args.root, figures=not args.no_figures)
+    run = plan_problem(
+        args.problem,
+        args.out,
+        root=args.root,
+        figures=not args.no_figures,
+        capsule_set=args.capsules,
+    )
     times = ", ".join(f"{k} {v:.2f} s" for k, v in run.plan.timings_s.items())
     valid = run.report is not None and run.report.valid
     print(

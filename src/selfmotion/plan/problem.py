@@ -21,7 +21,8 @@ size_x, size_y, size_z [m]) shifted by ``obstacle_xyz_offset``.  The robots
 ``panda_linkI``, ``hand.txt`` → ``panda_hand``); the Fetch arm (``base_link`` →
 ``gripper_link``, ``torso_lift_joint`` locked at 0: 7 joints) and the Fetch (the torso kept: 8
 joints, one prismatic), each with the head joints locked at 0 so the head's capsules have a
-pose, capsules ``LINK_collision.txt`` → ``LINK``.  The base link is not checked against the
+pose, capsules ``LINK_collision.txt`` → ``LINK`` (all of them, or jrl's set without the head
+pan's: ``capsule_set``).  The base link is not checked against the
 obstacles (it stands in the scene); the self-collision pairs left out are the benchmark's
 (:data:`PANDA_IGNORED_PAIRS`, ``fetch-ignored-pairs.txt``) besides adjacent links.
 """
@@ -33,7 +34,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -42,6 +43,8 @@ from ..collision import Box, RobotBody, Scene
 from ..errors import ProblemError, SelfMotionError
 from ..kinematics import Chain
 from ..lie import check_rotation
+
+CapsuleSet = Literal["all", "jrl"]
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,9 @@ class ValidityThresholds:
 @dataclass(frozen=True)
 class RobotSpec:
     """How a benchmark robot name is built: the URDF (relative to the root), base and tip links,
-    locked joints {name: value}, the capsule directory and how a capsule file names its link."""
+    locked joints {name: value}, the capsule directory, the ignored pairs, and the links whose
+    capsules jrl (the benchmark's reference code) checks where that is fewer than the files
+    (``capsule_set="jrl"`` of :func:`load_problem`)."""
 
     urdf: str
     base_link: str
@@ -78,6 +83,7 @@ class RobotSpec:
     locked_joints: Mapping[str, float]
     capsules: str
     ignored_pairs: str  # "panda" (the README's list) or a file relative to the root
+    jrl_links: tuple[str, ...] | None = None  # the links jrl checks, when fewer than the files
 
 
 #: The self pairs the Panda's benchmark leaves out (besides adjacent links), all ``panda_``.
@@ -101,6 +107,21 @@ PANDA_IGNORED_PAIRS: tuple[tuple[str, str], ...] = tuple(
 )
 
 _HEAD = {"head_pan_joint": 0.0, "head_tilt_joint": 0.0}
+#: The Fetch links jrl gives capsules (its ``collision_capsules_by_link``): every capsule file
+#: but ``head_pan_link_collision.txt``.
+FETCH_JRL_LINKS = (
+    "base_link",
+    "torso_lift_link",
+    "shoulder_pan_link",
+    "shoulder_lift_link",
+    "upperarm_roll_link",
+    "elbow_flex_link",
+    "forearm_roll_link",
+    "wrist_flex_link",
+    "wrist_roll_link",
+    "gripper_link",
+    "head_tilt_link",
+)
 _FETCH_URDF = "robots/fetch/fetch_formatted.urdf"
 #: The benchmark's robots by the name a problem file gives.
 ROBOTS: Mapping[str, RobotSpec] = {
@@ -119,6 +140,7 @@ ROBOTS: Mapping[str, RobotSpec] = {
         {"torso_lift_joint": 0.0, **_HEAD},
         "robots/fetch/capsules",
         "fetch-ignored-pairs.txt",
+        FETCH_JRL_LINKS,
     ),
     "fetch": RobotSpec(
         _FETCH_URDF,
@@ -127,6 +149,7 @@ ROBOTS: Mapping[str, RobotSpec] = {
         dict(_HEAD),
         "robots/fetch/capsules",
         "fetch-ignored-pairs.txt",
+        FETCH_JRL_LINKS,
     ),
 }
 
@@ -136,7 +159,8 @@ class PathProblem:
     """A loaded path-following problem: the ``robot`` chain, the waypoint ``poses`` (N, 4, 4)
     in its base frame, the obstacle ``scene``, the collision ``body``, the validity
     ``thresholds``; ``name`` (the YAML's stem), ``robot_name``, ``path_name``, ``urdf`` (the
-    robot's URDF path, for an independent FK) and the ``spec`` it was built from."""
+    robot's URDF path, for an independent FK), the ``spec`` it was built from and the
+    ``capsule_set`` ("all" or "jrl", :func:`load_problem`)."""
 
     name: str
     robot: Chain
@@ -148,6 +172,7 @@ class PathProblem:
     urdf: Path
     spec: RobotSpec
     thresholds: ValidityThresholds = field(default_factory=ValidityThresholds)
+    capsule_set: str = "all"
 
 
 def _yaml_load(path: Path) -> Any:
@@ -241,7 +266,7 @@ def _obstacle(entry: Any, offset: FloatArray, where: str) -> Box:
     return Box(size=values[3:], pose=pose)
 
 
-def _capsules(spec: RobotSpec, root: Path) -> dict[str, list[list[float]]]:
+def _capsules(spec: RobotSpec, root: Path, capsule_set: str) -> dict[str, list[list[float]]]:
     folder = root / spec.capsules
     if not folder.is_dir():
         raise ProblemError(f"capsule directory {str(folder)!r} does not exist")
@@ -255,6 +280,8 @@ def _capsules(spec: RobotSpec, root: Path) -> dict[str, list[list[float]]]:
             if not file.stem.endswith("_collision"):
                 continue
             link = file.stem.removesuffix("_collision")
+            if capsule_set == "jrl" and spec.jrl_links is not None and link not in spec.jrl_links:
+                continue
         try:
             row = [float(v) for v in file.read_text(encoding="utf-8").replace(",", " ").split()]
         except ValueError as exc:
@@ -289,11 +316,19 @@ def load_problem(
     root: str | os.PathLike[str] | None = None,
     *,
     thresholds: ValidityThresholds | None = None,
+    capsule_set: CapsuleSet = "all",
 ) -> PathProblem:
     """The :class:`PathProblem` of a TORM / CppFlow problem file (module docstring for the
     format and the pose construction).  ``root``: the benchmark directory (``paths/``,
     ``robots/``, ...); by default the YAML's grandparent (``root/problems/NAME.yaml``).
+
+    ``capsule_set``: "all" (every capsule file, as the benchmark's README lists them) or "jrl"
+    (the links jrl, the benchmark's reference code, checks: for the Fetch every file but
+    ``head_pan_link``'s, a 0.157 m capsule about the head's pan axis; the same for the Panda).
+    "all" checks a superset of jrl's pairs, so a path valid with it is valid with "jrl".
     Malformed files, unknown robots or frames, missing files: :class:`ProblemError`."""
+    if capsule_set not in ("all", "jrl"):
+        raise ProblemError(f"capsule_set must be 'all' or 'jrl', got {capsule_set!r}")
     path = Path(yaml_path)
     base = path.resolve().parent.parent if root is None else Path(root)
     data = _yaml_load(path)
@@ -345,7 +380,7 @@ def load_problem(
     try:
         body = RobotBody.from_capsules(
             robot,
-            _capsules(spec, base),
+            _capsules(spec, base, capsule_set),
             ignore=_ignored_pairs(spec, base),
             ignore_environment=[spec.base_link],
         )
@@ -362,12 +397,15 @@ def load_problem(
         urdf=urdf,
         spec=spec,
         thresholds=thresholds or ValidityThresholds(),
+        capsule_set=capsule_set,
     )
 
 
 __all__ = [
+    "FETCH_JRL_LINKS",
     "PANDA_IGNORED_PAIRS",
     "ROBOTS",
+    "CapsuleSet",
     "PathProblem",
     "RobotSpec",
     "ValidityThresholds",

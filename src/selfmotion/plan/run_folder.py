@@ -31,7 +31,7 @@ import numpy as np
 from .._validate import FloatArray
 from ..errors import InvalidInputError
 from .planner import PathPlan, PlanOptions, plan_path
-from .problem import PathProblem, load_problem
+from .problem import CapsuleSet, PathProblem, load_problem
 from .validity import ValidityReport, check_path_validity
 
 
@@ -120,9 +120,11 @@ def plan_problem(
     root: str | os.PathLike[str] | None = None,
     options: PlanOptions | None = None,
     figures: bool = True,
+    capsule_set: CapsuleSet = "all",
 ) -> PlanRun:
-    """Load, plan, check and write the run folder ``out`` (module docstring)."""
-    problem = load_problem(yaml_path, root)
+    """Load (with ``capsule_set``, see :func:`load_problem`), plan, check and write the run
+    folder ``out`` (module docstring)."""
+    problem = load_problem(yaml_path, root, capsule_set=capsule_set)
     plan, given = _call_planner(problem, options)
     folder = Path(out)
     if folder.exists() and not folder.is_dir():
@@ -154,6 +156,7 @@ def plan_problem(
     metrics = {
         "problem": problem.name,
         "robot": problem.robot_name,
+        "capsule_set": problem.capsule_set,
         "waypoints": N,
         "joints": problem.robot.n,
         "validity": validity,
