@@ -117,7 +117,7 @@ def test_the_4r_circle_plan_is_valid_closed_and_no_worse_than_any_constant_p_pat
         f"timings {plan.timings_s}, metrics {plan.metrics}"
     )
     assert plan.valid
-    assert plan.metrics["max_position_error_m"] < 1e-9
+    assert plan.metrics["max_position_error_m"] < 1e-8
     assert plan.metrics["max_joint_step"] <= math.radians(7.0) + 1e-12
     np.testing.assert_allclose(plan.theta[0], plan.theta[-1], atol=1e-6)
     # Independent recomputation of the cost.

@@ -1,11 +1,14 @@
 """Collision checks of the edges: the straight joint interpolation between two nodes.
 
 An edge θ_a → θ_b is sampled at θ(s) = θ_a + s (θ_b − θ_a) for s on a uniform grid fine enough
-that between consecutive samples no capsule point moves more than its capsule's radius: a
-point of a capsule at parameter t moves (1 − t) Δp₀ + t Δp₁ between two samples (p₀, p₁ its
-axis' end points), at most max(|Δp₀|, |Δp₁|), so the grid is refined (doubled) until every
-capsule's end points move at most its radius (and at most ``max_move`` [m]) from sample to
-sample.  The edge is free when every sample's smallest distance exceeds the safety margin.
+that between consecutive samples no capsule point moves more than min(its capsule's radius,
+``max_move``).  With a body that has ``sweep_bound`` (:class:`~selfmotion.collision.body.
+RobotBody`: a bound b_c ≥ the largest motion of any point of capsule c over the whole edge,
+from configuration-independent levers), s = ⌈max_c b_c / r_c⌉ intervals per edge: a rigorous
+bound.  Otherwise the grid is refined (doubled) until every capsule's axis end points move at
+most that much from sample to sample (a point at parameter t of the axis moves
+(1 − t) Δp₀ + t Δp₁, at most max(|Δp₀|, |Δp₁|), between two samples).  The edge is free when
+every sample's smallest distance exceeds the safety margin.
 """
 
 from __future__ import annotations
@@ -25,6 +28,10 @@ def edge_samples(body: CollisionBody, Xa: FloatArray, Xb: FloatArray, max_move: 
     """The number of intervals s (same for all E edges Xa → Xb, (E, n)) of the module
     docstring."""
     radius = np.minimum(np.maximum(body.radius, 1e-4), max_move)
+    sweep = getattr(body, "sweep_bound", None)
+    if sweep is not None:
+        bound = np.asarray(sweep(Xa, Xb))  # (E, C) [m]
+        return max(1, int(np.ceil(float(np.max(bound / radius[None, :])))))
     s = 1
     while s <= MAX_SAMPLES:
         t = np.linspace(0.0, 1.0, s + 1)

@@ -31,6 +31,8 @@ from ..kinematics import Chain
 
 #: |e|_∞ [m or rad] and |Δp| [rad] at which Newton has converged.
 NEWTON_TOLERANCE = 1e-11
+#: The same for the grid's nodes (the refinement projects the chosen ones to NEWTON_TOLERANCE).
+NODE_TOLERANCE = 1e-9
 #: Newton iterations before a node is given up.
 NEWTON_ITERATIONS = 12
 #: Largest joint change [rad or m] of one Newton iteration (continuation never jumps far).
@@ -112,6 +114,7 @@ def newton_on_manifold(
     p: FloatArray,
     theta: FloatArray,
     iterations: int = NEWTON_ITERATIONS,
+    tolerance: float = NEWTON_TOLERANCE,
 ) -> FloatArray:
     """Solutions (N, n) of F = 0 (module docstring) for the values p (N, k) from the starts
     θ (N, n), batched; ``T_goal`` (4, 4) one pose for all rows or (N, 4, 4) one per row.  Rows
@@ -137,7 +140,7 @@ def newton_on_manifold(
         e = task_residual(robot, goals[idx] if per_row else goals, T)
         dp = p[idx] - (x - theta_ref) @ C.T
         err = np.maximum(np.max(np.abs(e), axis=1), np.max(np.abs(dp), axis=1, initial=0.0))
-        conv = err < NEWTON_TOLERANCE
+        conv = err < tolerance
         done[idx[conv]] = True
         if it >= 3:
             growing = err > last[idx]
@@ -207,7 +210,7 @@ def fill_along_p(
         j, b = np.nonzero(want)
         tried[j, b] = True
         nodes[j, b] = newton_on_manifold(
-            robot, pose, C, theta_ref, p_grid[j], nodes[source[j, b], b]
+            robot, pose, C, theta_ref, p_grid[j], nodes[source[j, b], b], tolerance=NODE_TOLERANCE
         )
 
 
@@ -273,6 +276,7 @@ def trace_layers(
             theta_ref,
             np.repeat(grid, len(keep), axis=0),
             start.reshape(-1, n),
+            tolerance=NODE_TOLERANCE,
         )
         theta[w] = flat.reshape(P, len(keep), n)
         fill_along_p(robot, poses[w], C, theta_ref, grid, neighbours, theta[w])
@@ -281,6 +285,7 @@ def trace_layers(
 
 __all__ = [
     "NEWTON_TOLERANCE",
+    "NODE_TOLERANCE",
     "Layers",
     "fill_along_p",
     "grid_neighbours",

@@ -81,7 +81,7 @@ class PlanOptions:
     clearance_weight: float = 0.0
     epsilon_floor: float = 1e-3
     clearance_length: float = 0.05
-    safety_margin: float = 0.0
+    safety_margin: float = 0.001
     edge_max_move: float = 0.01
     refine: bool = True
     refine_iterations: int = 100

@@ -90,7 +90,7 @@ def refine_path(
     fixed_start: bool = False,
     accept: Callable[[FloatArray], bool] | None = None,
     iterations: int = 40,
-    rtol: float = 1e-10,
+    rtol: float = 1e-8,
 ) -> Refinement:
     """The refinement of the module docstring from the joints ``theta`` (N, n) solving
     ``poses`` (N, 4, 4); ``node_cost`` maps (M, n) joints to (M,) costs."""
