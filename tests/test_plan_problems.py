@@ -67,3 +67,38 @@ def test_shared_problem_plans_valid_under_the_benchmark_thresholds(name: str) ->
     edge = _edge_distances(problem, plan.theta)
     print(f"  smallest distance along the edges {edge:.4f} m")
     assert edge > 0.0
+
+
+def test_eight_joint_fetch_with_its_torso_plans_a_short_path_on_a_p_grid_of_two(
+    tmp_path: Path,
+) -> None:
+    """The Fetch with its prismatic torso (8 joints, k = 2): the first 12 waypoints of the
+    hello path plan on a 2-D p grid; the independent checker accepts the path (torso steps
+    ≤ 2 cm, revolute ≤ 7°), p has two coordinates and the torso moves along the path."""
+    import dataclasses
+
+    (tmp_path / "problems").mkdir()
+    spec = (ROOT / "problems" / "fetch_arm__hello_mini.yaml").read_text()
+    (tmp_path / "problems" / "fetch__hello_mini.yaml").write_text(
+        spec.replace('"fetch_arm"', '"fetch"')
+    )
+    full = load_problem(tmp_path / "problems" / "fetch__hello_mini.yaml", ROOT)
+    problem = dataclasses.replace(full, poses=full.poses[:12])
+    assert problem.robot.n == 8 and problem.robot.n - problem.robot.m == 2
+    plan = plan_path(
+        problem.robot,
+        problem.poses,
+        scene=problem.scene,
+        body=problem.body,
+        options=PlanOptions(p_step=0.3, seeds=8),
+    )
+    stages = ", ".join(f"{k} {v:.2f} s" for k, v in plan.timings_s.items())
+    print(f"fetch k=2: valid {plan.valid}; stages {stages}; counts {plan.counts}")
+    print(f"  torso {plan.theta[:, 0]} m; p range {plan.p.min(axis=0)} .. {plan.p.max(axis=0)}")
+    report = check_path_validity(problem, plan.theta)
+    print(f"  checker ({report.fk} FK): valid {report.valid}; failures {report.failures}")
+    assert report.valid, report.failures
+    assert plan.valid and plan.p.shape == (12, 2)
+    assert report.max_prismatic_step_m <= 0.02
+    # Both self-motion coordinates are used: the torso moves along the planned path.
+    assert float(np.ptp(plan.theta[:, 0])) > 1e-3
