@@ -42,9 +42,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-from _kw4r import PlanarLinks, circle_poses, kazerounian_wang_4r  # noqa: E402
-
-from selfmotion.plan import PlanOptions, cheapest_path, newton_on_manifold, plan_path  # noqa: E402
+from _kw4r import PlanarLinks, circle_poses, kazerounian_wang_4r
+from selfmotion.plan import PlanOptions, cheapest_path, newton_on_manifold, plan_path
 
 STEP = math.radians(7.0)
 
@@ -173,7 +172,8 @@ def run(
     stages = ", ".join(f"{k} {v:.2f}" for k, v in plan.timings_s.items())
     print(
         f"plan (p_step {coarse}): cost {plan.cost['total']:.6f} (DP {plan.cost['dp_total']:.6f}), "
-        f"gap {100 * (plan.cost['total'] / best - 1):+.2f} %, edges {plan.counts['edge_evaluations']}, "
+        f"gap {100 * (plan.cost['total'] / best - 1):+.2f} %, "
+        f"edges {plan.counts['edge_evaluations']}, "
         f"closure {closure:.1e} rad, valid {plan.valid}, max step "
         f"{math.degrees(plan.metrics['max_joint_step']):.2f} deg, reconfigurations "
         f"{len(plan.reconfigurations)}"

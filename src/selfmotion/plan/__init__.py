@@ -10,6 +10,7 @@ from .manifold import Layers, newton_on_manifold, task_residual, trace_layers
 from .planner import PathPlan, PlanOptions, ik_seeds, path_metrics, plan_path
 from .problem import PathProblem, ValidityThresholds, load_problem
 from .search import SearchResult, cheapest_path
+from .timed import TimedPlan
 from .validity import ValidityReport, check_path_validity
 
 __all__ = [
@@ -18,6 +19,7 @@ __all__ = [
     "PathProblem",
     "PlanOptions",
     "SearchResult",
+    "TimedPlan",
     "ValidityReport",
     "ValidityThresholds",
     "cheapest_path",

@@ -63,9 +63,10 @@ def node_terms(
     terms: dict[str, FloatArray] = {}
     if limit_weight > 0.0:
         lim = robot.position_limits
-        finite = np.isfinite(lim).all(axis=1)
-        mid = np.where(finite, lim.mean(axis=1), 0.0)
-        half = np.where(finite, (lim[:, 1] - lim[:, 0]) / 2, 1.0)
+        finite = np.asarray(np.isfinite(lim).all(axis=1))
+        safe = np.where(finite[:, None], lim, 0.0)
+        mid = safe.mean(axis=1)
+        half = np.where(finite, (safe[:, 1] - safe[:, 0]) / 2, 1.0)
         u = np.where(finite, (X - mid) / half, 0.0)
         terms["limit"] = limit_weight * np.sum(u**8, axis=1)
     if singular_weight > 0.0:

@@ -46,6 +46,7 @@ from .edges import edges_free
 from .manifold import Layers, product_grid, task_residual, trace_layers
 from .refine import refine_path
 from .search import SearchResult, cheapest_path
+from .timed import TimedPlan
 
 #: Relative pose difference below which the last waypoint closes the path onto the first.
 CLOSED_TOLERANCE = 1e-9
@@ -128,6 +129,16 @@ class PathPlan:
     valid: bool
     timings_s: dict[str, float] = field(default_factory=dict)
     counts: dict[str, int] = field(default_factory=dict)
+    robot: Chain | None = field(default=None, repr=False)
+
+    def timed(self, speed_limits: ArrayLike, acceleration_limits: ArrayLike) -> TimedPlan:
+        """The path in time, fastest within joint speed [rad/s or m/s] and acceleration
+        [rad/s² or m/s²] limits (each (n,) or one value), by TOPP-RA (:mod:`.timed`; needs
+        the ``toppra`` extra): a :class:`~selfmotion.paths.Trajectory` for
+        :func:`selfmotion.tracking.track`."""
+        if self.robot is None or self.theta.shape[0] < 2:
+            raise InvalidInputError("timed: this plan has no joint path to time")
+        return TimedPlan(self.robot, self.theta, speed_limits, acceleration_limits)
 
 
 def _poses(poses: ArrayLike) -> FloatArray:
@@ -366,7 +377,7 @@ def plan_path(
         and metrics["self_collisions"] == 0
     )
     timings["total"] = time.perf_counter() - t0
-    return PathPlan(theta, p, branch, reconf, cost, metrics, bool(valid), timings, counts)
+    return PathPlan(theta, p, branch, reconf, cost, metrics, bool(valid), timings, counts, robot)
 
 
 def _bound(robot: Chain, opts: PlanOptions) -> FloatArray:
