@@ -158,10 +158,36 @@ def test_the_4r_circle_plan_is_valid_closed_and_no_worse_than_any_constant_p_pat
         (lambda: PlanOptions(p_step=0.0), "p_step"),
         (lambda: PlanOptions(p_min=1.0, p_max=0.0), "p_max"),
         (lambda: PlanOptions(p_step=1e-9), "grid"),
+        (lambda: PlanOptions(refine="yes"), "refine"),  # type: ignore[arg-type]
+        (lambda: PlanOptions(safety_margin=-0.1), "safety_margin"),
+        (lambda: PlanOptions(clearance_length=0.0), "clearance_length"),
+        (lambda: plan_path(kazerounian_wang_4r(), circle_poses(4), body=object()), "body"),
+        (
+            lambda: plan_path(
+                kazerounian_wang_4r(),
+                circle_poses(4),
+                node_cost=lambda X: np.zeros(3),
+                options=PlanOptions(p_step=0.5, seeds=2),
+            ),
+            "node_cost",
+        ),
+        (
+            lambda: plan_path(
+                kazerounian_wang_4r(), circle_poses(72)[:5], options=PlanOptions(seeds=2)
+            ).timed([1.0, 1.0], 1.0),
+            "speed_limits",
+        ),
+        (
+            lambda: plan_path(
+                kazerounian_wang_4r(), circle_poses(72)[:5], options=PlanOptions(seeds=2)
+            ).timed(1.0, -1.0),
+            "acceleration_limits",
+        ),
     ],
 )
 def test_bad_planning_input_raises_named_errors(make: object, match: str) -> None:
-    """Wrong robots, scenes, poses, starts and options raise InvalidInputError naming them."""
+    """Wrong robots, scenes, bodies, node costs, poses, starts, options and timing limits raise
+    InvalidInputError naming them."""
     with pytest.raises(sm.InvalidInputError, match=match):
         make()  # type: ignore[operator]
 
