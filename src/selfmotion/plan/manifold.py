@@ -33,10 +33,6 @@ from ..kinematics import Chain
 NEWTON_TOLERANCE = 1e-11
 #: The same for the grid's nodes (the refinement projects the chosen ones to NEWTON_TOLERANCE).
 NODE_TOLERANCE = 1e-9
-#: Largest joint change [rad or m, ∞-norm] from its start a continued node may have: beyond it
-#: Newton has jumped to another sheet of the level set, and the node is left to be found by
-#: continuation along p from its neighbours.
-CONTINUATION_TRAVEL = 0.5
 #: Newton iterations before a node is given up.
 NEWTON_ITERATIONS = 12
 #: Largest joint change [rad or m] of one Newton iteration (continuation never jumps far).
@@ -119,14 +115,12 @@ def newton_on_manifold(
     theta: FloatArray,
     iterations: int = NEWTON_ITERATIONS,
     tolerance: float = NEWTON_TOLERANCE,
-    max_travel: float = np.inf,
 ) -> FloatArray:
     """Solutions (N, n) of F = 0 (module docstring) for the values p (N, k) from the starts
     θ (N, n), batched; ``T_goal`` (4, 4) one pose for all rows or (N, 4, 4) one per row.  Rows
     that did not converge, or converged outside the position limits, are NaN.  Rows whose
     start is NaN stay NaN.  A row whose residual grows after its third iteration is given up
-    (it is not converging to a nearby solution); so is one that ends more than ``max_travel``
-    [rad or m, ∞-norm] from its start (it jumped to another sheet of the level set)."""
+    (it is not converging to a nearby solution)."""
     lower = robot.position_limits[:, 0]
     upper = robot.position_limits[:, 1]
     th = np.array(theta, dtype=np.float64)
@@ -169,8 +163,7 @@ def newton_on_manifold(
         th[rows[ok]] += step[ok]
         active[rows[~ok]] = False
     inside = np.all((th >= lower) & (th <= upper), axis=1)
-    near = np.max(np.abs(th - np.asarray(theta)), axis=1) <= max_travel
-    return np.where((done & inside & near)[:, None], th, np.nan)
+    return np.where((done & inside)[:, None], th, np.nan)
 
 
 def grid_neighbours(grid_index: np.ndarray) -> np.ndarray:
@@ -217,14 +210,7 @@ def fill_along_p(
         j, b = np.nonzero(want)
         tried[j, b] = True
         nodes[j, b] = newton_on_manifold(
-            robot,
-            pose,
-            C,
-            theta_ref,
-            p_grid[j],
-            nodes[source[j, b], b],
-            tolerance=NODE_TOLERANCE,
-            max_travel=CONTINUATION_TRAVEL,
+            robot, pose, C, theta_ref, p_grid[j], nodes[source[j, b], b], tolerance=NODE_TOLERANCE
         )
 
 
@@ -291,7 +277,6 @@ def trace_layers(
             np.repeat(grid, len(keep), axis=0),
             start.reshape(-1, n),
             tolerance=NODE_TOLERANCE,
-            max_travel=CONTINUATION_TRAVEL,
         )
         theta[w] = flat.reshape(P, len(keep), n)
         fill_along_p(robot, poses[w], C, theta_ref, grid, neighbours, theta[w])
@@ -299,7 +284,6 @@ def trace_layers(
 
 
 __all__ = [
-    "CONTINUATION_TRAVEL",
     "NEWTON_TOLERANCE",
     "NODE_TOLERANCE",
     "Layers",
