@@ -69,10 +69,10 @@ class PlanOptions:
     while removing colliding edges.
     """
 
-    p_step: float = 0.05
+    p_step: float = 0.1
     p_min: float = -math.pi
     p_max: float = math.pi
-    seeds: int = 24
+    seeds: int = 12
     seed: int = 0
     revolute_step: float = math.radians(7.0)
     prismatic_step: float = 0.02
