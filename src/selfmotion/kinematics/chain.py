@@ -112,7 +112,7 @@ class Chain:
     tool: FloatArray = field(default_factory=lambda: np.eye(4))
     task: TaskSpace = field(default_factory=TaskSpace)
     name: str = "chain"
-    links: tuple[LinkFrame, ...] = ()
+    links: tuple[LinkFrame, ...] = field(default=(), repr=False)
     _origins: FloatArray = field(init=False, repr=False)
     _axes: FloatArray = field(init=False, repr=False)
     _offsets: FloatArray = field(init=False, repr=False)

@@ -164,7 +164,7 @@ class PathProblem:
 
     name: str
     robot: Chain
-    poses: FloatArray
+    poses: FloatArray = field(repr=False)
     scene: Scene
     body: RobotBody
     robot_name: str
