@@ -285,12 +285,21 @@ class RobotBody:
         shape (n,))."""
         th = np.atleast_2d(self.robot.check_joints(theta))
         U = self.robot.partial_products(th)
-        B = th.shape[0]
-        frames = np.concatenate([np.broadcast_to(np.eye(4), (B, 1, 4, 4)), U], axis=1)
-        T = frames[:, self._frame]  # (B, C, 4, 4)
-        R, d = T[..., :3, :3], T[..., :3, 3]
-        p0 = np.einsum("bcij,cj->bci", R, self._q0) + d
-        p1 = np.einsum("bcij,cj->bci", R, self._q1) + d
+        B, C = th.shape[0], len(self.links)
+        p0 = np.empty((B, C, 3))
+        p1 = np.empty((B, C, 3))
+        ends = np.stack([self._q0, self._q1], axis=-1)  # (C, 3, 2)
+        for f in np.unique(self._frame):
+            cols = np.flatnonzero(self._frame == f)
+            if f == 0:  # on the base: fixed
+                p0[:, cols] = self._q0[cols]
+                p1[:, cols] = self._q1[cols]
+                continue
+            T = U[:, f - 1]  # (B, 4, 4)
+            # R q + d for both end points of every capsule riding on this frame: (B, c, 3, 2).
+            moved = np.matmul(T[:, None, :3, :3], ends[cols]) + T[:, None, :3, 3:4]
+            p0[:, cols] = moved[..., 0]
+            p1[:, cols] = moved[..., 1]
         return p0, p1
 
     def environment_distances(self, theta: ArrayLike, scene: Scene | None) -> FloatArray:

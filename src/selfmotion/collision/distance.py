@@ -90,42 +90,45 @@ def segment_box_distance(
     box_pose = np.asarray(box_pose, dtype=np.float64)
     half = np.asarray(half, dtype=np.float64)
     batch = np.broadcast_shapes(p0.shape[:-1], p1.shape[:-1], box_pose.shape[:-2], half.shape[:-1])
-    p0 = np.broadcast_to(p0, (*batch, 3))
-    p1 = np.broadcast_to(p1, (*batch, 3))
-    box_pose = np.broadcast_to(box_pose, (*batch, 4, 4))
+    if box_pose.ndim == 2:  # one box for the whole batch: (p − d) R, no broadcast pose copies
+        R, d = box_pose[:3, :3], box_pose[:3, 3]
+        x0 = np.broadcast_to((p0 - d) @ R, (*batch, 3))
+        x1 = np.broadcast_to((p1 - d) @ R, (*batch, 3))
+    else:
+        box_pose = np.broadcast_to(box_pose, (*batch, 4, 4))
+        x0 = _to_box_frame(np.broadcast_to(p0, (*batch, 3)), box_pose)
+        x1 = _to_box_frame(np.broadcast_to(p1, (*batch, 3)), box_pose)
     half = np.broadcast_to(half, (*batch, 3))
-    x0 = _to_box_frame(p0, box_pose)
-    x1 = _to_box_frame(p1, box_pose)
     dx = x1 - x0
     shape = x0.shape[:-1]
     # Breakpoints t where x_i(t) = ±h_i, with 0 and 1: (..., 8), sorted.
+    moving = np.abs(dx) > 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        safe = np.where(np.abs(dx) > 0.0, dx, 1.0)
+        safe = np.where(moving, dx, 1.0)
         hits = np.concatenate([(half - x0) / safe, (-half - x0) / safe], axis=-1)
-        hits = np.where(np.concatenate([np.abs(dx) > 0.0] * 2, axis=-1), hits, 0.0)
-    ts = np.sort(
-        np.concatenate(
-            [np.zeros((*shape, 1)), np.clip(hits, 0.0, 1.0), np.ones((*shape, 1))], axis=-1
-        ),
-        axis=-1,
-    )
+        hits = np.where(np.concatenate([moving, moving], axis=-1), hits, 0.0)
+    ts = np.empty((*shape, 8))
+    ts[..., 0] = 0.0
+    ts[..., 1:7] = np.clip(hits, 0.0, 1.0)
+    ts[..., 7] = 1.0
+    ts.sort(axis=-1)
     lo, hi = ts[..., :-1], ts[..., 1:]
     mid = 0.5 * (lo + hi)
     xm = x0[..., None, :] + mid[..., None] * dx[..., None, :]  # (..., 7, 3)
-    # On the piece, axis i contributes (x_i(t) − bound_i)² if outside its slab, else 0.
-    above = xm > half[..., None, :]
-    below = xm < -half[..., None, :]
-    bound = np.where(above, half[..., None, :], np.where(below, -half[..., None, :], 0.0))
-    active = above | below
-    c0 = np.where(active, x0[..., None, :] - bound, 0.0)  # e_i(t) = c0 + t dx
-    c1 = np.where(active, dx[..., None, :], 0.0)
-    A = np.sum(c1 * c1, axis=-1)
-    B = np.sum(c0 * c1, axis=-1)
+    # On a piece, axis i is above (s_i = 1), inside (0) or below (−1) its slab, and
+    # e_i(t) = s_i x_i(t) − |s_i| h_i = c0_i + t c1_i, minimised in closed form on the piece
+    # (f² evaluated from e itself, not from its expanded quadratic, to keep small gaps exact).
+    h = half[..., None, :]
+    sign = (xm > h).astype(np.float64) - (xm < -h)
+    c0 = sign * x0[..., None, :] - np.abs(sign) * h
+    c1 = sign * dx[..., None, :]
+    A = np.einsum("...i,...i->...", c1, c1)
+    B = np.einsum("...i,...i->...", c0, c1)
     with np.errstate(divide="ignore", invalid="ignore"):
         t_star = np.where(A > 0.0, -B / np.where(A > 0.0, A, 1.0), lo)
     t_star = np.clip(t_star, lo, hi)
     e = c0 + t_star[..., None] * c1
-    gap = np.sqrt(np.min(np.sum(e * e, axis=-1), axis=-1))
+    gap = np.sqrt(np.min(np.einsum("...i,...i->...", e, e), axis=-1))
     gap = np.asarray(gap, dtype=np.float64)
     # Penetration, only where the segment touches the box (the rare case; see the docstring).
     touching = gap <= 0.0
