@@ -1,7 +1,9 @@
 """Path-wise choice of the self-motion coordinate p along a Cartesian path (:func:`plan_path`).
 
 See :mod:`.planner` for the method, :mod:`.manifold` for the nodes on the self-motion
-manifolds and :mod:`.search` for the dynamic program; :mod:`.problem` loads the TORM / CppFlow
+manifolds, :mod:`.search` for the dynamic program, :mod:`.refine` for the continuous
+refinement, :mod:`.costs` for the objective's terms, :mod:`.edges` for the collision checks of
+edges and :mod:`.timed` for the timing (PathPlan.timed, TOPP-RA); :mod:`.problem` loads the TORM / CppFlow
 benchmark problems (:func:`load_problem`) and :mod:`.validity` checks a joint path against one
 without the planner (:func:`check_path_validity`).
 """
