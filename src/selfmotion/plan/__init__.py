@@ -3,9 +3,9 @@
 See :mod:`.planner` for the method, :mod:`.manifold` for the nodes on the self-motion
 manifolds, :mod:`.search` for the dynamic program, :mod:`.refine` for the continuous
 refinement, :mod:`.costs` for the objective's terms, :mod:`.edges` for the collision checks of
-edges and :mod:`.timed` for the timing (PathPlan.timed, TOPP-RA); :mod:`.problem` loads the TORM / CppFlow
-benchmark problems (:func:`load_problem`) and :mod:`.validity` checks a joint path against one
-without the planner (:func:`check_path_validity`).
+edges and :mod:`.timed` for the timing (PathPlan.timed, TOPP-RA); :mod:`.problem` loads the
+TORM / CppFlow benchmark problems (:func:`load_problem`) and :mod:`.validity` checks a joint
+path against one without the planner (:func:`check_path_validity`).
 """
 
 from .manifold import Layers, newton_on_manifold, task_residual, trace_layers
