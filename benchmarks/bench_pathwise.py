@@ -14,7 +14,7 @@ Two objectives over the closed path (θ_0 … θ_360, θ_360 = θ_0):
 Rows:
 
 * plan — :func:`selfmotion.plan.plan_path`: nodes on a p grid, banded DP, continuous
-  refinement (coarse grid: p_step 0.1 in run 1, 0.025 in run 2);
+  refinement (coarse grid: p_step 0.1 in run 1, 0.05 in run 2);
 * fine grid — the same nodes on a finer p grid and the exact DP (the brute-force fine-grid
   optimum; the banded DP equals a dense DP, tests/test_plan.py), no refinement;
 * ladder h — a Descartes-style ladder graph: the free joint θ1 sampled every h on [−π, π),
@@ -224,7 +224,7 @@ def main() -> None:
         waypoints,
         0.1,
         centre_term(body, 0.9),
-        0.025,
+        0.05,
         0.0125,
         [2.0, 1.0, 0.5, 0.25],
     )
