@@ -406,12 +406,13 @@ def _graph(
     extra: Callable[[FloatArray], ArrayLike] | None,
 ) -> _Graph:
     W = layers.theta.shape[0]
+    valid = layers.valid
     X_all: list[FloatArray] = []
     index: list[np.ndarray] = []
     sizes = []
     for w in range(W):
-        jb = np.argwhere(layers.valid[w])
-        X = layers.theta[w][layers.valid[w]]
+        jb = np.argwhere(valid[w])
+        X = layers.theta[w][valid[w]]
         if fixed_start and w == 0:
             keep = np.max(np.abs(X - layers.theta_ref), axis=1) < 1e-9
             X, jb = X[keep], jb[keep]
