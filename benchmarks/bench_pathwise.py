@@ -26,7 +26,8 @@ Rows:
 
 Printed: cost, the gap to the fine-grid optimum [%], edge evaluations, cycle closure
 max |θ_360 − θ_0|, validity and stage times.  Run: ``python benchmarks/bench_pathwise.py``
-(``--quick`` for 72 waypoints).
+(``--quick`` for 72 waypoints; ``--problems DIR [--only-problems]`` adds the stage times of
+the shared TORM / CppFlow problems).
 """
 
 from __future__ import annotations
@@ -209,10 +210,39 @@ def run(
         )
 
 
+def problems(root: Path) -> None:
+    """Stage times (wall and CPU) of plan_path on the shared TORM / CppFlow problems."""
+    from selfmotion.plan import check_path_validity, load_problem
+
+    print("\n## shared problems (default PlanOptions)")
+    for name in ("panda__1cube", "fetch_arm__hello"):
+        problem = load_problem(root / "problems" / f"{name}.yaml")
+        t0, c0 = time.perf_counter(), time.process_time()
+        plan = plan_path(problem.robot, problem.poses, scene=problem.scene, body=problem.body)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        report = check_path_validity(problem, plan.theta)
+        stages = ", ".join(f"{k} {v:.2f}" for k, v in plan.timings_s.items())
+        print(
+            f"{name}: {wall:.2f} s wall, {cpu:.2f} s CPU; stages [s]: {stages}; valid "
+            f"(checker, {report.fk} FK) {report.valid}; counts {plan.counts}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="72 waypoints")
+    parser.add_argument(
+        "--problems",
+        type=Path,
+        default=None,
+        help="also time the shared problems in this directory (e.g. ../shared/benchmarks/paths)",
+    )
+    parser.add_argument("--only-problems", action="store_true", help="skip the 4R circle")
     args = parser.parse_args()
+    if args.problems is not None:
+        problems(args.problems)
+        if args.only_problems:
+            return
     waypoints = 72 if args.quick else 360
     print(
         f"# bench_pathwise — {platform.processor() or platform.machine()}, numpy {np.__version__}"
