@@ -105,11 +105,14 @@ class ArmOptions:
 
 @dataclass(frozen=True, eq=False)
 class ArmReading:
-    """One measurement: ``time_s`` [s], joints ``theta`` [rad], velocities ``theta_dot`` [rad/s]."""
+    """One measurement: ``time_s`` [s], joints ``theta`` [rad], velocities ``theta_dot`` [rad/s];
+    ``torque`` [N·m or N] the joint torques last applied, for an arm that has them (MuJoCo),
+    else None."""
 
     time_s: float
     theta: FloatArray
     theta_dot: FloatArray
+    torque: FloatArray | None = None
 
 
 class HostInterface(ABC):

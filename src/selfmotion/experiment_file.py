@@ -24,6 +24,16 @@ dx = [0, 0, 0, 0, 0, 0]          # one of: x (absolute task vector), dx (added t
 p = [1.0]                        #         pose (4x4 rows); p is the self-motion goal [rad]
 ```
 
+Streamed segments — a line, an arc or a hold of the pose while p moves, sent at the controller's
+rate with feed-forward — are ``[[segments]]`` entries (:mod:`selfmotion.experiment_segments`)::
+
+    [[segments]]
+    t = 1.0                      # [s]
+    dx = [0, 0, 0, 0, 0.2, 0]    # the end pose, as for goals; p = [...] the end p
+    path = "line"                # "line", "arc" (center = [...], axis = [...]) or "hold"
+    timing = "trapezoidal"       # or "quintic"; duration = T [s] or limits = { ... }
+    limits = { speed_m_s = 0.2, acceleration_m_s2 = 0.5 }
+
 ``robot_base_rpy = [r, p, y]`` (optional) mounts the robot under a constant base rotation: roll,
 pitch and yaw [rad] about the fixed x, y and z axes (the URDF ``rpy`` convention),
 R = Rz(y) Ry(p) Rx(r), passed as ``models.<robot>(base=T)`` with T = [[R, 0], [0, 1]].  The
@@ -62,6 +72,8 @@ run: at most one hour simulated, at most :data:`MAX_CONTROLLER_TICKS` controller
 | ``[controller] position_mode_time`` | [0, 60] s |
 | ``[controller] command_hold_s`` | [0, 10] s |
 | ``[[goals]] t`` | [0, duration_s] s, not decreasing |
+| ``[[segments]] t`` | [0, duration_s) s, increasing; each ends by duration_s |
+| ``[[segments]] duration`` | (0, 3600] s |
 | ``theta0`` | within the robot's position limits |
 
 Numbers are TOML integers or floats (booleans and strings are refused, also inside arrays);
@@ -72,7 +84,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
@@ -81,13 +93,19 @@ from typing import Any
 import numpy as np
 
 from . import models
-from ._validate import FloatArray, as_finite_array, check_number
+from ._validate import FloatArray, check_number
 from .arm import ArmOptions
 from .control import ArmGoal, ControllerOptions
 from .coordinates import TrackerOptions
 from .errors import ExperimentError, SelfMotionError
+from .experiment_segments import parse_segments
+from .experiment_values import known_keys as _known_keys
+from .experiment_values import number as _number
+from .experiment_values import table as _table
+from .experiment_values import vector as _vector
 from .kinematics import Chain
 from .lockstep import MAX_CONTROLLER_TICKS, MAX_SERVO_STEPS, GoalEvent
+from .setpoints import SegmentEvent
 
 #: Names of the experiment files shipped with the package.
 BUILTIN = ("experiment1", "experiment2", "experiment3", "experiment4", "experiment5")
@@ -105,6 +123,7 @@ TOP_KEYS = (
     "arm",
     "arm_backend",
     "goals",
+    "segments",
 )
 #: The arm host interfaces an experiment can run on (``arm_backend``): the kinematic
 #: :class:`~selfmotion.arm.SimulatedArm` or the physics :class:`~selfmotion.mujoco_arm.MujocoArm`.
@@ -139,7 +158,9 @@ LIMITS: dict[tuple[str, str], tuple[float, float, bool]] = {
 @dataclass(frozen=True, eq=False)
 class ExperimentSpec:
     """A parsed experiment file.  ``robot_name`` is the model's name (``rrc_k1207``) or, for
-    a URDF robot, ``urdf:<path> (<base_link> → <tip_link>)``."""
+    a URDF robot, ``urdf:<path> (<base_link> → <tip_link>)``.  ``schedule`` holds the step
+    goals (``[[goals]]``), ``segments`` the streamed segments (``[[segments]]``,
+    :mod:`selfmotion.experiment_segments`)."""
 
     name: str
     description: str
@@ -155,6 +176,7 @@ class ExperimentSpec:
     source: str
     robot_base_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     arm_backend: str = "simulated"
+    segments: tuple[SegmentEvent, ...] = ()
 
 
 def builtin_path(name: str) -> Path:
@@ -217,10 +239,9 @@ def _robot(robot_name: str, base_rpy: FloatArray | None, source: str) -> Chain:
         raise ExperimentError(
             f"{source}: robot: unknown robot {robot_name!r}; known: {', '.join(models.__all__)}"
         )
-    factory = getattr(models, robot_name)
+    factory: Callable[..., Chain] = getattr(models, robot_name)
     if base_rpy is None:
-        robot: Chain = factory()
-        return robot
+        return factory()
     try:
         robot = factory(base=base_rotation(base_rpy))
     except TypeError as exc:
@@ -333,40 +354,6 @@ def _nested_key(text: str) -> str:
     return "a value"
 
 
-def _vector(value: Any, where: str) -> FloatArray:
-    """``value`` as a finite float array; booleans (TOML true/false) and strings are refused."""
-    stack = [] if isinstance(value, np.ndarray) else [value]  # an array is a default
-    while stack:
-        item = stack.pop()
-        if isinstance(item, list):
-            stack += item
-        elif isinstance(item, bool) or not isinstance(item, int | float):
-            raise ExperimentError(f"{where}: expected numbers, got {item!r} in {value!r}")
-    return as_finite_array(value, where, error=ExperimentError)
-
-
-def _number(value: Any, where: str) -> float:
-    """``value`` as a finite float (a TOML integer or float, not a bool or string)."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ExperimentError(f"{where}: expected a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise ExperimentError(f"{where}: expected a finite number, got {value!r}")
-    return number
-
-
-def _table(value: Any, where: str) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise ExperimentError(f"{where}: expected a table, got {value!r}")
-    return value
-
-
-def _known_keys(table: Mapping[str, Any], known: tuple[str, ...], where: str) -> None:
-    unknown = sorted(set(table) - set(known))
-    if unknown:
-        raise ExperimentError(f"{where}: unknown key(s) {unknown}; known: {', '.join(known)}")
-
-
 def parse_experiment(text: str, source: str = "<string>") -> ExperimentSpec:
     """Parse an experiment file's text (see the module docstring)."""
     try:
@@ -379,9 +366,11 @@ def parse_experiment(text: str, source: str = "<string>") -> ExperimentSpec:
             f"(at most {MAX_ARRAY_DEPTH} levels)"
         ) from None
     _known_keys(doc, TOP_KEYS, source)
-    for key in ("name", "robot", "theta0", "duration_s", "goals"):
+    for key in ("name", "robot", "theta0", "duration_s"):
         if key not in doc:
             raise ExperimentError(f"{source}: missing required key {key!r}")
+    if "goals" not in doc and "segments" not in doc:
+        raise ExperimentError(f"{source}: missing required key 'goals' (or 'segments')")
     _check_nesting(doc, source)
     for key in ("name", "description"):
         if key in doc and not isinstance(doc[key], str):
@@ -455,7 +444,7 @@ def parse_experiment(text: str, source: str = "<string>") -> ExperimentSpec:
             f"the {MAX_SERVO_STEPS:.0e} a run may take"
         )
     x0 = robot.task.coordinates(robot.fk(theta0))
-    goals = doc["goals"]
+    goals = doc.get("goals", [])
     if not isinstance(goals, list) or not all(isinstance(g, Mapping) for g in goals):
         raise ExperimentError(
             f"{source}: goals: expected a list of tables ([[goals]] entries), got {goals!r}"
@@ -496,8 +485,11 @@ def parse_experiment(text: str, source: str = "<string>") -> ExperimentSpec:
                 raise
             raise ExperimentError(f"{where}: {exc}") from exc
         events.append(GoalEvent(t, goal))
-    if not events:
-        raise ExperimentError(f"{source}: the goal list is empty")
+    segments: tuple[SegmentEvent, ...] = ()
+    if "segments" in doc:
+        segments = parse_segments(doc["segments"], robot, theta0, x0, events, duration, source)
+    if not events and not segments:
+        raise ExperimentError(f"{source}: the goal list is empty (no [[goals]] or [[segments]])")
     return ExperimentSpec(
         name=doc["name"],
         description=doc.get("description", ""),
@@ -515,6 +507,7 @@ def parse_experiment(text: str, source: str = "<string>") -> ExperimentSpec:
         if base_rpy is None
         else (float(base_rpy[0]), float(base_rpy[1]), float(base_rpy[2])),
         arm_backend=_arm_backend(doc.get("arm_backend", "simulated"), source),
+        segments=segments,
     )
 
 

@@ -5,6 +5,12 @@ the arm is read, :meth:`Controller.step` runs, its command is sent, and the arm 
 t_{j+1} (its host loop latches the command at its next 28 Hz tick).  Samples are recorded at
 ``record_rate_hz`` (20 Hz, like the paper's Capture module) or at every tick.  Deterministic.
 
+Step goals (:class:`GoalEvent`) and streamed segments (:class:`SegmentEvent`) go through the
+sequencer's logic, :class:`~selfmotion.setpoints.SetpointStream`: a segment gives the controller
+a new setpoint with feed-forward at every tick (the one at τ + ``prediction_s``), its clock
+slowed by the last step's speed scale; the samples hold the setpoint at τ and the tracking
+error against it, and for a MuJoCo arm the joint torques.
+
 Each recorded row can also be handed to a ``sink`` as it is recorded (the run folder streams
 them to samples.csv, so an interrupted run keeps its rows), and ``progress(t, duration_s)`` is
 called after every controller tick.  The work of one run is bounded: at most
@@ -27,25 +33,13 @@ from .control import ArmGoal, Controller, ControllerOptions, ControllerState, St
 from .errors import InvalidInputError
 from .kinematics import Chain
 from .recording import Samples, sample_columns, sample_row
+from .setpoints import GoalEvent as GoalEvent
+from .setpoints import SegmentEvent, SetpointStream, tracking_errors
 
 #: The most controller steps (duration_s × controller_rate_hz) one lock-step run may take.
 MAX_CONTROLLER_TICKS = 1_000_000
 #: The most servo steps of the simulated arm (duration_s × servo_rate_hz) one run may take.
 MAX_SERVO_STEPS = 20_000_000
-
-
-@dataclass(frozen=True, eq=False)
-class GoalEvent:
-    """A goal that becomes active at ``time_s`` [s] (finite)."""
-
-    time_s: float
-    goal: ArmGoal
-
-    def __post_init__(self) -> None:
-        if not (is_number(self.time_s) and math.isfinite(self.time_s)):
-            raise InvalidInputError(f"time_s: expected a finite time [s], got {self.time_s!r}")
-        if not isinstance(self.goal, ArmGoal):
-            raise InvalidInputError(f"goal: expected an ArmGoal, got {type(self.goal).__name__}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,14 +89,17 @@ def run_lockstep(
     sink: Callable[[Sequence[float]], None] | None = None,
     progress: Callable[[float, float], None] | None = None,
     arm_backend: str = "simulated",
+    segments: Sequence[SegmentEvent] = (),
 ) -> LockstepResult:
-    """Run the schedule for ``duration_s`` seconds (see the module docstring).
+    """Run the schedule of step goals and ``segments`` for ``duration_s`` seconds (see the
+    module docstring).
 
     The controller steps at t_j = j / ``controller_rate_hz`` for j = 0 … round(duration_s ·
     rate); ``record_rate_hz=None`` records every step.  Samples hold the measured θ the step
-    used, the step's diagnostics and the goal in force (NaN before the first goal).
-    ``sink(row)`` receives each row (in :func:`~selfmotion.recording.sample_columns` order) as
-    it is recorded; ``progress(t_s, duration_s)`` is called after each tick.
+    used, the step's diagnostics, the goal or setpoint in force (NaN before the first) and the
+    tracking error; with ``arm_backend="mujoco"`` the joint torques.  ``sink(row)`` receives
+    each row (in :func:`~selfmotion.recording.sample_columns` order) as it is recorded;
+    ``progress(t_s, duration_s)`` is called after each tick.
     """
     if not (is_number(duration_s) and math.isfinite(duration_s) and duration_s > 0):
         raise InvalidInputError(f"duration_s must be > 0, got {duration_s}")
@@ -138,25 +135,33 @@ def run_lockstep(
     for event in schedule:
         event.goal.check_for(robot)
     ctrl = Controller(robot, controller_options)
+    stream = SetpointStream(robot, schedule, segments, ctrl.options.prediction_s)
     arm = make_arm(arm_backend, robot, theta0, arm_options)
     state = ctrl.start(arm.read().theta)
     dt = 1.0 / controller_rate_hz
     k0 = max(robot.n - robot.m, 0)
-    columns = sample_columns(robot.n, robot.m, k0)
+    columns = sample_columns(robot.n, robot.m, k0, torques=arm_backend == "mujoco")
     rows = []
     steps = round(duration_s * controller_rate_hz)
     next_record = 0.0
     info: StepInfo | None = None
     for j in range(steps + 1):
         t = j * dt
-        goal = goal_at(schedule, t)
+        point = stream.at(t, 1.0 if info is None else info.scale)
+        goal = None if point is None else point.goal
         reading = arm.read()
         command, state, info = ctrl.step(state, goal, reading.theta, dt)
         if record_rate_hz is None or t + 1e-9 >= next_record:
-            if goal is not None:
-                goal_x, goal_p = robot.task.coordinates(goal.target_pose(robot)), goal.p
+            errors = None
+            if point is not None:
+                sp = point.setpoint
+                goal_x, goal_p = robot.task.coordinates(sp.pose), sp.p
+                feed = sp.goal(robot.task)
+                goal_twist, goal_p_rate = feed.twist, feed.p_rate
+                errors = tracking_errors(robot, reading.theta, info.p, sp.pose, sp.p)
             else:
                 goal_x, goal_p = np.full(robot.m, np.nan), np.full(k0, np.nan)
+                goal_twist, goal_p_rate = None, None
             row = sample_row(
                 t,
                 reading.theta,
@@ -176,6 +181,10 @@ def run_lockstep(
                 info.scale,
                 info.mode,
                 info.status,
+                goal_twist,
+                goal_p_rate,
+                errors,
+                reading.torque if arm_backend == "mujoco" else None,
             )
             rows.append(row)
             if sink is not None:

@@ -297,11 +297,12 @@ class MujocoArm(HostInterface):
             self.limit_stops += 1
 
     def read(self) -> ArmReading:
-        """Measured joints (with noise if configured) and velocities at the current time."""
+        """Measured joints (with noise if configured), velocities and the joint torques of the
+        last physics step at the current time."""
         theta = np.array(self.data.qpos)
         if self.options.noise_std_rad > 0:
             theta = theta + self._rng.normal(0.0, self.options.noise_std_rad, theta.shape)
-        return ArmReading(self.time_s, theta, np.array(self.data.qvel))
+        return ArmReading(self.time_s, theta, np.array(self.data.qvel), self.torques.copy())
 
 
 __all__ = [

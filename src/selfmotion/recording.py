@@ -4,6 +4,14 @@ A sample holds time, the goal (x^G, p^G), the state (θ measured, x, p, q, cos �
 goal time, scale, status), and the commanded and measured joint velocities.  The lock-step
 runner and the multi-process recorder both write rows through :func:`sample_columns` and
 :func:`sample_row`, so their CSV files have the same layout.
+
+For a streamed segment (:mod:`selfmotion.setpoints`) the goal columns hold the setpoint at the
+sample's time — ``goal_x``, ``goal_p``, and its feed-forward ``goal_twist`` (the task's rows of
+[w; v], [rad/s, m/s]) and ``goal_p_rate`` [rad/s]; a step goal has zero feed-forward — and
+``position_error`` [m], ``rotation_error`` [rad] and ``p_error`` [rad] are the tracking error of
+the measured θ against it (:func:`selfmotion.setpoints.tracking_errors`; NaN before the first
+goal).  A run on an arm with joint torques (MuJoCo) adds ``torque_1..n`` [N·m or N], the torques
+last applied when θ was read (``sample_columns(..., torques=True)``).
 """
 
 from __future__ import annotations
@@ -29,17 +37,25 @@ _GROUPS = (
     ("goal_p", "k"),
     ("theta_dot_cmd", "n"),
     ("theta_dot_meas", "n"),
+    ("goal_twist", "m"),
+    ("goal_p_rate", "k"),
 )
 _SCALARS = ("cos_mu", "mu", "epsilon", "rank", "anchors", "goal_time", "scale", "mode", "status")
+#: The tracking error of the measured θ against the setpoint (module docstring).
+TRACKING_ERROR_COLUMNS = ("position_error", "rotation_error", "p_error")
 
 
-def sample_columns(n: int, m: int, k: int) -> list[str]:
-    """Column names: ``time``, then θ_1..θ_n, x_1..x_m, ... (vectors numbered from 1)."""
+def sample_columns(n: int, m: int, k: int, torques: bool = False) -> list[str]:
+    """Column names: ``time``, then θ_1..θ_n, x_1..x_m, ... (vectors numbered from 1); with
+    ``torques`` the joint torques ``torque_1..n`` last (module docstring)."""
     sizes = {"n": n, "m": m, "k": k}
     cols = ["time"]
     for name, size in _GROUPS:
         cols += [f"{name}_{i + 1}" for i in range(sizes[size])]
-    return cols + list(_SCALARS)
+    cols += list(_SCALARS) + list(TRACKING_ERROR_COLUMNS)
+    if torques:
+        cols += [f"torque_{i + 1}" for i in range(n)]
+    return cols
 
 
 @dataclass(frozen=True, eq=False)
@@ -160,11 +176,22 @@ def sample_row(
     scale: float,
     mode: str,
     status: str,
+    goal_twist: FloatArray | None = None,
+    goal_p_rate: FloatArray | None = None,
+    errors: tuple[float, float, float] | None = None,
+    torque: FloatArray | None = None,
 ) -> list[float]:
-    """One row in the order of :func:`sample_columns`."""
+    """One row in the order of :func:`sample_columns` (with ``torques`` when ``torque`` is
+    given).  A missing ``goal_twist``, ``goal_p_rate`` or ``errors`` (position, rotation,
+    p) is written as NaN."""
+    nan_twist = np.full(len(x), np.nan) if goal_twist is None else goal_twist
+    nan_rate = np.full(len(p), np.nan) if goal_p_rate is None else goal_p_rate
     row = [float(time_s)]
-    for vec in (theta, x, goal_x, p, q, goal_p, theta_dot_cmd, theta_dot_meas):
+    for vec in (theta, x, goal_x, p, q, goal_p, theta_dot_cmd, theta_dot_meas, nan_twist, nan_rate):
         row += [float(v) for v in vec]
     row += [cos_mu, mu, epsilon, float(rank), float(anchors), goal_time, scale]
     row += [float(ModeCode.of(mode)), float(StatusCode.of(status))]
+    row += [float(e) for e in (errors if errors is not None else (np.nan,) * 3)]
+    if torque is not None:
+        row += [float(v) for v in torque]
     return row

@@ -122,7 +122,9 @@ def run(
     out.mkdir(parents=True, exist_ok=True)
     clear_run_folder(out)
     robot = spec.robot
-    columns = sample_columns(robot.n, robot.m, max(robot.n - robot.m, 0))
+    columns = sample_columns(
+        robot.n, robot.m, max(robot.n - robot.m, 0), torques=spec.arm_backend == "mujoco"
+    )
     started = time.perf_counter()
     writer: SampleWriter | None = None
     bar = ProgressBar(spec.name, enabled=False if progress is False else None)
@@ -141,6 +143,7 @@ def run(
                 sink=writer.write,
                 progress=bar.update,
                 arm_backend=spec.arm_backend,
+                segments=spec.segments,
             )
         finally:
             writer.close()

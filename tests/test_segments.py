@@ -1,0 +1,374 @@
+"""Streamed segments in experiment files (issue 10 §2): ``[[segments]]`` parsed into
+trajectories of selfmotion.paths and streamed at the controller's rate by the lock-step runner
+on SimulatedArm (the paper's 28 Hz host interface); the samples hold the setpoint and the
+tracking error.  Every bound here is read from the recorded samples (20 Hz) or the final
+state."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import selfmotion as sm
+from selfmotion.arm import SimulatedArm
+from selfmotion.experiment_file import ExperimentSpec, load_experiment, parse_experiment
+from selfmotion.lie import log_so3, rotation_from_vector
+from selfmotion.lockstep import LockstepResult, run_lockstep
+from selfmotion.recording import TRACKING_ERROR_COLUMNS
+from selfmotion.setpoints import GoalEvent, SegmentEvent, SetpointStream, extrapolate
+from selfmotion.tracking import tracking_options
+
+IIWA_THETA0 = "[0.2, 0.6, 0.1, -1.3, 0.2, 0.9, 0.1]"
+#: The controller of selfmotion.tracking.tracking_options() for the 28 Hz host (gain 8,
+#: prediction 0.86 host periods).
+TRACKING = tracking_options()
+CONTROLLER = f"""
+[controller]
+gain = {TRACKING.gain}
+self_motion_gain = {TRACKING.self_motion_gain}
+prediction_s = {TRACKING.prediction_s}
+"""
+
+LINE = f"""
+name = "line_20cm"
+description = "A 20 cm line along y at 0.2 m/s at constant p, then held."
+robot = "iiwa14"
+theta0 = {IIWA_THETA0}
+duration_s = 3.0
+{CONTROLLER}
+[[segments]]
+t = 0.0
+dx = [0.0, 0.0, 0.0, 0.0, 0.2, 0.0]
+timing = "trapezoidal"
+limits = {{ speed_m_s = 0.2, acceleration_m_s2 = 0.5 }}
+"""
+
+CIRCLE = f"""
+name = "circle_8cm"
+robot = "iiwa14"
+theta0 = {IIWA_THETA0}
+duration_s = 7.0
+{CONTROLLER}
+[[segments]]
+t = 0.0
+dx = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+path = "arc"
+center = {{center}}
+axis = [1.0, 0.0, 0.0]
+angle = {2 * math.pi!r}
+duration = 6.0
+"""
+
+RAMP = f"""
+name = "elbow_ramp"
+description = "p 0 -> 1 -> -1 -> 0 at a held pose, 2 s a leg."
+robot = "iiwa14"
+theta0 = {IIWA_THETA0}
+duration_s = 7.0
+{CONTROLLER}
+[[segments]]
+t = 0.0
+path = "hold"
+p = [1.0]
+duration = 2.0
+[[segments]]
+t = 2.0
+path = "hold"
+p = [-1.0]
+duration = 2.0
+[[segments]]
+t = 4.0
+path = "hold"
+p = [0.0]
+duration = 2.0
+"""
+
+
+def _run(spec: ExperimentSpec, record_rate_hz: float | None = None) -> LockstepResult:
+    return run_lockstep(
+        spec.robot,
+        spec.theta0,
+        spec.schedule,
+        spec.duration_s,
+        spec.controller_options,
+        spec.arm_options,
+        spec.controller_rate_hz,
+        record_rate_hz or spec.record_rate_hz,
+        segments=spec.segments,
+    )
+
+
+def _hand(samples: sm.recording.Samples) -> tuple[np.ndarray, np.ndarray]:
+    """Recorded hand positions (N, 3) and rotations (N, 3, 3) from the x columns."""
+    x = samples.vector("x")
+    return x[:, 3:], np.array([rotation_from_vector(h) for h in x[:, :3]])
+
+
+def _cross_track(d: np.ndarray, d0: np.ndarray, d1: np.ndarray) -> float:
+    u = (d1 - d0) / np.linalg.norm(d1 - d0)
+    r = d - d0
+    return float(np.max(np.linalg.norm(r - np.outer(r @ u, u), axis=1)))
+
+
+def test_a_20_cm_line_segment_at_0_2_m_s_stays_on_the_segment_and_reaches_its_end() -> None:
+    """The experiment file's 20 cm line at 0.2 m/s (trapezoidal, 0.5 m/s²) at constant p on
+    the iiwa, lock-step on SimulatedArm: the recorded hand stays within 0.5 mm of the straight
+    segment (cross-track) and ends at the end pose to 1e-4 (m and rad), p within 10 mrad of
+    its constant setpoint on the way and 1e-4 at the end; the
+    samples hold the setpoint's feed-forward (0.2 m/s along y while cruising) and the tracking
+    error columns, which match the independent recomputation from x and goal_x."""
+    spec = parse_experiment(LINE)
+    (segment,) = spec.segments
+    assert segment.duration_s == pytest.approx(0.2 / 0.2 + 0.2 / 0.5)
+    result = _run(spec)
+    samples = result.samples
+    robot = spec.robot
+    T0 = robot.fk(spec.theta0)
+    T1 = T0.copy()
+    T1[:3, 3] += [0.0, 0.2, 0.0]
+    d, R = _hand(samples)
+    cross = _cross_track(d, T0[:3, 3], T1[:3, 3])
+    end = float(np.linalg.norm(d[-1] - T1[:3, 3]))
+    end_rot = float(np.linalg.norm(log_so3(T1[:3, :3].T @ R[-1])))
+    p_drift = float(np.max(np.abs(samples["p_1"])))
+    print(
+        f"line: cross-track {cross * 1e3:.4f} mm, end {end:.2e} m / {end_rot:.2e} rad, "
+        f"p within {p_drift:.2e} rad (end {samples['p_1'][-1]:.1e}), status {result.info.status}"
+    )
+    assert cross <= 0.5e-3 and end <= 1e-4 and end_rot <= 1e-4
+    assert p_drift <= 1e-2 and abs(samples["p_1"][-1]) <= 1e-4
+    cruise = samples.vector("goal_twist")[(samples["time"] > 0.5) & (samples["time"] < 1.0)]
+    v_y = cruise[:, 4] + np.cross(cruise[:, :3], np.zeros(3))[:, 1]
+    assert np.allclose(cruise[:, :3], 0.0, atol=1e-12)
+    assert np.allclose(v_y, 0.2, atol=1e-9)  # the line's cruise speed [m/s]
+    goal_d = samples.vector("goal_x")[:, 3:]
+    recomputed = np.linalg.norm(goal_d - d, axis=1)
+    np.testing.assert_allclose(samples["position_error"], recomputed, atol=1e-12)
+    lag = float(np.max(samples["position_error"]))
+    print(f"line: largest recorded position error against the setpoint {lag * 1e3:.3f} mm")
+    assert lag <= 1e-3
+    assert set(TRACKING_ERROR_COLUMNS) <= set(samples.columns)
+
+
+def test_an_arc_segment_full_8_cm_circle_stays_on_its_circle() -> None:
+    """A full circle of radius 4 cm in the y-z plane in 6 s (``angle = 2π``, the end pose the
+    start's): the recorded hand within 1 mm of the circle (radius and plane), back at the start
+    to 1e-4 at the end."""
+    robot = sm.models.iiwa14()
+    theta0 = np.array([0.2, 0.6, 0.1, -1.3, 0.2, 0.9, 0.1])
+    T0 = robot.fk(theta0)
+    c = T0[:3, 3] + [0.0, 0.04, 0.0]
+    spec = parse_experiment(CIRCLE.replace("{center}", repr(c.tolist())))
+    result = _run(spec)
+    d, _ = _hand(result.samples)
+    r = d - c
+    radial = float(np.max(np.abs(np.linalg.norm(r[:, 1:], axis=1) - 0.04)))
+    plane = float(np.max(np.abs(r[:, 0])))
+    end = float(np.linalg.norm(d[-1] - T0[:3, 3]))
+    turned = float(np.max(np.abs(np.unwrap(np.arctan2(r[:, 2], r[:, 1])) - math.pi)))
+    print(f"arc: radial {radial * 1e3:.3f} mm, plane {plane * 1e3:.3f} mm, end {end:.1e} m")
+    assert radial <= 1e-3 and plane <= 1e-3 and end <= 1e-4
+    assert turned > math.pi - 0.2  # it went round (the unwrapped angle spans ~2π)
+
+
+def test_a_quarter_arc_without_angle_turns_the_shorter_way_with_the_orientation() -> None:
+    """An arc to a pose a quarter turn away about z, orientation turned with it: the parser
+    finds +π/2 (the shorter way) and the orientation turning, and the run ends at that pose."""
+    robot = sm.models.iiwa14()
+    theta0 = np.array([0.2, 0.6, 0.1, -1.3, 0.2, 0.9, 0.1])
+    T0 = robot.fk(theta0)
+    c = T0[:3, 3] - [0.05, 0.0, 0.0]
+    turn = sm.lie.exp_so3([0.0, 0.0, math.pi / 2])
+    T1 = np.eye(4)
+    T1[:3, :3] = turn @ T0[:3, :3]
+    T1[:3, 3] = c + turn @ (T0[:3, 3] - c)
+    text = CIRCLE.replace("{center}", repr(c.tolist())).replace(
+        "dx = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", f"pose = {T1.tolist()!r}"
+    )
+    text = text.replace("axis = [1.0, 0.0, 0.0]", "axis = [0.0, 0.0, 2.0]")
+    text = text.replace(f"angle = {2 * math.pi!r}\n", "").replace(
+        "duration = 6.0", "duration = 3.0"
+    )
+    spec = parse_experiment(text)
+    geometry = spec.segments[0].trajectory.geometry  # type: ignore[attr-defined]
+    assert geometry.angle == pytest.approx(math.pi / 2) and geometry.turn
+    result = _run(spec)
+    d, R = _hand(result.samples)
+    radial = float(np.max(np.abs(np.linalg.norm((d - c)[:, :2], axis=1) - 0.05)))
+    end = float(np.linalg.norm(d[-1] - T1[:3, 3]))
+    end_rot = float(np.linalg.norm(log_so3(T1[:3, :3].T @ R[-1])))
+    print(f"quarter arc: radial {radial * 1e3:.3f} mm, end {end:.1e} m / {end_rot:.1e} rad")
+    assert radial <= 1e-3 and end <= 1e-4 and end_rot <= 1e-4
+
+
+def test_a_self_motion_segment_keeps_the_hand_within_half_a_millimetre() -> None:
+    """p 0 → 1 → −1 → 0 as three ``hold`` segments, 2 s a leg (quintic), on the iiwa: the
+    recorded hand within 0.5 mm and 1 mrad of its pose all along (20 Hz samples and, at every
+    controller tick, the recorded position error against the setpoint), p reaches each end to
+    1e-3 and ends at 0 to 1e-4, the joints back at the start."""
+    spec = parse_experiment(RAMP)
+    result = _run(spec, record_rate_hz=60.0)
+    samples = result.samples
+    T0 = spec.robot.fk(spec.theta0)
+    d, R = _hand(samples)
+    pos = float(np.max(np.linalg.norm(d - T0[:3, 3], axis=1)))
+    rot = max(float(np.linalg.norm(log_so3(T0[:3, :3].T @ Ri))) for Ri in R)
+    p = samples["p_1"]
+    at = {tt: float(samples.at(tt)["p_1"]) for tt in (2.0, 4.0)}
+    back = float(np.max(np.abs(result.theta - spec.theta0)))
+    print(
+        f"ramp: hand {pos * 1e3:.3f} mm, {rot * 1e3:.3f} mrad; p at 2 s {at[2.0]:.4f}, at 4 s "
+        f"{at[4.0]:.4f}, end {p[-1]:.1e}; joints back {back:.1e} rad; largest p error "
+        f"{float(np.max(samples['p_error'])):.4f} rad"
+    )
+    assert pos <= 0.5e-3 and rot <= 1e-3
+    assert abs(at[2.0] - 1.0) < 1e-2 and abs(at[4.0] + 1.0) < 1e-2
+    assert abs(p[-1]) < 1e-4 and back < 1e-4
+    assert float(np.max(samples["position_error"])) <= 0.5e-3
+
+
+def test_step_goals_and_segments_share_one_timeline() -> None:
+    """A step goal, then a line from that goal's pose, then a step goal back: the segment
+    starts at the first goal's pose (not θ₀'s), each entry is in force in its interval, and
+    the samples' goal columns follow: the step goal's x at 0.9 s, the segment's end at 2.9 s,
+    θ₀'s x at the end (reached)."""
+    text = f"""
+name = "mixed"
+robot = "iiwa14"
+theta0 = {IIWA_THETA0}
+duration_s = 5.0
+{CONTROLLER}
+[[goals]]
+t = 0.0
+dx = [0.0, 0.0, 0.0, 0.0, 0.0, 0.05]
+p = [0.0]
+[[segments]]
+t = 1.0
+dx = [0.0, 0.0, 0.0, 0.1, 0.0, 0.05]
+p = [0.3]
+duration = 1.5
+[[goals]]
+t = 3.0
+dx = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+p = [0.0]
+"""
+    spec = parse_experiment(text)
+    x0 = spec.robot.task_coordinates(spec.theta0)
+    start = spec.segments[0].trajectory.sample(0.0)
+    np.testing.assert_allclose(start.pose[:3, 3], x0[3:] + np.array([0.0, 0.0, 0.05]), atol=1e-12)
+    result = _run(spec)
+    samples = result.samples
+    g = {tt: samples.at(tt) for tt in (0.9, 2.9, 5.0)}
+    goal_x = {tt: np.array([row[f"goal_x_{i + 1}"] for i in range(6)]) for tt, row in g.items()}
+    np.testing.assert_allclose(goal_x[0.9][3:], x0[3:] + np.array([0.0, 0.0, 0.05]), atol=1e-9)
+    np.testing.assert_allclose(goal_x[2.9][3:], x0[3:] + np.array([0.1, 0.0, 0.05]), atol=1e-9)
+    np.testing.assert_allclose(goal_x[5.0], x0, atol=1e-9)
+    assert g[2.9]["goal_p_1"] == pytest.approx(0.3)
+    print(
+        f"mixed: position error at 2.9 s {g[2.9]['position_error']:.2e} m, end status "
+        f"{result.info.status}"
+    )
+    assert result.info.status == "reached"
+
+
+def test_a_slowed_segment_delays_the_next_entry_and_keeps_the_setpoint_continuous() -> None:
+    """The stream's clock: at speed scale 2 a 1 s segment takes 2 s, and the next segment
+    (scheduled at its nominal end) starts only then, from its start (τ = 0): no jump."""
+    robot = sm.models.iiwa14()
+    theta0 = np.array([0.2, 0.6, 0.1, -1.3, 0.2, 0.9, 0.1])
+    T0 = robot.fk(theta0)
+    T1 = T0.copy()
+    T1[:3, 3] += [0.0, 0.1, 0.0]
+    first = sm.paths.line(T0, T1, [0.0], duration_s=1.0)
+    second = sm.paths.hold(T1, [0.0], [0.5], duration_s=1.0)
+    stream = SetpointStream(robot, (), [SegmentEvent(0.0, first), SegmentEvent(1.0, second)])
+    dt = 0.01
+    points = [stream.at(j * dt, 2.0) for j in range(301)]
+    assert all(pt is not None for pt in points)
+    index = [pt.index for pt in points if pt is not None]
+    switch = index.index(1) * dt
+    jumps = max(
+        float(np.max(np.abs(b.setpoint.pose - a.setpoint.pose)))
+        for a, b in itertools.pairwise(points)
+        if a is not None and b is not None
+    )
+    print(
+        f"slowed: second segment starts at {switch:.2f} s (nominal 1.00), largest step {jumps:.2e}"
+    )
+    assert switch == pytest.approx(2.0, abs=dt + 1e-9)
+    assert jumps < 0.1 * 1.875 * dt  # below the line's peak speed x one tick (no jump)
+
+
+def test_extrapolating_a_setpoint_along_its_twist_follows_the_trajectory() -> None:
+    """A setpoint moved δ = 10 ms along its own twist lands where the trajectory is 10 ms
+    later to second order: within δ²/2 (max |T̈| + |hat(Q)² T|) (the trajectory's and the
+    extrapolation's second-order terms, T̈ by central differences) on an arc of 4 cm radius
+    in 2 s with the orientation turning; δ = 0 is the setpoint itself."""
+    robot = sm.models.iiwa14()
+    T0 = robot.fk(np.array([0.2, 0.6, 0.1, -1.3, 0.2, 0.9, 0.1]))
+    c = T0[:3, 3] + [0.0, 0.04, 0.0]
+    circle = sm.paths.arc(T0, c, [1, 0, 0], 2 * math.pi, [0.0], [0.4], turn_with_arc=True,
+                          duration_s=2.0)  # fmt: skip
+    delta, h = 0.01, 1e-3
+    worst = 0.0
+    for t in np.linspace(0.1, 1.9, 19):
+        sp = circle.sample(t)
+        later = extrapolate(sp, delta)
+        exact = circle.sample(t + delta)
+        T_ddot = max(
+            float(np.max(np.abs(circle.sample(u + h).pose - 2 * circle.sample(u).pose
+                                + circle.sample(u - h).pose))) / h**2
+            for u in np.linspace(t, t + delta, 5)
+        )  # fmt: skip
+        S = sm.lie.hat_se3(sp.twist)
+        bound = 0.5 * delta**2 * (T_ddot + float(np.max(np.abs(S @ S @ sp.pose))))
+        off = float(np.max(np.abs(later.pose - exact.pose)))
+        worst = max(worst, off / bound)
+        assert later.p == pytest.approx(exact.p, abs=0.5 * delta**2 * 0.4 * 5.8 / 4 + 1e-12)
+        np.testing.assert_array_equal(extrapolate(sp, 0.0).pose, sp.pose)
+    print(f"extrapolation over 10 ms: at most {worst:.2f} of the second-order bound")
+    assert worst <= 1.0
+
+
+def test_an_experiment_of_step_goals_runs_exactly_as_before() -> None:
+    """A file with only [[goals]] gives the controller the very goals of its schedule: the
+    lock-step run ends at the joints, bit for bit, of a run that steps the controller on
+    goal_at(schedule, t); the goal feed-forward columns are zero (NaN before the first goal)."""
+    spec = load_experiment(1)
+    result = _run(spec)
+    ctrl = sm.Controller(spec.robot, spec.controller_options)
+    arm = SimulatedArm(spec.robot, spec.theta0, spec.arm_options)
+    state = ctrl.start(arm.read().theta)
+    dt = 1.0 / spec.controller_rate_hz
+    for j in range(round(spec.duration_s * spec.controller_rate_hz)):
+        goal = sm.lockstep.goal_at(spec.schedule, j * dt)
+        command, state, _ = ctrl.step(state, goal, arm.read().theta, dt)
+        arm.send(command)
+        arm.advance((j + 1) * dt)
+    np.testing.assert_array_equal(result.theta, arm.read().theta)
+    twist = result.samples.vector("goal_twist")
+    given = result.samples["time"] >= spec.schedule[0].time_s - 1e-9
+    assert np.all(twist[given] == 0.0) and np.all(np.isnan(twist[~given]))
+    print(f"experiment 1: joints equal, final status {result.info.status}")
+
+
+def test_experiment_files_with_segments_load_from_disk(tmp_path: Path) -> None:
+    """A file on disk with segments loads and runs through selfmotion.experiments.run, whose
+    samples.csv carries the tracking error columns."""
+    path = tmp_path / "line.toml"
+    path.write_text(LINE)
+    run = sm.experiments.run(path, tmp_path / "out", figures=False)
+    on_disk = sm.recording.Samples.read_csv(tmp_path / "out" / "samples.csv")
+    assert on_disk.columns == run.samples.columns
+    errors = on_disk["position_error"]
+    print(f"run folder: {len(on_disk)} rows, largest position error {errors.max() * 1e3:.3f} mm")
+    assert np.all(np.isfinite(errors)) and errors.max() < 1e-3
+
+
+def test_goal_events_are_still_importable_from_lockstep() -> None:
+    """GoalEvent moved to selfmotion.setpoints; selfmotion.lockstep re-exports the same class."""
+    assert sm.lockstep.GoalEvent is GoalEvent
