@@ -2,7 +2,14 @@
 trajectories of selfmotion.paths and streamed at the controller's rate by the lock-step runner
 on SimulatedArm (the paper's 28 Hz host interface); the samples hold the setpoint and the
 tracking error.  Every bound here is read from the recorded samples (20 Hz) or the final
-state."""
+state.
+
+The last test runs the line file through the multi-process system (the five module
+processes, started for real): nothing there depends on how fast the machine is beyond what a
+run on a busy 2-core machine still meets; its bounds are stated a few times looser than the
+lock-step numbers here (0.03 mm cross-track, 0.45 mm largest position error on the same file)
+and far tighter than what step goals give (the 20 cm line as one step goal starts 200 mm from
+its goal)."""
 
 from __future__ import annotations
 
@@ -15,10 +22,12 @@ import pytest
 
 import selfmotion as sm
 from selfmotion.arm import SimulatedArm
+from selfmotion.control.codes import StatusCode
 from selfmotion.experiment_file import ExperimentSpec, load_experiment, parse_experiment
 from selfmotion.lie import log_so3, rotation_from_vector
 from selfmotion.lockstep import LockstepResult, run_lockstep
-from selfmotion.recording import TRACKING_ERROR_COLUMNS
+from selfmotion.recording import TRACKING_ERROR_COLUMNS, Samples, sample_columns
+from selfmotion.runtime import RuntimeOptions, run_processes
 from selfmotion.setpoints import GoalEvent, SegmentEvent, SetpointStream, extrapolate
 from selfmotion.tracking import tracking_options
 
@@ -372,3 +381,58 @@ def test_experiment_files_with_segments_load_from_disk(tmp_path: Path) -> None:
 def test_goal_events_are_still_importable_from_lockstep() -> None:
     """GoalEvent moved to selfmotion.setpoints; selfmotion.lockstep re-exports the same class."""
     assert sm.lockstep.GoalEvent is GoalEvent
+
+
+def test_the_line_file_runs_through_the_multi_process_system_to_its_end_pose(
+    tmp_path: Path,
+) -> None:
+    """The 20 cm line file of tests/test_segments.py as five processes: the run completes;
+    the sequencer ticks at the controller's rate and writes a setpoint every tick of the
+    segment (≥ half of its 84 ticks: a busy machine may skip some); the recorded hand stays
+    within 2 mm of the straight segment and ends reached at the end pose (within 2e-4 m of it
+    and 1e-3 rad); the goal columns hold the moving setpoint (strictly between the ends at
+    mid-segment, feed-forward 0.2 m/s along y while cruising); the tracking error columns are
+    finite once a goal is in force, consistent with x and goal_x to 1e-9, at most 20 mm
+    anywhere and within 2 mm in half of the segment's rows."""
+    path = tmp_path / "line.toml"
+    path.write_text(LINE)
+    spec = load_experiment(path)
+    outcome = run_processes(spec, tmp_path / "run", RuntimeOptions())
+    assert outcome.ok, outcome.reason
+    robot = spec.robot
+    header = outcome.samples_path.read_text().splitlines()[0].split(",")
+    assert header == sample_columns(robot.n, robot.m, robot.n - robot.m)
+    samples = Samples.read_csv(outcome.samples_path)
+    (segment,) = spec.segments
+    T0 = segment.trajectory.sample(0.0).pose
+    T1 = segment.trajectory.sample(segment.duration_s).pose
+    d0, d1 = T0[:3, 3], T1[:3, 3]
+    u = (d1 - d0) / np.linalg.norm(d1 - d0)
+    x = samples.vector("x")
+    r = x[:, 3:] - d0
+    cross = float(np.max(np.linalg.norm(r - np.outer(r @ u, u), axis=1)))
+    end = float(np.linalg.norm(x[-1, 3:] - d1))
+    end_rot = float(samples["rotation_error"][-1])
+    errors = samples["position_error"]
+    running = (samples["time"] > 0.0) & (samples["time"] < segment.end_s)
+    median = float(np.median(errors[running]))
+    seq = outcome.modules["sequencer"]
+    print(
+        f"processes: cross-track {cross * 1e3:.3f} mm, end {end:.1e} m / {end_rot:.1e} rad, "
+        f"position error max {errors.max() * 1e3:.3f} mm, median while running "
+        f"{median * 1e3:.3f} mm; sequencer at {seq.loop.rate_hz:g} Hz wrote "
+        f"{seq.extras['goals_written']} setpoints"
+    )
+    assert seq.loop.rate_hz == spec.controller_rate_hz
+    assert seq.extras["goals_written"] >= 0.5 * segment.duration_s * spec.controller_rate_hz
+    assert cross <= 2e-3
+    assert samples["status"][-1] == StatusCode.REACHED and end <= 2e-4 and end_rot <= 1e-3
+    mid = samples.at(segment.time_s + 0.5 * segment.duration_s)
+    along = (np.array([mid[f"goal_x_{i}"] for i in (4, 5, 6)]) - d0) @ u
+    assert 0.02 < along < 0.18
+    cruise = samples.vector("goal_twist")[(samples["time"] > 0.5) & (samples["time"] < 1.0)]
+    assert cruise.size and np.allclose(cruise[:, 4], 0.2, atol=1e-6)
+    assert np.all(np.isfinite(errors)) and np.all(np.isfinite(samples["p_error"]))
+    recomputed = np.linalg.norm(samples.vector("goal_x")[:, 3:] - x[:, 3:], axis=1)
+    np.testing.assert_allclose(errors, recomputed, atol=1e-9)
+    assert errors.max() <= 20e-3 and median <= 2e-3

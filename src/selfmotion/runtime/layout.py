@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from ..errors import RuntimeSystemError
 
 #: Bump when any record's fields change meaning (the dtype digest catches changed shapes).
-LAYOUT_VERSION = 2
+LAYOUT_VERSION = 3
 
 #: Module names (the paper's Fig. 4: Control = relay, Control_x = controller,
 #: Monitor_x = sequencer, Capture = recorder; arm = the host interface).
@@ -123,9 +123,19 @@ def control_dtype() -> np.dtype[np.void]:
 
 
 def goal_dtype(n: int, m: int, k: int) -> np.dtype[np.void]:
-    """ArmGoal (the paper's aGoal): T^G as ``pose`` (4×4), its task vector ``x`` (m,), the
-    self-motion goal ``p`` (k₀,) [rad]; ``index`` in the experiment's goal list (−1: none yet),
-    its scheduled ``time_s`` and the ``written_s`` time; ``count`` = goals written so far."""
+    """ArmGoal (the paper's aGoal) or a streamed setpoint (:mod:`selfmotion.setpoints`).
+
+    The setpoint at experiment time ``setpoint_s``: T^G as ``pose`` (4×4), its task vector
+    ``x`` (m,), the self-motion goal ``p`` (k₀,) [rad], and its feed-forward ``twist`` (6,)
+    (spatial [w; v], rad/s and m/s, hat(twist) = Ṫ T⁻¹) and ``p_rate`` (k₀,) [rad/s]; the
+    ``ahead_*`` fields are the same at ``setpoint_s`` + the controller's ``prediction_s``,
+    the goal the controller is given.  ``streamed`` = 1 while a segment runs: the setpoint
+    moves, and a reader extrapolates it along its twist to its own time
+    (:func:`selfmotion.setpoints.extrapolate`); 0 for a step goal (zero feed-forward, the
+    ``ahead_*`` fields equal the setpoint) or a segment's held end.  ``index`` is the entry in
+    the experiment's timeline (step goals and segments in time order; −1: none yet), its
+    scheduled ``time_s``, the ``written_s`` time; ``count`` = records written so far (one per
+    sequencer tick while streaming)."""
     del n
     return _dtype(
         [
@@ -133,9 +143,17 @@ def goal_dtype(n: int, m: int, k: int) -> np.dtype[np.void]:
             ("index", "i8"),
             ("time_s", "f8"),
             ("written_s", "f8"),
+            ("setpoint_s", "f8"),
+            ("streamed", "u1"),
             ("pose", "f8", (4, 4)),
             ("x", "f8", (m,)),
             ("p", "f8", (k,)),
+            ("twist", "f8", (6,)),
+            ("p_rate", "f8", (k,)),
+            ("ahead_pose", "f8", (4, 4)),
+            ("ahead_p", "f8", (k,)),
+            ("ahead_twist", "f8", (6,)),
+            ("ahead_p_rate", "f8", (k,)),
         ]
     )
 
@@ -177,7 +195,8 @@ def joints_dtype(n: int) -> np.dtype[np.void]:
     relay write time, controller source time, stale flag and stale-since time) and executes
     (``active_mode``);
     ``expired`` = 1 while the held command has outlived its validity (the arm stops by
-    itself), ``halted`` = 1 once the arm obeyed the launcher's halt."""
+    itself), ``halted`` = 1 once the arm obeyed the launcher's halt; ``torque`` [N·m or N]
+    the joint torques last applied (MuJoCo; NaN for the kinematic arm)."""
     return _dtype(
         [
             ("count", "u8"),
@@ -194,6 +213,7 @@ def joints_dtype(n: int) -> np.dtype[np.void]:
             ("active_mode", "i4"),
             ("expired", "u1"),
             ("halted", "u1"),
+            ("torque", "f8", (n,)),
         ]
     )
 
@@ -205,12 +225,13 @@ def arm_state_dtype(n: int, m: int, k: int) -> np.dtype[np.void]:
     x (m,), p and q (k₀,) [rad] (Eqs. 26–28), cos μ, μ [rad], ε (Sec. 2.3), the rank of J,
     the re-anchoring count, the goal time [s] and speed scale, the command ``mode`` and the
     ``status`` codes; ``goal_index`` is the goal it steered to (−1: none); ``time_s`` the step's
-    start; ``count`` = steps written.
+    start, ``theta_time_s`` the arm's time of the measured θ; ``count`` = steps written.
     """
     return _dtype(
         [
             ("count", "u8"),
             ("time_s", "f8"),
+            ("theta_time_s", "f8"),
             ("goal_index", "i8"),
             ("theta", "f8", (n,)),
             ("theta_dot_meas", "f8", (n,)),

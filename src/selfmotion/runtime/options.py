@@ -53,7 +53,9 @@ class RuntimeOptions:
         arm one host command per tick, so its period plus the arm's host period must be
         shorter than the arm's ``ArmOptions.command_validity_s`` (checked by
         :func:`module_rates`).
-    sequencer_rate_hz: the sequencer (Monitor_x) checks the goal list at this rate.
+    sequencer_rate_hz: the sequencer (Monitor_x) checks the goal list at this rate; an
+        experiment with ``[[segments]]`` streams them at the controller's rate instead
+        (:func:`sequencer_rate_hz`).
     stale_periods: the relay's watchdog: a command older than this many relay periods is stale
         and the relay commands zero velocity (so the arm is commanded to stop at most
         stale_periods + 1 relay periods after the last command was written).
@@ -157,9 +159,15 @@ def module_rates(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str, flo
         ARM: float(options.arm_rate_hz),
         RELAY: float(options.relay_rate_hz),
         CONTROLLER: float(spec.controller_rate_hz),
-        SEQUENCER: float(options.sequencer_rate_hz),
+        SEQUENCER: sequencer_rate_hz(spec, options),
         RECORDER: float(spec.record_rate_hz),
     }
+
+
+def sequencer_rate_hz(spec: ExperimentSpec, options: RuntimeOptions) -> float:
+    """The sequencer's rate [Hz]: the controller's when the experiment streams segments (a new
+    setpoint for every controller step), else ``options.sequencer_rate_hz``."""
+    return float(spec.controller_rate_hz if spec.segments else options.sequencer_rate_hz)
 
 
 def module_priorities(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str, int] | None:

@@ -97,6 +97,7 @@ class ArmModule(ModuleBody):
         buf["active_mode"] = ModeCode.of(self.arm.active_command.mode)
         buf["expired"] = int(self.arm.expired)
         buf["halted"] = int(self.halted)
+        buf["torque"] = np.nan if reading.torque is None else reading.torque
         self.joints.write(buf)
 
     def extras(self, state: NDArray[np.void]) -> None:

@@ -1,5 +1,7 @@
 """The paper's Control_x (``controller``): one controller step per tick (Sec. 2.4, Eqs. 25,
-37–38, 59–65) on the newest goal and measured θ; writes the JointCommand and ArmState records."""
+37–38, 59–65) on the newest goal and measured θ; writes the JointCommand and ArmState records.
+A streamed setpoint (a segment) is taken to the measured θ's time along its feed-forward
+(:func:`~.sequencer.goal_from_record`) and steps the tracking law."""
 
 from __future__ import annotations
 
@@ -15,10 +17,11 @@ from ...control.codes import ModeCode, StatusCode
 from ...errors import RuntimeSystemError
 from ..layout import COMMAND, GOAL, JOINTS, STATE
 from ..loops import Clock, Tick
-from ..options import ModuleConfig
+from ..options import ModuleConfig, sequencer_rate_hz
 from ..process import ModuleBody
 from ..seqlock import RecordReader, SeqlockRecord
 from .common import write_command
+from .sequencer import STREAM_STALL_PERIODS, goal_from_record
 
 if TYPE_CHECKING:
     from ...fast import FastController
@@ -56,6 +59,8 @@ class ControllerModule(ModuleBody):
         self.max_input_age_s = 0.0
         self._goal_count = 0
         self._goal: ArmGoal | None = None
+        self._goal_record: NDArray[np.void] | None = None
+        self._stream_age_s = STREAM_STALL_PERIODS / sequencer_rate_hz(self.spec, self.options)
         self._goal_index = -1
         self._state: ControllerState | None = None
         self.status = StatusCode.IDLE
@@ -77,20 +82,31 @@ class ControllerModule(ModuleBody):
         theta = np.array(self.joints.value["theta"])
         self._state = self.controller.start(theta)
         _, self._state, info = self.controller.step(self._state, None, theta, self.dt)
-        self._write_state(0.0, theta, np.array(self.joints.value["theta_dot"]), info)
+        self._write_state(
+            0.0,
+            theta,
+            np.array(self.joints.value["theta_dot"]),
+            info,
+            float(self.joints.value["time_s"]),
+        )
 
-    def _current_goal(self) -> ArmGoal | None:
+    def _current_goal(self, theta_time_s: float) -> ArmGoal | None:
         if self.goal.refresh():
             g = self.goal.value
             count = int(g["count"])
             if count != self._goal_count:
                 self._goal_count = count
                 self._goal_index = int(g["index"])
-                self._goal = ArmGoal(pose=np.array(g["pose"]), p=np.array(g["p"]))
+                self._goal_record = g.copy()
+                self._goal = goal_from_record(g, self.robot, theta_time_s, self._stream_age_s)
+                return self._goal
+        record = self._goal_record
+        if record is not None and int(record["streamed"]):
+            # The same streamed setpoint, taken to this reading's time.
+            self._goal = goal_from_record(record, self.robot, theta_time_s, self._stream_age_s)
         return self._goal
 
     def tick(self, tick: Tick, clock: Clock) -> None:
-        goal = self._current_goal()
         if not self.joints.refresh():
             return  # no consistent reading: send nothing; the relay's watchdog acts if this lasts
         age = clock() - float(self.joints.value["wall_s"])
@@ -99,13 +115,17 @@ class ControllerModule(ModuleBody):
             self.stale_inputs += 1
             return  # a reading that is not new: send nothing (class docstring)
         theta = np.array(self.joints.value["theta"])
+        theta_time_s = float(self.joints.value["time_s"])
+        goal = self._current_goal(theta_time_s)
         assert self._state is not None
         command, self._state, info = self.controller.step(self._state, goal, theta, self.dt)
         cbuf = self.cbuf
         cbuf["count"] = int(cbuf["count"]) + 1
         cbuf["time_s"] = clock()
         write_command(self.command, cbuf, command)
-        self._write_state(tick.woke_s, theta, np.array(self.joints.value["theta_dot"]), info)
+        self._write_state(
+            tick.woke_s, theta, np.array(self.joints.value["theta_dot"]), info, theta_time_s
+        )
 
     def _write_state(
         self,
@@ -113,10 +133,12 @@ class ControllerModule(ModuleBody):
         theta: NDArray[np.float64],
         theta_dot: NDArray[np.float64],
         info: StepInfo,
+        theta_time_s: float,
     ) -> None:
         s = self.sbuf
         s["count"] = int(s["count"]) + 1
         s["time_s"] = time_s
+        s["theta_time_s"] = theta_time_s
         s["goal_index"] = self._goal_index if info.status != "idle" else -1
         s["theta"] = theta
         s["theta_dot_meas"] = theta_dot

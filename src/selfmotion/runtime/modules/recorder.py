@@ -3,6 +3,13 @@ of :func:`selfmotion.recording.sample_columns`, as the lock-step runner writes) 
 readings into ``joints.csv`` (:func:`joint_columns`), flushed after every row, so a killed
 recorder loses at most the row in progress.
 
+The goal columns hold the setpoint at the time of the measured θ of the state record
+(``theta_time_s``): a streamed setpoint is taken there along its twist
+(:func:`~.sequencer.setpoint_from_record`), and the tracking error columns compare that θ's
+hand pose and p with it (:func:`selfmotion.setpoints.tracking_errors`), as the lock-step runner
+does.  For ``arm_backend = "mujoco"`` the rows end with the joint torques of the arm's newest
+reading.
+
 **Gaps are logged, never silent.**  Row k belongs to tick k at time k·T (T = 1/record_hz).
 A tick the recorder could not run (its loop skipped it: the process was late, stopped or
 starved) leaves a row missing from both files; it cannot be filled afterwards (the records
@@ -27,11 +34,13 @@ from numpy.typing import NDArray
 
 from ...control.codes import ModeCode, StatusCode
 from ...recording import sample_columns, sample_row
+from ...setpoints import tracking_errors
 from ..layout import COMMAND, GOAL, JOINTS, STATE
 from ..loops import Clock, Tick
-from ..options import ModuleConfig
+from ..options import ModuleConfig, sequencer_rate_hz
 from ..process import ModuleBody
 from ..seqlock import RecordReader, SeqlockRecord
+from .sequencer import STREAM_STALL_PERIODS, setpoint_from_record
 
 #: File names the recorder writes in the output folder.
 SAMPLES_FILE = "samples.csv"
@@ -94,6 +103,8 @@ class RecorderModule(ModuleBody):
         self.goal = RecordReader(records[GOAL])
         self.joints = RecordReader(records[JOINTS])
         self.command = RecordReader(records[COMMAND])
+        self.torques = self.spec.arm_backend == "mujoco"
+        self._stream_age_s = STREAM_STALL_PERIODS / sequencer_rate_hz(self.spec, self.options)
         self.rows = 0
         self.gaps = 0
         self.rows_missing = 0
@@ -105,6 +116,11 @@ class RecorderModule(ModuleBody):
         return self.spec.record_rate_hz
 
     def setup(self) -> None:
+        # The tracking error's forward kinematics, once before the loop (it may compile the
+        # chain's kernel on first use).
+        theta0 = self.spec.theta0
+        start = self.spec.robot.fk(theta0)
+        tracking_errors(self.spec.robot, theta0, np.zeros(self.k), start, np.zeros(self.k))
         out = Path(self.config.out_dir)
         out.mkdir(parents=True, exist_ok=True)
         self._samples_fh = open(out / SAMPLES_FILE, "w", newline="")
@@ -116,7 +132,7 @@ class RecorderModule(ModuleBody):
         csv.writer(self._gaps_fh).writerow(GAP_COLUMNS)
         self._samples = csv.writer(self._samples_fh)
         self._joints = csv.writer(self._joints_fh)
-        self._samples.writerow(sample_columns(self.n, self.m, self.k))
+        self._samples.writerow(sample_columns(self.n, self.m, self.k, torques=self.torques))
         self._joints.writerow(joint_columns(self.n))
         for fh in self._files:
             fh.flush()
@@ -133,16 +149,25 @@ class RecorderModule(ModuleBody):
         t = tick.deadline_s
         s, g, j, c = self.state.value, self.goal.value, self.joints.value, self.command.value
         if int(s["count"]) > 0:
-            has_goal = int(g["count"]) > 0
+            robot = self.spec.robot
+            goal_x, goal_p = np.full(self.m, np.nan), np.full(self.k, np.nan)
+            twist = p_rate = errors = None
+            if int(g["count"]) > 0:
+                theta = np.array(s["theta"])
+                sp, _ = setpoint_from_record(g, float(s["theta_time_s"]), self._stream_age_s)
+                goal_x, goal_p = robot.task.coordinates(sp.pose), sp.p
+                feed = sp.goal(robot.task)
+                twist, p_rate = feed.twist, feed.p_rate
+                errors = tracking_errors(robot, theta, np.array(s["p"]), sp.pose, sp.p)
             self._samples.writerow(
                 sample_row(
                     t,
                     s["theta"],
                     s["x"],
-                    g["x"] if has_goal else np.full(self.m, np.nan),
+                    goal_x,
                     s["p"],
                     s["q"],
-                    g["p"] if has_goal else np.full(self.k, np.nan),
+                    goal_p,
                     s["theta_dot_cmd"],
                     s["theta_dot_meas"],
                     float(s["cos_mu"]),
@@ -154,6 +179,10 @@ class RecorderModule(ModuleBody):
                     float(s["scale"]),
                     ModeCode(int(s["mode"])).label,
                     StatusCode(int(s["status"])).label,
+                    twist,
+                    p_rate,
+                    errors,
+                    np.array(j["torque"]) if self.torques else None,
                 )
             )
             self._samples_fh.flush()
