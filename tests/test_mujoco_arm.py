@@ -243,7 +243,8 @@ def test_a_stale_command_stops_the_physics_arm_by_itself() -> None:
 def test_the_multi_process_system_runs_on_the_physics_arm(tmp_path: object) -> None:
     """arm_backend = "mujoco" puts MujocoArm behind the runtime's arm module: a two-goal run
     of the five processes completes (exit 0) and its last recorded sample reaches the goal
-    (x within 1e-3 of FK, status reached)."""
+    (x within 1e-3 of FK, status reached); the recorder writes the joint torques, finite and
+    within the arm's torque limits."""
     from pathlib import Path
 
     from selfmotion.control.codes import StatusCode
@@ -277,3 +278,10 @@ p = [0.3]
     x = samples.vector("x")[-1]
     np.testing.assert_allclose(x, spec.robot.task_coordinates(theta), atol=1e-9)
     assert abs(samples["p_1"][-1] - 0.3) < 1e-3
+    torques = samples.vector("torque")
+    ratio = float(np.max(np.abs(torques) / torque_limits(spec.robot)))
+    print(
+        f"processes on MuJoCo: {torques.shape[1]} torque columns, at most {ratio:.2f} of the limits"
+    )
+    assert torques.shape == (len(samples), spec.robot.n) and np.all(np.isfinite(torques))
+    assert 0.0 < ratio <= 1.0

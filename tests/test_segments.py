@@ -436,3 +436,56 @@ def test_the_line_file_runs_through_the_multi_process_system_to_its_end_pose(
     recomputed = np.linalg.norm(samples.vector("goal_x")[:, 3:] - x[:, 3:], axis=1)
     np.testing.assert_allclose(errors, recomputed, atol=1e-9)
     assert errors.max() <= 20e-3 and median <= 2e-3
+
+
+def test_a_segment_on_the_physics_arm_records_the_torques_within_their_limits() -> None:
+    """The 20 cm line file with ``arm_backend = "mujoco"``, lock-step: the samples end with
+    torque_1..7, finite and within MujocoArm's torque limits; at the end, at rest, they are
+    the model's gravity torques at the measured θ (MuJoCo's qfrc_bias with θ̇ = 0, an
+    independent computation) to 0.5 N·m; the hand still ends at the end pose (1e-3 m) and
+    keeps to the segment (2 mm)."""
+    pytest.importorskip("mujoco")
+    import mujoco
+
+    from selfmotion.mujoco_arm import MujocoArm, torque_limits
+
+    spec = parse_experiment(
+        LINE.replace('robot = "iiwa14"', 'robot = "iiwa14"\narm_backend = "mujoco"')
+    )
+    assert spec.arm_backend == "mujoco"
+    result = run_lockstep(
+        spec.robot,
+        spec.theta0,
+        spec.schedule,
+        spec.duration_s,
+        spec.controller_options,
+        spec.arm_options,
+        spec.controller_rate_hz,
+        spec.record_rate_hz,
+        arm_backend="mujoco",
+        segments=spec.segments,
+    )
+    samples = result.samples
+    torques = samples.vector("torque")
+    limits = torque_limits(spec.robot)
+    assert samples.columns[-spec.robot.n :] == tuple(f"torque_{i + 1}" for i in range(7))
+    assert np.all(np.isfinite(torques))
+    ratio = float(np.max(np.abs(torques) / limits))
+    arm = result.arm
+    assert isinstance(arm, MujocoArm)
+    data = mujoco.MjData(arm.model)
+    data.qpos[:] = samples.vector("theta")[-1]
+    mujoco.mj_forward(arm.model, data)
+    gravity_gap = float(np.max(np.abs(torques[-1] - data.qfrc_bias)))
+    (segment,) = spec.segments
+    d0 = segment.trajectory.sample(0.0).pose[:3, 3]
+    d1 = segment.trajectory.sample(segment.duration_s).pose[:3, 3]
+    d, _ = _hand(samples)
+    cross = _cross_track(d, d0, d1)
+    end = float(np.linalg.norm(d[-1] - d1))
+    print(
+        f"mujoco: torques at most {ratio:.2f} of the limits, end torques {gravity_gap:.3f} N·m "
+        f"from gravity; cross-track {cross * 1e3:.3f} mm, end {end:.1e} m"
+    )
+    assert ratio <= 1.0 and gravity_gap <= 0.5
+    assert cross <= 2e-3 and end <= 1e-3
