@@ -26,6 +26,7 @@ from selfmotion.arm import ArmOptions, SimulatedArm
 from selfmotion.experiment_file import parse_experiment
 from selfmotion.lockstep import GoalEvent, run_lockstep
 from selfmotion.runtime import RuntimeOptions
+from selfmotion.setpoints import SegmentEvent, SetpointStream
 
 #: Seconds one case may take before it counts as a hang.
 CASE_TIME_LIMIT_S = 20
@@ -585,6 +586,153 @@ def _experiment_cases() -> list[Case]:
     return cases
 
 
+# ---------------------------------------------------------------------------- segments
+def _segment_cases() -> list[Case]:
+    """[[segments]] after GOOD_EXPERIMENT's goal (whose pose is the segments' start): an arc
+    a quarter turn about z through a centre 5 cm along x, and each key spoiled."""
+    x0 = PANDA.task_coordinates(THETA)
+    d = x0[3:] + np.array([0.0, 0.0, 0.01])
+    c = d + np.array([0.05, 0.0, 0.0])
+    quarter = c + np.array([0.0, -0.05, 0.0])  # d - c = (-0.05, 0, 0) turned +90° about z
+    half = c + np.array([0.05, 0.0, 0.0])
+
+    def x_at(pos: np.ndarray) -> str:
+        return repr([*x0[:3].tolist(), *pos.tolist()])
+
+    line = "[[segments]]\nt = 0.2\ndx = [0, 0, 0, 0, 0.05, 0.01]\nduration = 0.5\n"
+    arc = (
+        f'[[segments]]\nt = 0.2\nx = {x_at(quarter)}\npath = "arc"\n'
+        f"center = {c.tolist()!r}\naxis = [0, 0, 1]\nduration = 0.5\n"
+    )
+    hold = '[[segments]]\nt = 0.2\npath = "hold"\np = [0.3]\nduration = 0.5\n'
+    circle = arc.replace(f"x = {x_at(quarter)}", f"x = {x_at(d)}") + f"angle = {-2 * np.pi!r}\n"
+    good = {"line": line, "arc": arc, "hold": hold, "full_circle": circle}
+    spoiled: dict[str, tuple[str, str, str]] = {
+        "t_nan": ("line", "t = 0.2", "t = nan"),
+        "t_negative": ("line", "t = 0.2", "t = -0.2"),
+        "t_at_end": ("line", "t = 0.2", "t = 1.0"),
+        "t_string": ("line", "t = 0.2", 't = "0.2"'),
+        "t_missing": ("line", "t = 0.2\n", ""),
+        "t_with_goal": ("line", "t = 0.2", "t = 0.0"),
+        "runs_past_end": ("line", "duration = 0.5", "duration = 5.0"),
+        "duration_zero": ("line", "duration = 0.5", "duration = 0.0"),
+        "duration_nan": ("line", "duration = 0.5", "duration = nan"),
+        "duration_inf": ("line", "duration = 0.5", "duration = inf"),
+        "duration_bool": ("line", "duration = 0.5", "duration = true"),
+        "no_timing": ("line", "duration = 0.5\n", ""),
+        "duration_and_limits": (
+            "line", "duration = 0.5", "duration = 0.5\nlimits = { speed_m_s = 0.1 }"
+        ),
+        "limits_unknown_key": ("line", "duration = 0.5", "limits = { speed = 0.1 }"),
+        "limits_negative": (
+            "line", "duration = 0.5", "limits = { speed_m_s = -0.1, acceleration_m_s2 = 1.0 }"
+        ),
+        "limits_nan": (
+            "line", "duration = 0.5", "limits = { speed_m_s = nan, acceleration_m_s2 = 1.0 }"
+        ),
+        "limits_no_acceleration": ("line", "duration = 0.5", "limits = { speed_m_s = 0.1 }"),
+        "limits_not_table": ("line", "duration = 0.5", "limits = 0.1"),
+        "timing_unknown": ("line", "duration = 0.5", 'duration = 0.5\ntiming = "cubic"'),
+        "path_unknown": ("line", "duration = 0.5", 'duration = 0.5\npath = "spiral"'),
+        "unknown_key": ("line", "duration = 0.5", "duration = 0.5\nspeed = 1.0"),
+        "x_and_dx": ("line", "dx =", "x = [0, 0, 0, 0, 0, 0]\ndx ="),
+        "no_end_pose": ("line", "dx = [0, 0, 0, 0, 0.05, 0.01]\n", ""),
+        "dx_nan": ("line", "dx = [0, 0, 0, 0, 0.05, 0.01]", "dx = [0, 0, 0, 0, nan, 0.01]"),
+        "dx_short": ("line", "dx = [0, 0, 0, 0, 0.05, 0.01]", "dx = [0.05, 0.01]"),
+        "dx_huge": ("line", "dx = [0, 0, 0, 0, 0.05, 0.01]", "dx = [0, 0, 0, 0, 1e300, 0]"),
+        "pose_not_rotation": (
+            "line",
+            "dx = [0, 0, 0, 0, 0.05, 0.01]",
+            "pose = [[2, 0, 0, 0], [0, 2, 0, 0], [0, 0, 2, 0], [0, 0, 0, 1]]",
+        ),
+        "p_size": ("line", "duration = 0.5", "duration = 0.5\np = [0.0, 1.0]"),
+        "p_nan": ("line", "duration = 0.5", "duration = 0.5\np = [nan]"),
+        "no_motion": ("line", "dx = [0, 0, 0, 0, 0.05, 0.01]", "dx = [0, 0, 0, 0, 0, 0.01]"),
+        "center_on_line": ("line", "duration = 0.5", "duration = 0.5\ncenter = [0, 0, 0]"),
+        "arc_no_center": ("arc", f"center = {c.tolist()!r}\n", ""),
+        "arc_no_axis": ("arc", "axis = [0, 0, 1]\n", ""),
+        "arc_axis_zero": ("arc", "axis = [0, 0, 1]", "axis = [0, 0, 0]"),
+        "arc_axis_short": ("arc", "axis = [0, 0, 1]", "axis = [0, 1]"),
+        "arc_center_nan": ("arc", f"center = {c.tolist()!r}", "center = [nan, 0, 0]"),
+        "arc_center_at_start": ("arc", f"center = {c.tolist()!r}", f"center = {d.tolist()!r}"),
+        "arc_end_off_circle": (
+            "arc", f"x = {x_at(quarter)}", f"x = {x_at(c + 1.01 * (quarter - c))}"
+        ),
+        "arc_end_off_plane": (
+            "arc", f"x = {x_at(quarter)}", f"x = {x_at(quarter + np.array([0.0, 0.0, 0.01]))}"
+        ),
+        "arc_half_circle": ("arc", f"x = {x_at(quarter)}", f"x = {x_at(half)}"),
+        "arc_full_circle_no_angle": ("arc", f"x = {x_at(quarter)}", f"x = {x_at(d)}"),
+        "arc_angle_mismatch": ("arc", "duration = 0.5", "duration = 0.5\nangle = 1.0"),
+        "arc_angle_huge": ("arc", "duration = 0.5", "duration = 0.5\nangle = 1e9"),
+        "arc_angle_zero": ("arc", "duration = 0.5", "duration = 0.5\nangle = 0.0"),
+        "arc_orientation_neither": (
+            "arc", f"x = {x_at(quarter)}", f"x = {[0.0, 0.0, 0.3, *quarter.tolist()]!r}"
+        ),
+        "hold_with_pose": ("hold", "p = [0.3]", "p = [0.3]\ndx = [0, 0, 0, 0, 0, 0]"),
+        "hold_no_change": ("hold", "p = [0.3]", "p = [0.0]"),
+        "hold_with_axis": ("hold", "p = [0.3]", "p = [0.3]\naxis = [0, 0, 1]"),
+    }  # fmt: skip
+    cases = []
+    for name, (kind, old, new) in spoiled.items():
+        assert old in good[kind], name
+        text = GOOD_EXPERIMENT + good[kind].replace(old, new, 1)
+        cases.append(Case(f"segments[{name}]", lambda t=text: parse_experiment(t)))
+    overlap = GOOD_EXPERIMENT + line + line.replace("t = 0.2", "t = 0.5")
+    inside = GOOD_EXPERIMENT + line + "[[goals]]\nt = 0.4\ndx = [0, 0, 0, 0, 0, 0]\np = [0.0]\n"
+    not_list = "segments = 3\n" + GOOD_EXPERIMENT
+    for name, text in (("overlap", overlap), ("goal_inside", inside), ("not_list", not_list)):
+        cases.append(Case(f"segments[{name}]", lambda t=text: parse_experiment(t)))
+    for name, text in good.items():
+        cases.append(
+            Case(
+                f"segments[good_{name}]",
+                lambda t=GOOD_EXPERIMENT + text: parse_experiment(t),
+                accept=True,
+            )
+        )
+    only = GOOD_EXPERIMENT[: GOOD_EXPERIMENT.index("[[goals]]")] + line.replace("0.2", "0.0", 1)
+    cases.append(Case("segments[good_without_goals]", lambda: parse_experiment(only), accept=True))
+    return cases + _stream_cases()
+
+
+def _stream_cases() -> list[Case]:
+    """The streaming API: SegmentEvent, SetpointStream and run_lockstep(segments=...)."""
+    T0 = PANDA.fk(THETA)
+    T1 = T0.copy()
+    T1[:3, 3] += [0.0, 0.05, 0.0]
+    traj = sm.paths.line(T0, T1, [0.0], duration_s=0.5)
+    two_p = sm.paths.line(T0, T1, [0.0, 0.0], duration_s=0.5)
+
+    def stream(*at: tuple[float, float]) -> object:
+        s = SetpointStream(PANDA, (), [SegmentEvent(0.0, traj)])
+        return [s.at(t, scale) for t, scale in at]
+
+    def run(segments: list[object]) -> object:
+        return run_lockstep(PANDA, THETA, [], 1.0, segments=segments)  # type: ignore[arg-type]
+
+    calls: dict[str, Callable[[], object]] = {
+        "event_t_nan": lambda: SegmentEvent(math.nan, traj),
+        "event_t_string": lambda: SegmentEvent("0", traj),  # type: ignore[arg-type]
+        "event_not_trajectory": lambda: SegmentEvent(0.0, "line"),  # type: ignore[arg-type]
+        "stream_wrong_p_size": lambda: SetpointStream(PANDA, (), [SegmentEvent(0.0, two_p)]),
+        "stream_lead_negative": lambda: SetpointStream(PANDA, (), (), lead_s=-1.0),
+        "stream_lead_nan": lambda: SetpointStream(PANDA, (), (), lead_s=math.nan),
+        "stream_time_back": lambda: stream((0.2, 1.0), (0.1, 1.0)),
+        "stream_time_nan": lambda: stream((math.nan, 1.0)),
+        "stream_scale_nan": lambda: stream((0.1, math.nan)),
+        "stream_scale_zero": lambda: stream((0.1, 0.0)),
+        "stream_not_segment": lambda: SetpointStream(PANDA, (), [GoalEvent(0.0, GOAL)]),  # type: ignore[list-item]
+        "lockstep_overlap": lambda: run([SegmentEvent(0.0, traj), SegmentEvent(0.3, traj)]),
+        "lockstep_goal_event_as_segment": lambda: run([GoalEvent(0.0, GOAL)]),
+    }
+    cases = [Case(f"stream[{name}]", call) for name, call in calls.items()]
+    cases.append(
+        Case("stream[good]", lambda: stream((0.0, 1.0), (0.3, 2.0), (2.0, 1.0)), accept=True)
+    )
+    return cases
+
+
 # ---------------------------------------------------------------------------- arm and runs
 def _arm_cases() -> list[Case]:
     def arm() -> SimulatedArm:
@@ -630,6 +778,7 @@ def _all_cases(tmp: Path) -> list[Case]:
         + _chain_cases()
         + _urdf_cases(tmp)
         + _experiment_cases()
+        + _segment_cases()
         + _arm_cases()
     )
 

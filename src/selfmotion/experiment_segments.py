@@ -233,7 +233,7 @@ def _build(
         T1 = T0
     else:
         T1 = _end(entry, robot, x0, p1, where).target_pose(robot)
-    if np.array_equal(T1, T0) and np.array_equal(p1, p0):
+    if path != "arc" and np.array_equal(T1, T0) and np.array_equal(p1, p0):
         raise ExperimentError(f"{where}: the segment moves neither the hand nor p")
     try:
         if path == "arc":
