@@ -14,6 +14,7 @@ its goal)."""
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from pathlib import Path
 
@@ -367,7 +368,8 @@ def test_an_experiment_of_step_goals_runs_exactly_as_before() -> None:
 
 def test_experiment_files_with_segments_load_from_disk(tmp_path: Path) -> None:
     """A file on disk with segments loads and runs through selfmotion.experiments.run, whose
-    samples.csv carries the tracking error columns."""
+    samples.csv carries the tracking error columns and whose run.json lists the segment
+    (start, duration, end x)."""
     path = tmp_path / "line.toml"
     path.write_text(LINE)
     run = sm.experiments.run(path, tmp_path / "out", figures=False)
@@ -376,6 +378,12 @@ def test_experiment_files_with_segments_load_from_disk(tmp_path: Path) -> None:
     errors = on_disk["position_error"]
     print(f"run folder: {len(on_disk)} rows, largest position error {errors.max() * 1e3:.3f} mm")
     assert np.all(np.isfinite(errors)) and errors.max() < 1e-3
+    listed = json.loads((tmp_path / "out" / "run.json").read_text())["parameters"]["segments"]
+    x0 = run.spec.robot.task_coordinates(run.spec.theta0)
+    assert [s["t"] for s in listed] == [0.0] and listed[0]["duration_s"] == pytest.approx(1.4)
+    np.testing.assert_allclose(
+        listed[0]["x"], x0 + np.array([0.0, 0.0, 0.0, 0.0, 0.2, 0.0]), atol=1e-12
+    )
 
 
 def test_goal_events_are_still_importable_from_lockstep() -> None:

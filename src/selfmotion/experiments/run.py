@@ -334,7 +334,8 @@ def software_versions() -> dict[str, str]:
 
 
 def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
-    """Every parameter of an experiment as JSON-ready data (the goals as absolute x and p)."""
+    """Every parameter of an experiment as JSON-ready data (the goals as absolute x and p; each
+    segment's start, duration and end x and p)."""
     robot = spec.robot
     goals = []
     for event in spec.schedule:
@@ -344,6 +345,17 @@ def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
                 "t": event.time_s,
                 "x": robot.task.coordinates(pose).tolist(),
                 "p": event.goal.p.tolist(),
+            }
+        )
+    segments = []
+    for segment in spec.segments:
+        end = segment.trajectory.sample(segment.duration_s)
+        segments.append(
+            {
+                "t": segment.time_s,
+                "duration_s": segment.duration_s,
+                "x": robot.task.coordinates(end.pose).tolist(),
+                "p": end.p.tolist(),
             }
         )
     return {
@@ -362,6 +374,7 @@ def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
         "controller": dataclasses.asdict(spec.controller_options),
         "arm": dataclasses.asdict(spec.arm_options),
         "goals": goals,
+        "segments": segments,
     }
 
 
