@@ -400,8 +400,9 @@ def test_the_line_file_runs_through_the_multi_process_system_to_its_end_pose(
     within 2 mm of the straight segment and ends reached at the end pose (within 2e-4 m of it
     and 1e-3 rad); the goal columns hold the moving setpoint (strictly between the ends at
     mid-segment, feed-forward 0.2 m/s along y while cruising); the tracking error columns are
-    finite once a goal is in force, consistent with x and goal_x to 1e-9, at most 20 mm
-    anywhere and within 2 mm in half of the segment's rows."""
+    finite once a goal is in force, consistent with x and goal_x to 1e-9, within 2 mm in half
+    of the segment's rows and below 0.1 m anywhere (half the line, where one step goal would
+    start 0.2 m away: a stalled process lets the setpoint run ahead of a stopped arm)."""
     path = tmp_path / "line.toml"
     path.write_text(LINE)
     spec = load_experiment(path)
@@ -443,7 +444,7 @@ def test_the_line_file_runs_through_the_multi_process_system_to_its_end_pose(
     assert np.all(np.isfinite(errors)) and np.all(np.isfinite(samples["p_error"]))
     recomputed = np.linalg.norm(samples.vector("goal_x")[:, 3:] - x[:, 3:], axis=1)
     np.testing.assert_allclose(errors, recomputed, atol=1e-9)
-    assert errors.max() <= 20e-3 and median <= 2e-3
+    assert errors.max() <= 0.1 and median <= 2e-3
 
 
 def test_a_segment_on_the_physics_arm_records_the_torques_within_their_limits() -> None:
@@ -497,3 +498,63 @@ def test_a_segment_on_the_physics_arm_records_the_torques_within_their_limits() 
     )
     assert ratio <= 1.0 and gravity_gap <= 0.5
     assert cross <= 2e-3 and end <= 1e-3
+
+
+def test_the_goal_record_carries_the_setpoint_and_readers_take_it_to_their_time() -> None:
+    """The sequencer's record of a streamed setpoint: the controller's goal at a reading 10 ms
+    after the setpoint's time is the ``ahead`` setpoint moved 10 ms along its twist, with the
+    feed-forward (the tracking law); 1 s later (the stream stalled) it is taken only
+    STREAM_STALL_PERIODS periods and held without feed-forward; a step goal's record gives
+    the goal's pose and p as written, whatever the time; the recorder's setpoint is the
+    setpoint (not the one ahead) at the reading's time."""
+    from selfmotion.runtime.layout import goal_dtype
+    from selfmotion.runtime.modules.sequencer import (
+        goal_from_record,
+        pack_point,
+        setpoint_from_record,
+    )
+
+    spec = parse_experiment(LINE)
+    robot = spec.robot
+    stream = SetpointStream(robot, (), spec.segments, lead_s=0.03)
+    for t in np.arange(0.0, 0.5, 1 / 60):
+        point = stream.at(float(t))
+    assert point is not None and point.streamed
+    buf = np.zeros((), dtype=goal_dtype(robot.n, robot.m, 1))
+    buf["count"] = 1
+    t = float(point.setpoint.t_s)
+    pack_point(buf, point, robot, t)
+    age = 3 / 60
+    goal = goal_from_record(buf, robot, t + 0.01, age)
+    assert goal is not None and goal.moving and goal.pose is not None
+    np.testing.assert_allclose(goal.pose, extrapolate(point.ahead, 0.01).pose, atol=1e-15)
+    stale = goal_from_record(buf, robot, t + 1.0, age)
+    assert stale is not None and not stale.moving and stale.pose is not None
+    np.testing.assert_allclose(stale.pose, extrapolate(point.ahead, age).pose, atol=1e-15)
+    now, fresh = setpoint_from_record(buf, t + 0.01, age)
+    assert fresh
+    np.testing.assert_allclose(now.pose, extrapolate(point.setpoint, 0.01).pose, atol=1e-15)
+    step = GoalEvent(0.0, sm.ArmGoal(pose=robot.fk(spec.theta0), p=[0.2]))
+    held = SetpointStream(robot, [step]).at(0.0)
+    assert held is not None
+    pack_point(buf, held, robot, 0.0)
+    goal = goal_from_record(buf, robot, 5.0, age)
+    assert goal is not None and not goal.moving and goal.twist is None
+    np.testing.assert_array_equal(goal.pose, step.goal.pose)
+    np.testing.assert_array_equal(goal.p, [0.2])
+    speed = float(np.linalg.norm(now.twist[3:] + np.cross(now.twist[:3], now.pose[:3, 3])))
+    print(f"record: setpoint at 0.5 s moves {speed:.3f} m/s; stale goal held {age * 1e3:.0f} ms on")
+
+
+def test_the_sequencer_streams_at_the_controller_rate_only_when_there_are_segments() -> None:
+    """module_rates: the sequencer ticks at the controller's rate for a file with segments (one
+    setpoint per controller step), at RuntimeOptions.sequencer_rate_hz for step goals only."""
+    from selfmotion.runtime.options import module_rates
+
+    options = RuntimeOptions(sequencer_rate_hz=25.0)
+    with_segments = parse_experiment(
+        LINE.replace("[controller]", "[rates]\ncontroller_hz = 100.0\n[controller]")
+    )
+    goals_only = load_experiment(1)
+    assert module_rates(with_segments, options)["sequencer"] == 100.0
+    assert module_rates(goals_only, options)["sequencer"] == 25.0

@@ -5,6 +5,7 @@ A streamed setpoint (a segment) is taken to the measured θ's time along its fee
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
@@ -60,6 +61,7 @@ class ControllerModule(ModuleBody):
         self._goal_count = 0
         self._goal: ArmGoal | None = None
         self._goal_record: NDArray[np.void] | None = None
+        self._theta_time_s = -math.inf
         self._stream_age_s = STREAM_STALL_PERIODS / sequencer_rate_hz(self.spec, self.options)
         self._goal_index = -1
         self._state: ControllerState | None = None
@@ -82,6 +84,7 @@ class ControllerModule(ModuleBody):
         theta = np.array(self.joints.value["theta"])
         self._state = self.controller.start(theta)
         _, self._state, info = self.controller.step(self._state, None, theta, self.dt)
+        self._theta_time_s = float(self.joints.value["time_s"])
         self._write_state(
             0.0,
             theta,
@@ -118,7 +121,14 @@ class ControllerModule(ModuleBody):
         theta_time_s = float(self.joints.value["time_s"])
         goal = self._current_goal(theta_time_s)
         assert self._state is not None
-        command, self._state, info = self.controller.step(self._state, goal, theta, self.dt)
+        dt = self.dt
+        if goal is not None and goal.moving and theta_time_s > self._theta_time_s:
+            # The tracking law's prediction estimates θ̇ from this and the last step's θ: over
+            # the time between the two readings, which a late or early tick makes differ from
+            # the controller's period.
+            dt = theta_time_s - self._theta_time_s
+        self._theta_time_s = theta_time_s
+        command, self._state, info = self.controller.step(self._state, goal, theta, dt)
         cbuf = self.cbuf
         cbuf["count"] = int(cbuf["count"]) + 1
         cbuf["time_s"] = clock()
