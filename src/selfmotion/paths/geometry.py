@@ -25,8 +25,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline, PchipInterpolator
-from scipy.spatial.transform import Rotation, RotationSpline
 
 from .._validate import FloatArray, as_finite_array, check_number
 from ..errors import InvalidInputError
@@ -123,6 +121,11 @@ class SplineGeometry:
     """Smooth waypoints (module docstring): position spline, RotationSpline, PCHIP of p."""
 
     def __init__(self, poses: FloatArray, ps: FloatArray, length_scale_m: float) -> None:
+        # Imported here: scipy's interpolation and rotation modules take a second to import,
+        # which every process of the runtime would pay for lines and arcs that never use them.
+        from scipy.interpolate import CubicSpline, PchipInterpolator
+        from scipy.spatial.transform import Rotation, RotationSpline
+
         d = poses[:, :3, 3]
         rotations = Rotation.from_matrix(poses[:, :3, :3])
         steps = (
