@@ -558,3 +558,30 @@ def test_the_sequencer_streams_at_the_controller_rate_only_when_there_are_segmen
     goals_only = load_experiment(1)
     assert module_rates(with_segments, options)["sequencer"] == 100.0
     assert module_rates(goals_only, options)["sequencer"] == 25.0
+
+
+def test_a_segment_too_fast_for_the_joints_slows_its_clock_in_the_lockstep_run() -> None:
+    """The 20 cm line asked in 0.2 s (quintic) needs more than the iiwa's speed limits: the
+    recorded speed scale exceeds 1.5, the setpoint (goal columns) reaches the end only well
+    after the nominal 0.2 s (the segment's clock ran slower), and the hand still keeps to the
+    segment (within 1 mm) and ends at the end pose to 1e-4."""
+    text = LINE.replace('timing = "trapezoidal"\n', "").replace(
+        "limits = { speed_m_s = 0.2, acceleration_m_s2 = 0.5 }", "duration = 0.2"
+    )
+    spec = parse_experiment(text)
+    result = _run(spec, record_rate_hz=60.0)
+    samples = result.samples
+    (segment,) = spec.segments
+    d0 = segment.trajectory.sample(0.0).pose[:3, 3]
+    d1 = segment.trajectory.sample(segment.duration_s).pose[:3, 3]
+    goal_d = samples.vector("goal_x")[:, 3:]
+    at_end = samples["time"][np.flatnonzero(np.linalg.norm(goal_d - d1, axis=1) < 1e-9)[0]]
+    d, _ = _hand(samples)
+    cross = _cross_track(d, d0, d1)
+    end = float(np.linalg.norm(d[-1] - d1))
+    print(
+        f"too fast: scale max {samples['scale'].max():.2f}, setpoint at the end at {at_end:.2f} s "
+        f"(nominal 0.20), cross-track {cross * 1e3:.3f} mm, end {end:.1e} m"
+    )
+    assert samples["scale"].max() > 1.5 and at_end > 1.5 * segment.duration_s
+    assert cross <= 1e-3 and end <= 1e-4
