@@ -122,7 +122,9 @@ def run(
     out.mkdir(parents=True, exist_ok=True)
     clear_run_folder(out)
     robot = spec.robot
-    columns = sample_columns(robot.n, robot.m, max(robot.n - robot.m, 0))
+    columns = sample_columns(
+        robot.n, robot.m, max(robot.n - robot.m, 0), torques=spec.arm_backend == "mujoco"
+    )
     started = time.perf_counter()
     writer: SampleWriter | None = None
     bar = ProgressBar(spec.name, enabled=False if progress is False else None)
@@ -141,6 +143,7 @@ def run(
                 sink=writer.write,
                 progress=bar.update,
                 arm_backend=spec.arm_backend,
+                segments=spec.segments,
             )
         finally:
             writer.close()
@@ -331,7 +334,8 @@ def software_versions() -> dict[str, str]:
 
 
 def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
-    """Every parameter of an experiment as JSON-ready data (the goals as absolute x and p)."""
+    """Every parameter of an experiment as JSON-ready data (the goals as absolute x and p; each
+    segment's start, duration and end x and p)."""
     robot = spec.robot
     goals = []
     for event in spec.schedule:
@@ -341,6 +345,17 @@ def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
                 "t": event.time_s,
                 "x": robot.task.coordinates(pose).tolist(),
                 "p": event.goal.p.tolist(),
+            }
+        )
+    segments = []
+    for segment in spec.segments:
+        end = segment.trajectory.sample(segment.duration_s)
+        segments.append(
+            {
+                "t": segment.time_s,
+                "duration_s": segment.duration_s,
+                "x": robot.task.coordinates(end.pose).tolist(),
+                "p": end.p.tolist(),
             }
         )
     return {
@@ -359,6 +374,7 @@ def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
         "controller": dataclasses.asdict(spec.controller_options),
         "arm": dataclasses.asdict(spec.arm_options),
         "goals": goals,
+        "segments": segments,
     }
 
 
