@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -40,10 +41,16 @@ from selfmotion.viewer.interactive import KNOWN_STARTS, default_start
 SRC = Path(sm.__file__).resolve().parents[1]
 HAS_VISER = importlib.util.find_spec("viser") is not None
 HAS_PLAYWRIGHT = importlib.util.find_spec("playwright") is not None
+HAS_URDF_MESHES = all(importlib.util.find_spec(m) is not None for m in ("yourdfpy", "trimesh"))
+SHARED_ROBOTS = Path("/work/shared/benchmarks/paths/robots")
 CHROMIUM = os.environ.get("SELFMOTION_CHROMIUM") or shutil.which("chromium")
 
 needs_viser = pytest.mark.skipif(
     not HAS_VISER, reason="viser is not installed (pip install 'selfmotion[viewer]')"
+)
+needs_urdf_meshes = pytest.mark.skipif(
+    not HAS_URDF_MESHES,
+    reason="yourdfpy/trimesh are not installed (pip install 'selfmotion[viewer]')",
 )
 needs_browser = [
     needs_viser,
@@ -204,6 +211,185 @@ def test_only_the_command_line_imports_the_viewer() -> None:
                     path,
                     name,
                 )
+
+
+# ---------------------------------------------------------------------- URDF visuals
+
+#: The forearm box's colour (yellow, hue ≈ 54°: no other object of the scene has it).
+MESH_RGBA = (0.92, 0.84, 0.12, 1.0)
+
+
+def _origin_xml(T: np.ndarray) -> str:
+    rpy = Rotation.from_matrix(T[:3, :3]).as_euler("xyz")  # URDF rpy: Rz(y) Ry(p) Rx(r)
+    xyz = " ".join(f"{v:.17g}" for v in T[:3, 3])
+    return f'<origin xyz="{xyz}" rpy="{" ".join(f"{v:.17g}" for v in rpy)}"/>'
+
+
+def urdf_of(chain: sm.Chain, visuals: dict[int, str]) -> str:
+    """A URDF of ``chain``: links link0…link_n and tip (the tool), joint i from link i−1 to
+    link i with the chain's origin, axis and limits, and ``visuals[i]`` (XML) on link i."""
+    links = [f'<link name="link0">{visuals.get(0, "")}</link>']
+    joints = []
+    for i, j in enumerate(chain.joints, start=1):
+        links.append(f'<link name="link{i}">{visuals.get(i, "")}</link>')
+        joints.append(
+            f'<joint name="{j.name}" type="revolute"><parent link="link{i - 1}"/>'
+            f'<child link="link{i}"/>{_origin_xml(j.origin)}'
+            f'<axis xyz="{" ".join(map(str, j.axis))}"/>'
+            f'<limit lower="{j.lower}" upper="{j.upper}" velocity="{j.speed_limit}" '
+            'effort="10"/></joint>'
+        )
+    links.append('<link name="tip"/>')
+    joints.append(
+        f'<joint name="tool" type="fixed"><parent link="link{chain.n}"/><child link="tip"/>'
+        f"{_origin_xml(chain.tool)}</joint>"
+    )
+    return f'<robot name="{chain.name}">{"".join(links + joints)}</robot>'
+
+
+def _mesh_visual(filename: str, rgba: tuple[float, ...] = MESH_RGBA) -> str:
+    colour = " ".join(map(str, rgba))
+    return (
+        '<visual><origin xyz="-0.04 0.19 0"/>'
+        f'<geometry><mesh filename="{filename}"/></geometry>'
+        f'<material name="m"><color rgba="{colour}"/></material></visual>'
+    )
+
+
+@pytest.fixture(scope="module")
+def mesh_urdf(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The Panda's kinematics as a URDF with an STL box (exported by trimesh) on link 4, the
+    forearm between joints 4 and 5, and a primitive sphere without a colour on link 6."""
+    import trimesh
+
+    folder = tmp_path_factory.mktemp("urdf")
+    trimesh.creation.box(extents=(0.08, 0.3, 0.08)).export(folder / "forearm.stl")
+    sphere = '<visual><geometry><sphere radius="0.05"/></geometry></visual>'
+    text = urdf_of(sm.models.panda(), {4: _mesh_visual("forearm.stl"), 6: sphere})
+    (folder / "arm.urdf").write_text(text)
+    return folder / "arm.urdf"
+
+
+@needs_urdf_meshes
+@pytest.mark.parametrize("base_link", ["link0", "link1"])
+def test_urdf_visual_links_sit_at_the_chains_partial_products(
+    mesh_urdf: Path, base_link: str
+) -> None:
+    """Every link frame the view draws, at random θ, is the chain's U_i (Eqs. 56–57) in the
+    chain's world frame, also for a chain whose base link is not the URDF's root (W ≠ I);
+    the STL box and the sphere cover bodies 4 and 6 only."""
+    from selfmotion.viewer.urdf_visual import load_urdf_visual
+
+    robot = sm.Chain.from_urdf(mesh_urdf, base_link, "tip")
+    first = 1 if base_link == "link0" else 2  # the URDF link after the chain's joint 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        visual = load_urdf_visual(mesh_urdf, robot)
+    expected = [False] * (robot.n + 1)
+    expected[4 - (first - 1)] = expected[6 - (first - 1)] = True
+    assert visual.bodies == tuple(expected) and visual.missing == ()
+    worst = 0.0
+    for theta in robot.random_configurations(5, np.random.default_rng(5)):
+        poses = visual.link_poses(theta)
+        U = robot.partial_products(theta)
+        for i in range(robot.n):
+            worst = max(worst, float(np.abs(poses[f"link{first + i}"] - U[i]).max()))
+    print(f"base {base_link}: largest |link pose − U_i| = {worst:.2e}")
+    assert worst < 1e-9
+
+
+@needs_urdf_meshes
+@pytest.mark.parametrize(
+    "content, kind", [(None, "not found"), (b"solid x\nnot a mesh\n", "unreadable")]
+)
+def test_urdf_mesh_that_does_not_load_warns_and_falls_back_to_capsules(
+    tmp_path: Path, content: bytes | None, kind: str
+) -> None:
+    """A mesh file that is missing or is not a mesh gives a ViewerWarning naming the file and
+    why; that body is drawn as a capsule, the others keep their visuals."""
+    from selfmotion.viewer import ViewerWarning
+    from selfmotion.viewer.urdf_visual import load_urdf_visual
+
+    if content is not None:
+        (tmp_path / "broken.stl").write_bytes(content)
+    sphere = '<visual><geometry><sphere radius="0.05"/></geometry></visual>'
+    path = tmp_path / "arm.urdf"
+    path.write_text(urdf_of(sm.models.panda(), {4: _mesh_visual("broken.stl"), 6: sphere}))
+    robot = sm.Chain.from_urdf(path, "link0", "tip")
+    with pytest.warns(ViewerWarning, match=rf"{kind}: broken\.stl.*capsules") as record:
+        visual = load_urdf_visual(path, robot)
+    print(record[0].message)
+    assert visual.missing == ("broken.stl",)
+    assert [i for i, b in enumerate(visual.bodies) if b] == [6]
+
+
+@needs_urdf_meshes
+def test_urdf_of_another_robot_is_refused_or_drawn_as_capsules(
+    mesh_urdf: Path, tmp_path: Path
+) -> None:
+    """A URDF lacking the chain's joints raises ViewerError naming them; one with the same
+    joint names whose joint 3 turns the other way warns that its links do not move like the
+    chain and draws capsules only."""
+    from selfmotion.viewer import ViewerError, ViewerWarning
+    from selfmotion.viewer.urdf_visual import load_urdf_visual
+
+    with pytest.raises(ViewerError, match=r"joints \['joint1', 'joint2'"):
+        load_urdf_visual(mesh_urdf, sm.models.iiwa14())
+    text = mesh_urdf.read_text()
+    at = text.index('<joint name="panda_joint3"')
+    flipped = text[:at] + text[at:].replace('<axis xyz="0.0 0.0 1.0"/>', '<axis xyz="0 0 -1"/>', 1)
+    assert flipped != text
+    (tmp_path / "forearm.stl").write_bytes((mesh_urdf.parent / "forearm.stl").read_bytes())
+    (tmp_path / "flipped.urdf").write_text(flipped)
+    robot = sm.Chain.from_urdf(mesh_urdf, "link0", "tip")
+    with pytest.warns(ViewerWarning, match="do not move like the chain"):
+        visual = load_urdf_visual(tmp_path / "flipped.urdf", robot)
+    assert not visual.has_meshes
+
+
+@needs_urdf_meshes
+@pytest.mark.skipif(not SHARED_ROBOTS.is_dir(), reason=f"no {SHARED_ROBOTS}")
+@pytest.mark.parametrize(
+    "file, base, tip",
+    [
+        ("panda/panda_arm_hand_formatted.urdf", "panda_link0", "panda_hand"),
+        ("fetch/fetch_formatted.urdf", "base_link", "gripper_link"),
+    ],
+)
+def test_shared_benchmark_urdfs_load_with_the_capsule_fallback(
+    file: str, base: str, tip: str
+) -> None:
+    """The benchmark URDFs name mesh files that are not shipped: loading warns (not found)
+    and every arm body before the tip falls back to capsules; nothing raises."""
+    from selfmotion.viewer import ViewerWarning
+    from selfmotion.viewer.urdf_visual import load_urdf_visual
+
+    path = SHARED_ROBOTS / file
+    robot = sm.Chain.from_urdf(path, base, tip)
+    with pytest.warns(ViewerWarning, match="not found"):
+        visual = load_urdf_visual(path, robot)
+    print(file, "bodies drawn from visuals:", visual.bodies, len(visual.missing), "files missing")
+    assert not any(visual.bodies[: robot.n])
+
+
+@needs_viser
+@needs_urdf_meshes
+def test_interactive_server_draws_urdf_meshes_and_capsules_for_the_rest(
+    mesh_urdf: Path, tmp_path: Path
+) -> None:
+    """With the mesh URDF, the scene draws bodies 4 and 6 from their visuals and the others
+    as cylinders; with the mesh missing it starts all the same (a warning), all cylinders."""
+    from selfmotion.viewer import InteractiveServer, ViewerWarning
+
+    robot = sm.Chain.from_urdf(mesh_urdf, "link0", "tip")
+    with InteractiveServer(robot, port=0, urdf=mesh_urdf) as view:
+        assert [i for i, c in enumerate(view.scene.capsule_bodies) if not c] == [4, 6]
+    path = tmp_path / "arm.urdf"
+    path.write_text(urdf_of(sm.models.panda(), {4: _mesh_visual("gone.stl")}))
+    with pytest.warns(ViewerWarning, match="gone.stl"):
+        view = InteractiveServer(sm.Chain.from_urdf(path, "link0", "tip"), port=0, urdf=path)
+    with view:
+        assert all(view.scene.capsule_bodies) and view.state().error == ""
 
 
 # ---------------------------------------------------------------------- run folders
@@ -633,7 +819,44 @@ def test_live_page_shows_the_running_system(browser: Any, tmp_path: Path) -> Non
     assert arm_mask(img).sum() > 2000 and hand_mask(img).sum() > 50
 
 
+def mesh_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of the URDF box's yellow (MESH_RGBA; hue 45–70°)."""
+    hue, sat, val = _hsv(img)
+    return (hue > 45) & (hue < 70) & (sat > 0.5) & (val > 0.2)
+
+
+@needs_urdf_meshes
+def test_urdf_mesh_is_drawn_and_moves_with_its_joint(
+    browser: Any, mesh_urdf: Path, tmp_path: Path
+) -> None:
+    """The interactive page of the mesh URDF draws the STL box in its material's yellow and
+    the other bodies as orange cylinders; p → 0.8 swings the elbow, which moves the box's
+    pixels (a third of them change) while the hand stays within 1 mm."""
+    from selfmotion.viewer import InteractiveServer
+
+    robot = sm.Chain.from_urdf(mesh_urdf, "link0", "tip")
+    with InteractiveServer(robot, port=0, urdf=mesh_urdf) as view:
+        page = _open(browser, view.url)
+        page.get_by_text("status:", exact=False).wait_for(timeout=20_000)
+        start = view.state()
+        before = _steady_canvas(page, tmp_path / "urdf_p0.png")
+        view.set_p([0.8])
+        assert _wait_for(lambda: abs(float(view.state().p[0]) - 0.8) < 1e-3, 20.0), view.state()
+        page.get_by_text("p = +0.800 rad").wait_for(timeout=20_000)
+        after = _steady_canvas(page, tmp_path / "urdf_p08.png")
+        moved = np.linalg.norm(view.state().hand[:3, 3] - start.hand[:3, 3])
+        page.close()
+    box0, box1 = mesh_mask(before), mesh_mask(after)
+    changed = int((box0 ^ box1).sum())
+    print(f"box pixels {box0.sum()} → {box1.sum()}, changed {changed}; hand moved {moved:.2e} m")
+    assert box0.sum() > 300 and box1.sum() > 300
+    assert changed > 0.3 * min(box0.sum(), box1.sum())
+    assert arm_mask(before).sum() > 500  # the cylinders of the bodies without visuals
+    assert moved < 1e-3
+
+
 for _test in (
+    test_urdf_mesh_is_drawn_and_moves_with_its_joint,
     test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays,
     test_interactive_page_p_slider_and_hand_gizmo_drive_the_controller,
     test_live_page_shows_the_running_system,

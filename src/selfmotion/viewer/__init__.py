@@ -18,7 +18,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .errors import PortInUseError, RunFolderError, ViewerError, ViewerUnavailableError
+from .errors import (
+    PortInUseError,
+    RunFolderError,
+    ViewerError,
+    ViewerUnavailableError,
+    ViewerWarning,
+)
 from .run_folder import RecordedRun, load_run
 
 if TYPE_CHECKING:
@@ -38,6 +44,7 @@ __all__ = [
     "RunFolderError",
     "ViewerError",
     "ViewerUnavailableError",
+    "ViewerWarning",
     "load_run",
 ]
 

@@ -19,3 +19,8 @@ class PortInUseError(ViewerError, OSError):
 
 class RunFolderError(ViewerError):
     """A run folder lacks ``samples.csv`` or ``run.json``, or they do not describe one robot."""
+
+
+class ViewerWarning(UserWarning):
+    """The view draws less than it was given: a URDF mesh that did not load (its links are
+    drawn as capsules), a URDF whose links do not follow the chain."""

@@ -15,6 +15,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,6 +28,7 @@ from ..kinematics import Chain
 from ..lie import check_pose
 from .geometry import arm_points, camera_for, quaternion_wxyz, rotation_of_wxyz, up_rotation
 from .server import ArmScene, BackgroundServer, start_viser, stop_viser
+from .urdf_visual import load_urdf_visual
 
 #: Scene and readout redraws per second at most [Hz].
 DRAW_RATE_HZ = 30.0
@@ -95,8 +97,9 @@ def _fmt(values: FloatArray) -> str:
 
 class InteractiveServer(BackgroundServer):
     """The interactive view of ``robot`` on ``host:port`` (0: a free port); see the module
-    docstring.  ``theta0`` defaults to :func:`default_start`.  Use it as a context manager
-    or call :meth:`close`."""
+    docstring.  ``theta0`` defaults to :func:`default_start`; ``urdf``, the URDF ``robot``
+    was built from, draws its visual meshes (:mod:`~selfmotion.viewer.urdf_visual`).  Use it
+    as a context manager or call :meth:`close`."""
 
     def __init__(
         self,
@@ -107,10 +110,12 @@ class InteractiveServer(BackgroundServer):
         rate_hz: float = 60.0,  # [Hz]
         controller_options: ControllerOptions | None = None,
         arm_options: ArmOptions | None = None,
+        urdf: str | Path | None = None,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise InvalidInputError(f"rate_hz must be > 0 [Hz], got {rate_hz}")
         self.robot = robot
+        self.visual = None if urdf is None else load_urdf_visual(urdf, robot)
         self.k = max(robot.n - robot.m, 0)
         start = default_start(robot) if theta0 is None else robot.check_joints(theta0, "theta0")
         self._ctrl = Controller(robot, controller_options)
@@ -139,7 +144,9 @@ class InteractiveServer(BackgroundServer):
         up = up_rotation(robot)
         points = arm_points(robot, start) @ up.T
         floor = min(0.0, float(points[:, 2].min())) - 0.01
-        self.scene = ArmScene(self.server, robot, np.eye(4), start, floor, camera_for(points))
+        self.scene = ArmScene(
+            self.server, robot, np.eye(4), start, floor, camera_for(points), self.visual
+        )
         gui = self.server.gui
         gui.add_markdown(
             f"**{robot.name}** · n = {robot.n}, k = {self.k}: drag the gizmo (the hand goal) "

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import importlib
 import io
 import socket
 import threading
@@ -24,6 +25,8 @@ from .geometry import CameraView, arm_points, quaternion_wxyz, segment, up_rotat
 
 if TYPE_CHECKING:
     import viser
+
+    from .urdf_visual import UrdfVisual
 
 #: Colours (RGB 0–255): the tests look for them in the screenshots.
 ARM_RGB = (235, 120, 25)
@@ -89,6 +92,10 @@ class ArmScene:
     """The 3D scene of one robot: floor grid, base frame, links (cylinders between the joint
     origins), joints (spheres), the hand (frame and marker), its trail and the goal frame.
 
+    With ``visual`` (:func:`~selfmotion.viewer.urdf_visual.load_urdf_visual`), the URDF's
+    ``<visual>`` meshes are drawn by viser's ``ViserUrdf`` (geometry without a colour of its
+    own in the arm's orange), and a cylinder only for each body without one.
+
     Everything hangs under ``/robot``, a frame turned so that the first joint axis is up
     (:func:`~selfmotion.viewer.geometry.up_rotation`); poses given to :meth:`show` are in the
     robot's own world frame.
@@ -102,9 +109,15 @@ class ArmScene:
         theta: FloatArray,
         floor_z_m: float,
         camera: CameraView,
+        visual: UrdfVisual | None = None,
     ) -> None:
         self.server = server
         self.robot = robot
+        self.visual = visual if visual is not None and visual.has_meshes else None
+        # Body i (0…n) is segment i (arm_points i → i + 1); a body with a mesh needs no cylinder.
+        self._capsule = [True] * (robot.n + 1)
+        if self.visual is not None:
+            self._capsule = [not drawn for drawn in self.visual.bodies]
         self.up = up_rotation(robot)
         # No share button: it opens a tunnel through viser's public relay, not for a local view.
         server.gui.configure_theme(control_width="medium", show_share_button=False)
@@ -131,6 +144,7 @@ class ArmScene:
             wxyz=quaternion_wxyz(base[:3, :3]),
             position=base[:3, 3],
         )
+        self._meshes = self._add_meshes(server, self.visual)
         self._links = []
         self._joints = []
         for i in range(robot.n + 1):
@@ -145,7 +159,12 @@ class ArmScene:
             )
         for i in range(robot.n):
             self._joints.append(
-                scene.add_icosphere(f"/robot/joint{i + 1}", radius=JOINT_RADIUS_M, color=JOINT_RGB)
+                scene.add_icosphere(
+                    f"/robot/joint{i + 1}",
+                    radius=JOINT_RADIUS_M,
+                    color=JOINT_RGB,
+                    visible=self._capsule[i] or self._capsule[i + 1],
+                )
             )
         self._hand = scene.add_frame(
             "/robot/hand", axes_length=0.12, axes_radius=0.006, origin_radius=0.0
@@ -172,15 +191,23 @@ class ArmScene:
         server.initial_camera.up = (0.0, 0.0, 1.0)
         self.show(theta, None, np.zeros((0, 3)))
 
+    @property
+    def capsule_bodies(self) -> tuple[bool, ...]:
+        """Whether body i (i = 0…n: before joint 1, after joint i) is drawn as a cylinder
+        (True) or by its URDF visuals (False)."""
+        return tuple(self._capsule)
+
     def show(self, theta: FloatArray, goal: FloatArray | None, trail: FloatArray) -> None:
         """Draw the arm at joints θ, the goal pose (4×4; None or NaN hides it) and the hand's
         trail (P, 3) [m]."""
         points = arm_points(self.robot, theta)
         T = self.robot.fk(theta)
         with self.server.atomic():
+            if self._meshes is not None and self.visual is not None:
+                self._meshes.update_cfg(self.visual.configuration(theta))
             for i, link in enumerate(self._links):
                 seg = segment(points[i], points[i + 1])
-                if seg.length < 1e-6:
+                if seg.length < 1e-6 or not self._capsule[i]:
                     link.visible = False
                     continue
                 link.height = seg.length
@@ -202,6 +229,50 @@ class ArmScene:
             else:
                 segs = np.zeros((1, 2, 3), dtype=np.float32)
             self._trail.points = segs
+
+    @staticmethod
+    def _add_meshes(server: viser.ViserServer, visual: UrdfVisual | None) -> Any:
+        """viser's ``ViserUrdf`` of ``visual`` under ``/robot/urdf`` (the URDF root at W),
+        or None."""
+        if visual is None:
+            return None
+        from viser.extras import ViserUrdf
+
+        for geometry in visual.urdf.scene.geometry.values():
+            _make_matte(geometry)
+        server.scene.add_frame(
+            "/robot/urdf",
+            show_axes=False,
+            wxyz=quaternion_wxyz(visual.root_pose[:3, :3]),
+            position=visual.root_pose[:3, 3],
+        )
+        return ViserUrdf(server, visual.urdf, root_node_name="/robot/urdf", load_meshes=True)
+
+
+def _make_matte(geometry: Any) -> None:
+    """Give a trimesh geometry a non-metallic PBR material: glTF's default material is fully
+    metallic, which without an environment map (see :class:`ArmScene`) draws nearly black.
+
+    A geometry coloured by colours (its URDF ``<material>``) takes its most common face
+    colour, one without any the arm's orange; a textured one keeps its texture.
+    """
+    # Imported as Any: trimesh's functions carry no annotations (mypy --strict).
+    texture_visuals: Any = importlib.import_module("trimesh.visual").TextureVisuals
+    pbr_material: Any = importlib.import_module("trimesh.visual.material").PBRMaterial
+
+    if isinstance(geometry.visual, texture_visuals) and geometry.visual.material is not None:
+        material = geometry.visual.material.to_pbr()
+        material.metallicFactor = 0.0
+        geometry.visual.material = material
+        return
+    if geometry.visual.kind is None:
+        rgba = np.array([*ARM_RGB, 255], dtype=np.uint8)
+    else:
+        colours, counts = np.unique(geometry.visual.face_colors, axis=0, return_counts=True)
+        rgba = colours[int(np.argmax(counts))]
+    geometry.visual = texture_visuals(
+        material=pbr_material(baseColorFactor=rgba, metallicFactor=0.0, roughnessFactor=0.8)
+    )
 
 
 class BackgroundServer:
