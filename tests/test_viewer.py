@@ -609,6 +609,58 @@ def test_cli_interactive_with_bad_start_joints_exits_1(
     assert message in capsys.readouterr().err
 
 
+@needs_urdf_meshes
+def test_chain_ends_walk_from_the_root_to_the_branch(mesh_urdf: Path, tmp_path: Path) -> None:
+    """--urdf without --base/--tip: the root link and the end of the serial walk (the tool
+    frame here; the hand, above the fingers, for the benchmark Panda); a given base starts
+    the walk there; a root that branches at once names the links to choose from."""
+    from selfmotion.viewer import ViewerError
+    from selfmotion.viewer.urdf_visual import chain_ends
+
+    assert chain_ends(mesh_urdf) == ("link0", "tip")
+    assert chain_ends(mesh_urdf, "link2") == ("link2", "tip")
+    assert chain_ends(mesh_urdf, tip_link="link5") == ("link0", "link5")
+    panda = SHARED_ROBOTS / "panda" / "panda_arm_hand_formatted.urdf"
+    if panda.is_file():
+        assert chain_ends(panda) == ("panda_link0", "panda_hand")
+    branching = tmp_path / "branch.urdf"
+    branching.write_text(
+        '<robot name="b"><link name="base"/><link name="a"/><link name="b"/>'
+        '<joint name="ja" type="revolute"><parent link="base"/><child link="a"/>'
+        '<limit lower="-1" upper="1" velocity="1" effort="1"/></joint>'
+        '<joint name="jb" type="revolute"><parent link="base"/><child link="b"/>'
+        '<limit lower="-1" upper="1" velocity="1" effort="1"/></joint></robot>'
+    )
+    with pytest.raises(ViewerError, match=r"\['ja', 'jb'\] branch off.*--tip"):
+        chain_ends(branching)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--urdf", "a.urdf", "--robot", "panda"],
+        ["--robot", "panda", "--base", "link0"],
+        ["runs/x", "--tip", "link7"],
+    ],
+)
+def test_cli_urdf_is_one_source_and_base_tip_go_with_it(argv: list[str]) -> None:
+    """--urdf with another source, or --base/--tip without --urdf: exit 2."""
+    from selfmotion.viewer.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+
+
+@needs_urdf_meshes
+def test_cli_urdf_with_an_unknown_tip_exits_1(mesh_urdf: Path, capsys: Any) -> None:
+    """--tip naming no link of the URDF: exit 1, the link named on stderr, no server."""
+    from selfmotion.viewer.cli import main
+
+    assert main(["--urdf", str(mesh_urdf), "--tip", "nowhere", "--port", "0"]) == 1
+    assert "'nowhere' is not a link" in capsys.readouterr().err
+
+
 # ---------------------------------------------------------------------- in the browser
 # Colours are classified by hue: the arm is orange, the hand marker magenta (server.py).
 
@@ -855,8 +907,38 @@ def test_urdf_mesh_is_drawn_and_moves_with_its_joint(
     assert moved < 1e-3
 
 
+@needs_urdf_meshes
+def test_cli_urdf_page_p_slider_moves_p(browser: Any, mesh_urdf: Path, tmp_path: Path) -> None:
+    """``python -m selfmotion.viewer --urdf arm.urdf`` (base and tip found in the file) prints
+    its URL; on its page, typing 0.5 into the p slider's box brings the controller's p (the
+    page's readout) to +0.500 and its status to reached; the box's yellow is drawn; Ctrl-C
+    then exits 130."""
+    proc = _viewer_process("--urdf", str(mesh_urdf), "--port", "0")
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert "http://127.0.0.1:" in line, line
+        page = _open(browser, line.split()[2])
+        page.get_by_text("status:", exact=False).wait_for(timeout=30_000)
+        _set_number(page, 0, "0.5")
+        page.get_by_text("p = +0.500 rad").wait_for(timeout=30_000)
+        page.get_by_text("status: reached").wait_for(timeout=30_000)
+        img = _steady_canvas(page, tmp_path / "cli_urdf_p05.png")
+        page.close()
+        assert mesh_mask(img).sum() > 300 and arm_mask(img).sum() > 500
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 130, (out, err)
+        assert "Traceback" not in err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 for _test in (
     test_urdf_mesh_is_drawn_and_moves_with_its_joint,
+    test_cli_urdf_page_p_slider_moves_p,
     test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays,
     test_interactive_page_p_slider_and_hand_gizmo_drive_the_controller,
     test_live_page_shows_the_running_system,

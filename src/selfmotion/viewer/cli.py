@@ -3,10 +3,17 @@
 ```
 python -m selfmotion.viewer runs/e3                 # replay a run folder
 python -m selfmotion.viewer --robot panda           # drive the controller (a models name)
+python -m selfmotion.viewer --urdf arm.urdf         # drive a URDF robot, drawn with its meshes
+python -m selfmotion.viewer --urdf arm.urdf --base link0 --tip link7
 python -m selfmotion.viewer --live 3 --out runs/l3   # run an experiment as the multi-process
                                                     # system and watch it live
 python -m selfmotion.viewer runs/e3 --port 0        # a free port; --host to listen elsewhere
 ```
+
+``--urdf`` without ``--base``/``--tip`` takes the URDF's root link and walks down to where
+the serial chain branches or meets a gripper joint
+(:func:`~selfmotion.viewer.urdf_visual.chain_ends`); the URDF's ``<visual>`` meshes are
+drawn where they load, cylinders elsewhere (a warning names the mesh files that did not).
 
 The URL is printed as soon as the server listens.  The server runs until Ctrl-C (closing
 the browser tab does not stop it; a live run's page stays up after the run ends, showing its
@@ -52,6 +59,13 @@ def _parser() -> argparse.ArgumentParser:
         "--robot", choices=list(models.__all__), help="interactive: drive this built-in robot"
     )
     parser.add_argument(
+        "--urdf", type=Path, metavar="PATH", help="interactive: drive the robot of this URDF"
+    )
+    parser.add_argument("--base", metavar="LINK", help="--urdf: the chain's base link (root)")
+    parser.add_argument(
+        "--tip", metavar="LINK", help="--urdf: the chain's tip link (where the chain branches)"
+    )
+    parser.add_argument(
         "--theta0", type=float, nargs="+", metavar="RAD", help="interactive: start joints [rad]"
     )
     parser.add_argument(
@@ -69,13 +83,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the view for ``argv`` (default ``sys.argv[1:]``) until Ctrl-C; the exit status."""
     parser = _parser()
     args = parser.parse_args(argv)
-    given = [args.run_dir is not None, args.robot is not None, args.live is not None]
-    if sum(given) != 1:
-        parser.error("give one of: a run folder, --robot NAME, --live EXPERIMENT")
+    sources = (args.run_dir, args.robot, args.urdf, args.live)
+    if sum(source is not None for source in sources) != 1:
+        parser.error("give one of: a run folder, --robot NAME, --urdf PATH, --live EXPERIMENT")
     if (args.live is None) != (args.out is None):
         parser.error("--live EXPERIMENT goes with --out DIR")
-    if args.theta0 is not None and args.robot is None:
-        parser.error("--theta0 goes with --robot")
+    if args.theta0 is not None and args.robot is None and args.urdf is None:
+        parser.error("--theta0 goes with --robot or --urdf")
+    if (args.base is not None or args.tip is not None) and args.urdf is None:
+        parser.error("--base and --tip go with --urdf")
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
@@ -119,8 +135,15 @@ def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer | LiveS
         return ReplayServer(load_run(args.run_dir), host=args.host, port=args.port)
     from .interactive import InteractiveServer
 
-    robot = getattr(models, args.robot)()
+    if args.urdf is not None:
+        from ..kinematics import Chain
+        from .urdf_visual import chain_ends
+
+        base, tip = chain_ends(args.urdf, args.base, args.tip)
+        robot = Chain.from_urdf(args.urdf, base, tip)
+    else:
+        robot = getattr(models, args.robot)()
     theta0 = None if args.theta0 is None else np.array(args.theta0)
     if theta0 is not None and theta0.shape != (robot.n,):
         raise ViewerError(f"--theta0: {robot.name} has {robot.n} joints, got {theta0.size} values")
-    return InteractiveServer(robot, theta0, host=args.host, port=args.port)
+    return InteractiveServer(robot, theta0, host=args.host, port=args.port, urdf=args.urdf)

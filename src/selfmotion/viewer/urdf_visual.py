@@ -248,3 +248,60 @@ def _root_pose(visual: UrdfVisual, robot: Chain) -> FloatArray | None:
         if max(float(np.abs(U[i] - W @ R[i]).max()) for i in range(robot.n)) > FRAME_TOLERANCE:
             return None
     return W
+
+
+def chain_ends(
+    path: str | Path, base_link: str | None = None, tip_link: str | None = None
+) -> tuple[str, str]:
+    """``(base_link, tip_link)`` for ``Chain.from_urdf`` when not both are given.
+
+    The base defaults to the URDF's root link (the one no joint has as child).  The tip
+    defaults to where the walk down from the base stops: at a link with no child joint, with
+    two or more (a branch: a gripper's fingers, a robot's other limbs), or whose one child
+    joint is a gripper joint (:data:`selfmotion.kinematics.urdf.GRIPPER_WORDS`).  For the
+    Panda with its hand, ``panda_link0`` → ``panda_hand``.  Raises :class:`ViewerError` when
+    the file is not a URDF, or the walk meets no movable joint (name the links yourself).
+    """
+    import xml.etree.ElementTree as ET
+
+    from ..kinematics.urdf import GRIPPER_WORDS
+
+    file = Path(path)
+    try:
+        root = ET.parse(file).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise ViewerError(f"cannot read URDF {str(file)!r}: {exc}") from exc
+    links = [str(link.get("name")) for link in root.findall("link")]
+    children: dict[str, list[ET.Element]] = {}
+    has_parent: set[str] = set()
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            continue
+        children.setdefault(str(parent.get("link")), []).append(joint)
+        has_parent.add(str(child.get("link")))
+    if base_link is None:
+        roots = [name for name in links if name not in has_parent]
+        if len(roots) != 1:
+            raise ViewerError(f"{file}: {len(roots)} root links {roots}; give --base LINK")
+        base_link = roots[0]
+    if tip_link is not None:
+        return base_link, tip_link
+    link, movable, seen = base_link, 0, {base_link}
+    while len(children.get(link, [])) == 1:
+        joint = children[link][0]
+        child = joint.find("child")
+        name = "" if child is None else str(child.get("link"))
+        words = f"{joint.get('name', '')} {name}".lower()
+        if any(w in words for w in GRIPPER_WORDS) or name in seen:
+            break
+        movable += joint.get("type") != "fixed"
+        link = name
+        seen.add(link)
+    if movable == 0:
+        below = [str(j.get("name")) for j in children.get(link, [])]
+        raise ViewerError(
+            f"{file}: no serial chain of movable joints starts at {base_link!r} (at {link!r} the "
+            f"joints {below} branch off); give --base LINK and --tip LINK (links: {links})"
+        )
+    return base_link, link
