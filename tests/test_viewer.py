@@ -392,6 +392,115 @@ def test_interactive_server_draws_urdf_meshes_and_capsules_for_the_rest(
         assert all(view.scene.capsule_bodies) and view.state().error == ""
 
 
+# ---------------------------------------------------------------------- obstacles, paths
+
+SCENE_TOML = """
+[[box]]
+size = [0.2, 0.3, 0.4]
+position = [0.5, 0.0, 0.2]
+rpy = [0.0, 0.0, 0.3]
+
+[[sphere]]
+radius = 0.1
+center = [0.4, 0.3, 0.5]
+
+[[capsule]]
+p0 = [0.3, -0.4, 0.0]
+p1 = [0.3, -0.4, 0.6]
+radius = 0.05
+"""
+
+SCENE_JSON = """{"box": [{"size": [0.2, 0.3, 0.4], "position": [0.5, 0.0, 0.2],
+"rpy": [0, 0, 0.3]}], "sphere": [{"radius": 0.1, "center": [0.4, 0.3, 0.5]}],
+"capsule": [{"p0": [0.3, -0.4, 0.0], "p1": [0.3, -0.4, 0.6], "radius": 0.05}]}"""
+
+
+@pytest.mark.parametrize("suffix, text", [(".toml", SCENE_TOML), (".json", SCENE_JSON)])
+def test_scene_file_gives_the_scene_it_describes(tmp_path: Path, suffix: str, text: str) -> None:
+    """A TOML or JSON scene file gives one box (turned 0.3 rad about z), one sphere and one
+    capsule: the signed distances from random points equal those of the same Scene built in
+    Python (so size, pose, radius and end points all came through)."""
+    from selfmotion.collision import Box, Capsule, Scene, Sphere
+    from selfmotion.viewer.scene_file import load_scene_file
+
+    path = tmp_path / f"scene{suffix}"
+    path.write_text(text)
+    scene = load_scene_file(path)
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("z", 0.3).as_matrix()
+    pose[:3, 3] = [0.5, 0.0, 0.2]
+    expected = Scene(
+        boxes=[Box([0.2, 0.3, 0.4], pose)],
+        spheres=[Sphere(0.1, [0.4, 0.3, 0.5])],
+        capsules=[Capsule([0.3, -0.4, 0.0], [0.3, -0.4, 0.6], 0.05)],
+    )
+    points = np.random.default_rng(6).uniform(-1.0, 1.0, size=(200, 3))
+    gap = np.abs(scene.point_distances(points) - expected.point_distances(points)).max()
+    print(f"{suffix}: {scene.size} obstacles, largest distance difference {gap:.1e} m")
+    assert scene.size == 3 and gap < 1e-12
+
+
+@pytest.mark.parametrize(
+    "name, text, message",
+    [
+        ("s.toml", "[[cone]]\nradius = 1.0\n", r"unknown key\(s\) \['cone'\]"),
+        ("s.toml", "[[sphere]]\nradius = 0.1\n", r"sphere\[0\]: missing \['center'\]"),
+        ("s.toml", "[[box]]\nsize = [0.1, -0.2, 0.3]\nposition = [0, 0, 0]\n", r"box\[0\].*> 0"),
+        ("s.json", '{"sphere": [{"radius": "big", "center": [0, 0, 0]}]}', r"radius: expected a"),
+        (
+            "s.json",
+            '{"sphere": [{"radius": 0.1, "center": [0, 0]}]}',
+            r"center: expected a list of 3",
+        ),
+        ("s.json", '{"capsule": {"p0": [0, 0, 0]}}', "expected a list of tables"),
+        ("s.json", "{not json", "not valid JSON"),
+        ("s.yaml", "box: []", r"\.toml or \.json"),
+    ],
+)
+def test_scene_file_errors_name_the_entry(
+    tmp_path: Path, name: str, text: str, message: str
+) -> None:
+    """Unknown shapes, missing keys, bad values and unknown formats raise SceneFileError
+    saying which entry and what was expected."""
+    from selfmotion.viewer.scene_file import SceneFileError, load_scene_file
+
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(SceneFileError, match=message) as info:
+        load_scene_file(path)
+    print(info.value)
+
+
+def test_path_poses_of_a_plan_are_its_hand_poses_and_bad_paths_are_refused() -> None:
+    """A PathPlan's path is T(θ) along its joint path; an array of poses passes through;
+    an empty path or a matrix that is not a pose raises InvalidInputError."""
+    from selfmotion.plan import PathPlan
+    from selfmotion.viewer.obstacles import path_poses
+
+    robot = sm.models.panda()
+    theta = robot.random_configurations(7, np.random.default_rng(7))
+    plan = PathPlan(theta, np.zeros((7, 1)), np.zeros(7, dtype=int), (), {}, {}, True)
+    assert np.allclose(path_poses(robot, plan), robot.fk(theta))
+    poses = robot.fk(theta)
+    assert np.array_equal(path_poses(robot, poses), poses)
+    with pytest.raises(sm.InvalidInputError, match="at least one pose"):
+        path_poses(robot, np.zeros((0, 4, 4)))
+    bad = poses.copy()
+    bad[3, :3, :3] *= 2.0
+    with pytest.raises(sm.InvalidInputError, match=r"path\[3\]"):
+        path_poses(robot, bad)
+
+
+def test_cli_with_a_bad_scene_file_exits_1(tmp_path: Path, capsys: Any) -> None:
+    """--scene naming a file with an unknown shape: exit 1, the reason on stderr."""
+    from selfmotion.viewer.cli import main
+
+    (tmp_path / "s.toml").write_text("[[cone]]\n")
+    argv = ["--robot", "panda", "--scene", str(tmp_path / "s.toml"), "--port", "0"]
+    assert main(argv) == 1
+    assert "cone" in capsys.readouterr().err
+
+
 # ---------------------------------------------------------------------- run folders
 
 
@@ -912,8 +1021,10 @@ def test_cli_urdf_page_p_slider_moves_p(browser: Any, mesh_urdf: Path, tmp_path:
     """``python -m selfmotion.viewer --urdf arm.urdf`` (base and tip found in the file) prints
     its URL; on its page, typing 0.5 into the p slider's box brings the controller's p (the
     page's readout) to +0.500 and its status to reached; the box's yellow is drawn; Ctrl-C
-    then exits 130."""
-    proc = _viewer_process("--urdf", str(mesh_urdf), "--port", "0")
+    then exits 130.  ``--scene`` draws its sphere (the obstacles' blue)."""
+    scene = tmp_path / "scene.json"
+    scene.write_text('{"sphere": [{"radius": 0.1, "center": [0.0, 0.45, 0.3]}]}')
+    proc = _viewer_process("--urdf", str(mesh_urdf), "--scene", str(scene), "--port", "0")
     try:
         assert proc.stdout is not None
         line = proc.stdout.readline()
@@ -925,7 +1036,14 @@ def test_cli_urdf_page_p_slider_moves_p(browser: Any, mesh_urdf: Path, tmp_path:
         page.get_by_text("status: reached").wait_for(timeout=30_000)
         img = _steady_canvas(page, tmp_path / "cli_urdf_p05.png")
         page.close()
+        print(
+            "box, arm, obstacle pixels:",
+            mesh_mask(img).sum(),
+            arm_mask(img).sum(),
+            obstacle_mask(img).sum(),
+        )
         assert mesh_mask(img).sum() > 300 and arm_mask(img).sum() > 500
+        assert obstacle_mask(img).sum() > 1000
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 130, (out, err)
@@ -936,8 +1054,68 @@ def test_cli_urdf_page_p_slider_moves_p(browser: Any, mesh_urdf: Path, tmp_path:
             proc.wait()
 
 
+def obstacle_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of the obstacles' blue (OBSTACLE_RGB, hue ≈ 215°; 205–228°, saturated)."""
+    hue, sat, val = _hsv(img)
+    return (hue > 205) & (hue < 228) & (sat > 0.35) & (val > 0.4)
+
+
+def path_mask(img: np.ndarray) -> np.ndarray:
+    """Pixels of the planned path's violet (PATH_RGB, hue ≈ 266°; 255–280°)."""
+    hue, sat, val = _hsv(img)
+    return (hue > 255) & (hue < 280) & (sat > 0.4) & (val > 0.3)
+
+
+def test_replay_page_draws_obstacles_and_the_planned_path(
+    browser: Any, e3_run: Path, tmp_path: Path
+) -> None:
+    """On the experiment-3 replay page, set_obstacles adds a box (beside the arm, between
+    its base and its hand), a sphere and a capsule: the obstacles' blue goes from a few
+    pixels (frame axes) to 20 times as many; set_path draws a circle of hand poses as a
+    violet polyline; set_obstacles(None) takes the blue away again."""
+    from selfmotion.collision import Box, Capsule, Scene, Sphere
+    from selfmotion.viewer import ReplayServer
+
+    run = load_run(e3_run)
+    points = arm_points(run.robot, run.theta[0])
+    middle = (points[0] + points[-1]) / 2.0
+    pose = np.eye(4)
+    pose[:3, 3] = middle
+    scene = Scene(
+        boxes=[Box([0.25, 0.25, 0.25], pose)],
+        spheres=[Sphere(0.08, points[-1] + [0.0, 0.0, 0.3])],
+        capsules=[Capsule(points[0], points[0] + [0.3, 0.0, 0.0], 0.04)],
+    )
+    # Experiment 3 holds the hand: the path is a circle of 0.2 m about it instead.
+    angles = np.linspace(0.0, 2.0 * np.pi, 60)
+    path = np.repeat(run.hand[:1], len(angles), axis=0)
+    path[:, :3, 3] += 0.2 * np.stack([np.cos(angles), np.sin(angles), 0.0 * angles], axis=1)
+    with ReplayServer(run, port=0) as view:
+        page = _open(browser, view.url)
+        page.get_by_text("t = 0.00 s").wait_for(timeout=20_000)
+        bare = _steady_canvas(page, tmp_path / "no_obstacles.png")
+        view.set_obstacles(scene)
+        view.set_path(path)
+        shown = _steady_canvas(page, tmp_path / "obstacles.png")
+        view.set_obstacles(None)
+        removed = _steady_canvas(page, tmp_path / "obstacles_removed.png")
+        page.close()
+    counts = [int(obstacle_mask(img).sum()) for img in (bare, shown, removed)]
+    paths = [int(path_mask(img).sum()) for img in (bare, shown)]
+    print(
+        f"obstacle pixels: bare {counts[0]}, shown {counts[1]}, removed {counts[2]}; "
+        f"path pixels: {paths[0]} → {paths[1]}"
+    )
+    # The bare scene has a little of that blue: the z axes of the base and hand frames.
+    assert counts[1] > 2000 and counts[1] > 20 * counts[0]
+    assert abs(counts[2] - counts[0]) <= 0.01 * counts[1]
+    assert paths[1] > 200 and paths[1] > 10 * max(paths[0], 1)
+    assert arm_mask(shown).sum() > 1000  # the arm is still in view
+
+
 for _test in (
     test_urdf_mesh_is_drawn_and_moves_with_its_joint,
+    test_replay_page_draws_obstacles_and_the_planned_path,
     test_cli_urdf_page_p_slider_moves_p,
     test_replay_page_draws_the_arm_and_the_elbow_moves_while_the_hand_stays,
     test_interactive_page_p_slider_and_hand_gizmo_drive_the_controller,

@@ -8,12 +8,16 @@ python -m selfmotion.viewer --urdf arm.urdf --base link0 --tip link7
 python -m selfmotion.viewer --live 3 --out runs/l3   # run an experiment as the multi-process
                                                     # system and watch it live
 python -m selfmotion.viewer runs/e3 --port 0        # a free port; --host to listen elsewhere
+python -m selfmotion.viewer runs/e3 --scene obstacles.toml   # with boxes, spheres, capsules
 ```
 
 ``--urdf`` without ``--base``/``--tip`` takes the URDF's root link and walks down to where
 the serial chain branches or meets a gripper joint
 (:func:`~selfmotion.viewer.urdf_visual.chain_ends`); the URDF's ``<visual>`` meshes are
 drawn where they load, cylinders elsewhere (a warning names the mesh files that did not).
+
+``--scene FILE`` draws obstacles (boxes, spheres, capsules) from a TOML or JSON file in any
+mode; the format is in :mod:`selfmotion.viewer.scene_file`.
 
 The URL is printed as soon as the server listens.  The server runs until Ctrl-C (closing
 the browser tab does not stop it; a live run's page stays up after the run ends, showing its
@@ -74,6 +78,12 @@ def _parser() -> argparse.ArgumentParser:
         help="run an experiment (1-5 or a TOML file) as the multi-process system, shown live",
     )
     parser.add_argument("--out", type=Path, help="--live: the run folder (samples.csv, ...)")
+    parser.add_argument(
+        "--scene",
+        type=Path,
+        metavar="FILE",
+        help="obstacles to draw: a TOML or JSON file of box, sphere, capsule entries [m, rad]",
+    )
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
     parser.add_argument("--port", type=int, default=8080, help="port (8080; 0: any free port)")
     return parser
@@ -123,16 +133,23 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer | LiveServer:
+    obstacles = None
+    if args.scene is not None:
+        from .scene_file import load_scene_file
+
+        obstacles = load_scene_file(args.scene)
     if args.live is not None:
         from ..experiment_file import load_experiment
         from .live import LiveServer
 
-        return LiveServer(load_experiment(args.live), host=args.host, port=args.port)
+        spec = load_experiment(args.live)
+        return LiveServer(spec, host=args.host, port=args.port, obstacles=obstacles)
     if args.run_dir is not None:
         from .replay import ReplayServer
         from .run_folder import load_run
 
-        return ReplayServer(load_run(args.run_dir), host=args.host, port=args.port)
+        run = load_run(args.run_dir)
+        return ReplayServer(run, host=args.host, port=args.port, obstacles=obstacles)
     from .interactive import InteractiveServer
 
     if args.urdf is not None:
@@ -146,4 +163,6 @@ def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer | LiveS
     theta0 = None if args.theta0 is None else np.array(args.theta0)
     if theta0 is not None and theta0.shape != (robot.n,):
         raise ViewerError(f"--theta0: {robot.name} has {robot.n} joints, got {theta0.size} values")
-    return InteractiveServer(robot, theta0, host=args.host, port=args.port, urdf=args.urdf)
+    return InteractiveServer(
+        robot, theta0, host=args.host, port=args.port, urdf=args.urdf, obstacles=obstacles
+    )

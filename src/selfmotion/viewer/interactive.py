@@ -22,6 +22,7 @@ import numpy as np
 
 from .._validate import FloatArray
 from ..arm import ArmOptions, SimulatedArm
+from ..collision import Scene
 from ..control import ArmGoal, Controller, ControllerOptions
 from ..errors import InvalidInputError, SelfMotionError
 from ..kinematics import Chain
@@ -98,8 +99,9 @@ def _fmt(values: FloatArray) -> str:
 class InteractiveServer(BackgroundServer):
     """The interactive view of ``robot`` on ``host:port`` (0: a free port); see the module
     docstring.  ``theta0`` defaults to :func:`default_start`; ``urdf``, the URDF ``robot``
-    was built from, draws its visual meshes (:mod:`~selfmotion.viewer.urdf_visual`).  Use it
-    as a context manager or call :meth:`close`."""
+    was built from, draws its visual meshes (:mod:`~selfmotion.viewer.urdf_visual`);
+    ``obstacles`` and ``path`` as for :class:`~selfmotion.viewer.ReplayServer`.  Use it as a
+    context manager or call :meth:`close`."""
 
     def __init__(
         self,
@@ -111,6 +113,8 @@ class InteractiveServer(BackgroundServer):
         controller_options: ControllerOptions | None = None,
         arm_options: ArmOptions | None = None,
         urdf: str | Path | None = None,
+        obstacles: Scene | None = None,
+        path: Any = None,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise InvalidInputError(f"rate_hz must be > 0 [Hz], got {rate_hz}")
@@ -132,6 +136,8 @@ class InteractiveServer(BackgroundServer):
         self.server = start_viser(host, port, f"selfmotion · {robot.name} (interactive)")
         try:
             self._build(start)
+            self.scene.show_obstacles(obstacles)
+            self.scene.show_path(path)
         except BaseException:
             stop_viser(self.server)
             raise

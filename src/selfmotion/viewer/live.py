@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from .._validate import FloatArray
+from ..collision import Scene
 from ..experiment_file import ExperimentSpec, base_rotation
 from ..runtime import RecordReader, RunOutcome, SeqlockRecord, StartedSystem, run_processes
 from ..runtime.layout import GOAL, STATE, system_layouts
@@ -46,9 +47,16 @@ class LiveState:
 
 
 class LiveServer:
-    """The page of a live run of ``spec`` on ``host:port`` (0: a free port)."""
+    """The page of a live run of ``spec`` on ``host:port`` (0: a free port), with
+    ``obstacles`` (a :class:`~selfmotion.collision.Scene`) if given."""
 
-    def __init__(self, spec: ExperimentSpec, host: str = "127.0.0.1", port: int = 8080) -> None:
+    def __init__(
+        self,
+        spec: ExperimentSpec,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        obstacles: Scene | None = None,
+    ) -> None:
         self.spec = spec
         robot = spec.robot
         self.k = max(robot.n - robot.m, 0)
@@ -67,6 +75,7 @@ class LiveServer:
             points = arm_points(robot, spec.theta0) @ up_rotation(robot).T
             floor = min(0.0, float(points[:, 2].min())) - 0.01
             self.scene = ArmScene(self.server, robot, base, spec.theta0, floor, camera_for(points))
+            self.scene.show_obstacles(obstacles)
             self.server.gui.add_markdown(f"**{spec.name}** · {robot.name} · live")
             self._readout = self.server.gui.add_markdown("waiting for the system to start …")
         except BaseException:

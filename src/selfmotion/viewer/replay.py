@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import FloatArray
+from ..collision import Scene
 from .geometry import arm_points, camera_for, up_rotation
 from .run_folder import RecordedRun
 from .server import ArmScene, BackgroundServer, start_viser, stop_viser
@@ -45,9 +46,18 @@ def _fmt(values: FloatArray) -> str:
 
 class ReplayServer(BackgroundServer):
     """A viser server replaying ``run`` on ``host:port`` (0: a free port); see the module
-    docstring.  Use it as a context manager or call :meth:`close`."""
+    docstring.  ``obstacles`` (a :class:`~selfmotion.collision.Scene`) and ``path`` (hand
+    poses (N, 4, 4) or a :class:`~selfmotion.plan.PathPlan`) are drawn with the arm.  Use it
+    as a context manager or call :meth:`close`."""
 
-    def __init__(self, run: RecordedRun, host: str = "127.0.0.1", port: int = 8080) -> None:
+    def __init__(
+        self,
+        run: RecordedRun,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        obstacles: Scene | None = None,
+        path: Any = None,
+    ) -> None:
         self.run = run
         self._lock = threading.RLock()
         self._closed = threading.Event()
@@ -58,6 +68,8 @@ class ReplayServer(BackgroundServer):
         self.server = start_viser(host, port, f"selfmotion · {run.name}")
         try:
             self._build()
+            self.scene.show_obstacles(obstacles)
+            self.scene.show_path(path)
         except BaseException:
             stop_viser(self.server)
             raise

@@ -19,9 +19,12 @@ from typing import TYPE_CHECKING, Any, Self
 import numpy as np
 
 from .._validate import FloatArray
+from ..collision import Scene
+from ..errors import InvalidInputError
 from ..kinematics import Chain
 from .errors import PortInUseError, ViewerError, ViewerUnavailableError
 from .geometry import CameraView, arm_points, quaternion_wxyz, segment, up_rotation
+from .obstacles import draw_obstacles, draw_path, path_poses
 
 if TYPE_CHECKING:
     import viser
@@ -145,6 +148,8 @@ class ArmScene:
             position=base[:3, 3],
         )
         self._meshes = self._add_meshes(server, self.visual)
+        self._obstacles: list[Any] = []
+        self._path: list[Any] = []
         self._links = []
         self._joints = []
         for i in range(robot.n + 1):
@@ -190,6 +195,31 @@ class ArmScene:
         server.initial_camera.look_at = np.asarray(camera.look_at, dtype=np.float64)
         server.initial_camera.up = (0.0, 0.0, 1.0)
         self.show(theta, None, np.zeros((0, 3)))
+
+    def show_obstacles(self, obstacles: Scene | None) -> None:
+        """Draw ``obstacles`` (a :class:`~selfmotion.collision.Scene` in the robot's world
+        frame) in place of those drawn before; None removes them."""
+        if obstacles is not None and not isinstance(obstacles, Scene):
+            raise InvalidInputError(
+                f"obstacles: expected a selfmotion.collision.Scene, got {type(obstacles).__name__}"
+            )
+        with self.server.atomic():
+            for handle in self._obstacles:
+                handle.remove()
+            self._obstacles = (
+                []
+                if obstacles is None
+                else draw_obstacles(self.server, obstacles, "/robot/obstacles")
+            )
+
+    def show_path(self, path: Any) -> None:
+        """Draw a planned path (:func:`~selfmotion.viewer.obstacles.path_poses`: (N, 4, 4)
+        hand poses or a PathPlan) in place of the one drawn before; None removes it."""
+        poses = None if path is None else path_poses(self.robot, path)
+        with self.server.atomic():
+            for handle in self._path:
+                handle.remove()
+            self._path = [] if poses is None else draw_path(self.server, poses, "/robot/path")
 
     @property
     def capsule_bodies(self) -> tuple[bool, ...]:
@@ -277,11 +307,22 @@ def _make_matte(geometry: Any) -> None:
 
 class BackgroundServer:
     """A viser ``server`` with one background ``_worker`` thread that runs until ``_closed`` is
-    set: :meth:`close` stops the thread, then the server (idempotent); a context manager."""
+    set: :meth:`close` stops the thread, then the server (idempotent); a context manager.
+    Its ``scene`` shows obstacles and a planned path on request."""
 
     server: viser.ViserServer
+    scene: ArmScene
     _closed: threading.Event
     _worker: threading.Thread
+
+    def set_obstacles(self, obstacles: Scene | None) -> None:
+        """Show ``obstacles`` (a :class:`~selfmotion.collision.Scene`; None: none)."""
+        self.scene.show_obstacles(obstacles)
+
+    def set_path(self, path: Any) -> None:
+        """Show a planned path: (N, 4, 4) hand poses or a :class:`~selfmotion.plan.PathPlan`
+        (None: none)."""
+        self.scene.show_path(path)
 
     def close(self) -> None:
         """Stop the background thread and the server."""
