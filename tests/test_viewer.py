@@ -682,6 +682,29 @@ def test_cli_prints_url_serves_and_exits_130_on_ctrl_c(e3_run: Path) -> None:
             proc.wait()
 
 
+@needs_viser
+def test_replay_start_up_imports_no_numba(e3_run: Path) -> None:
+    """Reading a run folder and starting its replay server leave numba unimported: the
+    compiled fk kernel's "auto" backend imports it (about 3 s, half the start-up budget) even
+    for a batch, so the viewer asks for NumPy fk."""
+    code = (
+        "import sys; from selfmotion.viewer.cli import main; "
+        "from selfmotion.viewer.replay import ReplayServer; "
+        "from selfmotion.viewer.run_folder import load_run; "
+        f"ReplayServer(load_run({str(e3_run)!r}), port=0).close(); "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'numba'))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(SRC)},
+        check=True,
+        timeout=120,
+    )
+    assert out.stdout.strip() == "[]", out.stdout
+
+
 @pytest.mark.parametrize(
     "argv",
     [[], ["runs/x", "--robot", "panda"], ["--live", "3"], ["--robot", "panda", "--out", "x"]],
@@ -1113,7 +1136,68 @@ def test_replay_page_draws_obstacles_and_the_planned_path(
     assert arm_mask(shown).sum() > 1000  # the arm is still in view
 
 
+def _first_line(proc: subprocess.Popen[str], timeout_s: float) -> str:
+    """The first line ``proc`` prints, or "" after ``timeout_s`` (it does not block longer)."""
+    import selectors
+
+    assert proc.stdout is not None
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        if not sel.select(timeout_s):
+            return ""
+    return proc.stdout.readline()
+
+
+def test_selfmotion_view_prints_its_url_and_outlives_the_browser(
+    browser: Any, e3_run: Path, tmp_path: Path
+) -> None:
+    """``selfmotion view RUN_DIR`` (the top-level command) prints its URL (3 s on an idle
+    machine; printed here, with 60 s allowed); a Chromium of its own opens the replay page,
+    then quits; the server still answers HTTP afterwards and serves a new page at the same
+    URL; SIGINT then stops it with status 130 and no traceback."""
+    import urllib.request
+
+    code = "import sys; from selfmotion.cli import main; sys.exit(main())"
+    t0 = time.monotonic()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "view", str(e3_run), "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(SRC)},
+    )
+    try:
+        line = _first_line(proc, 60.0)
+        print(f"URL after {time.monotonic() - t0:.2f} s: {line.strip()}")
+        assert line.startswith("selfmotion view: http://127.0.0.1:"), line
+        url = line.split()[2]
+        own = browser.browser_type.launch(
+            executable_path=CHROMIUM,
+            args=["--headless=new", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
+        )
+        page = _open(own, url)
+        page.get_by_text("t = 0.00 s").wait_for(timeout=30_000)
+        own.close()  # the whole browser goes away, its websocket with it
+        time.sleep(1.0)
+        assert proc.poll() is None, proc.communicate()
+        with urllib.request.urlopen(url, timeout=30) as answer:
+            assert answer.status == 200 and b"<html" in answer.read().lower()
+        page = _open(browser, url)
+        page.get_by_text("t = 0.00 s").wait_for(timeout=30_000)
+        page.close()
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 130, (out, err)
+        assert "Traceback" not in err and "stopped" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 for _test in (
+    test_selfmotion_view_prints_its_url_and_outlives_the_browser,
     test_urdf_mesh_is_drawn_and_moves_with_its_joint,
     test_replay_page_draws_obstacles_and_the_planned_path,
     test_cli_urdf_page_p_slider_moves_p,

@@ -127,7 +127,7 @@ def load_run(path: str | Path) -> RecordedRun:
         samples=samples,
         time=time,
         theta=theta,
-        hand=robot.fk(theta),
+        hand=robot.fk(theta, backend="numpy"),  # a batch; "auto" would load numba first
         goal=goal,
         p=p,
         goal_p=samples.vector("goal_p"),

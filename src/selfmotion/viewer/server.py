@@ -231,7 +231,7 @@ class ArmScene:
         """Draw the arm at joints θ, the goal pose (4×4; None or NaN hides it) and the hand's
         trail (P, 3) [m]."""
         points = arm_points(self.robot, theta)
-        T = self.robot.fk(theta)
+        T = self.robot.fk(theta, backend="numpy")  # no numba import (start-up time)
         with self.server.atomic():
             if self._meshes is not None and self.visual is not None:
                 self._meshes.update_cfg(self.visual.configuration(theta))
