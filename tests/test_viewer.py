@@ -471,6 +471,17 @@ def test_scene_file_errors_name_the_entry(
     print(info.value)
 
 
+def test_readme_scene_example_is_a_valid_scene_file(tmp_path: Path) -> None:
+    """The README's ```toml scene example (section "The browser view") loads: 3 obstacles."""
+    from selfmotion.viewer.scene_file import load_scene_file
+
+    text = (SRC.parent / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("### The browser view") :]
+    block = section[section.index("```toml\n") + len("```toml\n") :]
+    (tmp_path / "readme.toml").write_text(block[: block.index("```")])
+    assert load_scene_file(tmp_path / "readme.toml").size == 3
+
+
 def test_path_poses_of_a_plan_are_its_hand_poses_and_bad_paths_are_refused() -> None:
     """A PathPlan's path is T(θ) along its joint path; an array of poses passes through;
     an empty path or a matrix that is not a pose raises InvalidInputError."""
