@@ -50,7 +50,8 @@ def path_poses(robot: Chain, path: Any) -> FloatArray:
 
 
 def draw_obstacles(server: viser.ViserServer, scene: Scene, root: str) -> list[Any]:
-    """Add ``scene``'s shapes under ``root``; their handles."""
+    """Add ``scene``'s shapes under ``root``; their handles, the root's first (removing it
+    removes them all)."""
     add = server.scene
     style: dict[str, Any] = {"color": OBSTACLE_RGB, "opacity": OBSTACLE_OPACITY}
     handles: list[Any] = [add.add_frame(root, show_axes=False)]
@@ -94,7 +95,7 @@ def draw_obstacles(server: viser.ViserServer, scene: Scene, root: str) -> list[A
 
 def draw_path(server: viser.ViserServer, poses: FloatArray, root: str) -> list[Any]:
     """Add the polyline through the positions of ``poses`` (N, 4, 4) and frames at up to
-    :data:`PATH_FRAMES` of them under ``root``; their handles."""
+    :data:`PATH_FRAMES` of them under ``root``; their handles, the root's first."""
     add = server.scene
     handles: list[Any] = [add.add_frame(root, show_axes=False)]
     points = poses[:, :3, 3]

@@ -204,8 +204,8 @@ class ArmScene:
                 f"obstacles: expected a selfmotion.collision.Scene, got {type(obstacles).__name__}"
             )
         with self.server.atomic():
-            for handle in self._obstacles:
-                handle.remove()
+            if self._obstacles:
+                self._obstacles[0].remove()  # the root node: its children go with it
             self._obstacles = (
                 []
                 if obstacles is None
@@ -217,8 +217,8 @@ class ArmScene:
         hand poses or a PathPlan) in place of the one drawn before; None removes it."""
         poses = None if path is None else path_poses(self.robot, path)
         with self.server.atomic():
-            for handle in self._path:
-                handle.remove()
+            if self._path:
+                self._path[0].remove()
             self._path = [] if poses is None else draw_path(self.server, poses, "/robot/path")
 
     @property
