@@ -551,6 +551,63 @@ def test_load_run_says_what_is_missing(e3_run: Path, tmp_path: Path) -> None:
         load_run(tmp_path)
 
 
+@pytest.fixture(scope="module")
+def urdf_run(mesh_urdf: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A lock-step run folder of an experiment file whose robot is the mesh URDF (1 s, p to
+    0.3 with the hand held)."""
+    folder = tmp_path_factory.mktemp("urdf_experiment")
+    for name in ("arm.urdf", "forearm.stl"):
+        (folder / name).write_bytes((mesh_urdf.parent / name).read_bytes())
+    theta0 = ", ".join(map(str, KNOWN_STARTS["panda"]))
+    (folder / "swing.toml").write_text(
+        'name = "urdf_swing"\n'
+        'robot = { urdf = "arm.urdf", base_link = "link0", tip_link = "tip" }\n'
+        f"theta0 = [{theta0}]\nduration_s = 1.0\n"
+        "[[goals]]\nt = 0.0\ndx = [0, 0, 0, 0, 0, 0]\np = [0.3]\n"
+    )
+    sm.experiments.run(folder / "swing.toml", folder / "run", quick=True, figures=False)
+    return folder / "run"
+
+
+@needs_urdf_meshes
+def test_load_run_of_a_urdf_experiment_rebuilds_its_robot_and_finds_the_urdf(
+    urdf_run: Path, tmp_path: Path
+) -> None:
+    """A run of an experiment file with a URDF robot: load_run rebuilds the chain from the
+    URDF named in run.json (relative to the experiment file) and it gives the recorded x of
+    every sample; the run's URDF is kept for the meshes.  Once the URDF is gone,
+    RunFolderError says so."""
+    run = load_run(urdf_run)
+    assert run.urdf == urdf_run.parent / "arm.urdf" and run.robot.n == 7
+    x_again = np.array([run.robot.task.coordinates(T) for T in run.hand])
+    gap = float(np.abs(x_again - run.samples.vector("x")).max())
+    print(f"{len(run.time)} samples, largest |x(θ) − recorded x| = {gap:.1e}")
+    assert gap < 1e-9
+    moved = tmp_path / "run"
+    moved.mkdir()
+    for name in ("run.json", "samples.csv"):
+        (moved / name).write_bytes((urdf_run / name).read_bytes())
+    text = (moved / "run.json").read_text().replace('"urdf:arm.urdf', '"urdf:gone.urdf')
+    (moved / "run.json").write_text(text)
+    with pytest.raises(RunFolderError, match=r"gone\.urdf.*not there"):
+        load_run(moved)
+
+
+@needs_viser
+@needs_urdf_meshes
+def test_replay_and_live_view_of_a_urdf_experiment_draw_its_meshes(urdf_run: Path) -> None:
+    """The replay of the URDF experiment's run, and the live page of the experiment file,
+    draw bodies 4 and 6 from the URDF's visuals."""
+    from selfmotion.experiment_file import load_experiment
+    from selfmotion.viewer import ReplayServer
+    from selfmotion.viewer.live import LiveServer
+
+    with ReplayServer(load_run(urdf_run), port=0) as view:
+        assert [i for i, c in enumerate(view.scene.capsule_bodies) if not c] == [4, 6]
+    with LiveServer(load_experiment(urdf_run.parent / "swing.toml"), port=0) as live:
+        assert [i for i, c in enumerate(live.scene.capsule_bodies) if not c] == [4, 6]
+
+
 # ---------------------------------------------------------------------- servers (no browser)
 
 

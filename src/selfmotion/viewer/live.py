@@ -24,7 +24,9 @@ from ..runtime import RecordReader, RunOutcome, SeqlockRecord, StartedSystem, ru
 from ..runtime.layout import GOAL, STATE, system_layouts
 from .errors import ViewerError
 from .geometry import arm_points, camera_for, up_rotation
+from .run_folder import urdf_of_label
 from .server import ArmScene, start_viser, stop_viser
+from .urdf_visual import load_urdf_visual
 
 #: Reads of the records and redraws per second [Hz] (the issue asks for at least 20).
 DRAW_RATE_HZ = 30.0
@@ -59,6 +61,8 @@ class LiveServer:
     ) -> None:
         self.spec = spec
         robot = spec.robot
+        urdf = urdf_of_label(spec.robot_name, spec.source)
+        self.visual = None if urdf is None else load_urdf_visual(urdf[0], robot)
         self.k = max(robot.n - robot.m, 0)
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -74,7 +78,9 @@ class LiveServer:
             base = base_rotation(np.array(spec.robot_base_rpy))
             points = arm_points(robot, spec.theta0) @ up_rotation(robot).T
             floor = min(0.0, float(points[:, 2].min())) - 0.01
-            self.scene = ArmScene(self.server, robot, base, spec.theta0, floor, camera_for(points))
+            self.scene = ArmScene(
+                self.server, robot, base, spec.theta0, floor, camera_for(points), self.visual
+            )
             self.scene.show_obstacles(obstacles)
             self.server.gui.add_markdown(f"**{spec.name}** · {robot.name} · live")
             self._readout = self.server.gui.add_markdown("waiting for the system to start …")

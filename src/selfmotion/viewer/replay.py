@@ -19,6 +19,7 @@ from ..collision import Scene
 from .geometry import arm_points, camera_for, up_rotation
 from .run_folder import RecordedRun
 from .server import ArmScene, BackgroundServer, start_viser, stop_viser
+from .urdf_visual import load_urdf_visual
 
 #: Redraws per second while playing [Hz].
 PLAY_RATE_HZ = 30.0
@@ -59,6 +60,7 @@ class ReplayServer(BackgroundServer):
         path: Any = None,
     ) -> None:
         self.run = run
+        self.visual = None if run.urdf is None else load_urdf_visual(run.urdf, run.robot)
         self._lock = threading.RLock()
         self._closed = threading.Event()
         self._playing = False
@@ -83,7 +85,13 @@ class ReplayServer(BackgroundServer):
         scene_points = points @ up_rotation(run.robot).T
         floor = min(0.0, float(scene_points[..., 2].min())) - 0.01
         self.scene = ArmScene(
-            self.server, run.robot, run.base, run.theta[0], floor, camera_for(scene_points)
+            self.server,
+            run.robot,
+            run.base,
+            run.theta[0],
+            floor,
+            camera_for(scene_points),
+            self.visual,
         )
         self._trail_points = run.hand[:, :3, 3]
         gui = self.server.gui

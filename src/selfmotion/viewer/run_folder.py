@@ -4,12 +4,16 @@ samples from ``samples.csv`` (layout of :mod:`selfmotion.recording`).
 ``run.json`` names the robot (a function of :mod:`selfmotion.models`) and, for experiments
 mounted under a base rotation, ``robot_base_rpy`` (see :mod:`selfmotion.experiment_file`);
 both the lock-step runner and the multi-process runtime write them under ``parameters``.
+A URDF robot is named ``urdf:<path> (<base_link> → <tip_link>)``, the path relative to the
+experiment file (``source`` in ``run.json``): it is rebuilt from that URDF with the limits the
+run recorded, and the replay draws the URDF's meshes.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,7 +37,8 @@ class RecordedRun:
     """One run to replay.  Arrays have one row per sample: ``time`` [s] (N,), ``theta`` [rad]
     (N, n), ``hand`` the measured hand pose T(θ) (N, 4, 4), ``goal`` the goal pose in force
     (N, 4, 4; NaN before the first goal or when the task is not the full pose), ``p`` and
-    ``goal_p`` [rad] (N, k), ``cos_mu`` and ``epsilon`` (N,)."""
+    ``goal_p`` [rad] (N, k), ``cos_mu`` and ``epsilon`` (N,); ``urdf``, the URDF file of a
+    URDF robot (None for a built-in model)."""
 
     path: Path
     name: str
@@ -48,6 +53,7 @@ class RecordedRun:
     goal_p: FloatArray
     cos_mu: FloatArray
     epsilon: FloatArray
+    urdf: Path | None = None
 
     @property
     def duration_s(self) -> float:
@@ -60,8 +66,46 @@ class RecordedRun:
         return min(max(i, 0), len(self.time) - 1)
 
 
-def _robot(parameters: dict[str, Any], where: Path) -> tuple[Chain, FloatArray]:
+#: A URDF robot's name in run.json, as :mod:`selfmotion.experiment_file` writes it.
+URDF_LABEL = re.compile(r"^urdf:(?P<path>.+) \((?P<base>[^()]+) → (?P<tip>[^()]+)\)$")
+
+
+def urdf_of_label(label: str, source: str | None) -> tuple[Path, str, str] | None:
+    """(URDF file, base link, tip link) of a robot named ``urdf:<path> (<base> → <tip>)``,
+    the path taken relative to the experiment file ``source``; None for another name."""
+    found = URDF_LABEL.match(label)
+    if found is None:
+        return None
+    path = Path(found["path"])
+    if not path.is_absolute() and source and source != "<string>":
+        path = Path(source).parent / path
+    return path, found["base"], found["tip"]
+
+
+def _urdf_robot(
+    parameters: dict[str, Any], urdf: tuple[Path, str, str], where: Path
+) -> tuple[Chain, FloatArray, Path]:
+    path, base, tip = urdf
+    if not path.is_file():
+        raise RunFolderError(f"{where}: the run's URDF {str(path)!r} is not there any more")
+    try:
+        robot = Chain.from_urdf(path, base, tip)
+        robot = robot.with_limits(
+            position_limits=parameters.get("position_limits"),
+            speed_limits=parameters.get("speed_limits"),
+        )
+    except (SelfMotionError, TypeError, ValueError) as exc:
+        raise RunFolderError(f"{where}: cannot rebuild the URDF robot of the run: {exc}") from exc
+    return robot, np.eye(4), path
+
+
+def _robot(
+    parameters: dict[str, Any], where: Path, source: str | None
+) -> tuple[Chain, FloatArray, Path | None]:
     name = parameters.get("robot")
+    urdf = urdf_of_label(name, source) if isinstance(name, str) else None
+    if urdf is not None:
+        return _urdf_robot(parameters, urdf, where)
     if not isinstance(name, str) or name not in models.__all__:
         raise RunFolderError(
             f"{where}: parameters.robot is {name!r}, not one of selfmotion.models: "
@@ -70,10 +114,10 @@ def _robot(parameters: dict[str, Any], where: Path) -> tuple[Chain, FloatArray]:
     rpy = parameters.get("robot_base_rpy")
     factory = getattr(models, name)
     if rpy is None or all(float(v) == 0.0 for v in rpy):
-        return factory(), np.eye(4)
+        return factory(), np.eye(4), None
     try:
         base = base_rotation(np.asarray(rpy, dtype=np.float64))
-        return factory(base=base), base
+        return factory(base=base), base, None
     except (TypeError, ValueError) as exc:
         raise RunFolderError(
             f"{where}: robot_base_rpy {rpy!r} does not fit {name!r}: {exc}"
@@ -96,7 +140,8 @@ def load_run(path: str | Path) -> RecordedRun:
     parameters = doc.get("parameters") if isinstance(doc, dict) else None
     if not isinstance(parameters, dict):
         raise RunFolderError(f"{run_file}: no 'parameters' object")
-    robot, base = _robot(parameters, run_file)
+    source = doc.get("source")
+    robot, base, urdf = _robot(parameters, run_file, source if isinstance(source, str) else None)
     try:
         samples = Samples.read_csv(samples_file)
     except (OSError, ValueError, StopIteration) as exc:
@@ -133,6 +178,7 @@ def load_run(path: str | Path) -> RecordedRun:
         goal_p=samples.vector("goal_p"),
         cos_mu=_column(samples, "cos_mu"),
         epsilon=_column(samples, "epsilon"),
+        urdf=urdf,
     )
 
 
