@@ -502,6 +502,37 @@ def test_path_poses_of_a_plan_are_its_hand_poses_and_bad_paths_are_refused() -> 
         path_poses(robot, bad)
 
 
+def _write_plan_csv(folder: Path, robot: sm.Chain, theta: np.ndarray) -> Path:
+    """plan.csv as ``selfmotion plan --out`` writes it: waypoint, the joints by name, p1,
+    branch."""
+    folder.mkdir(parents=True, exist_ok=True)
+    lines = [",".join(["waypoint", *robot.joint_names, "p1", "branch"])]
+    for i, row in enumerate(theta):
+        lines.append(f"{i}," + ",".join(repr(float(v)) for v in row) + ",0.0,0")
+    (folder / "plan.csv").write_text("\n".join(lines) + "\n")
+    return folder / "plan.csv"
+
+
+def test_plan_csv_gives_the_joint_path_by_joint_name(tmp_path: Path) -> None:
+    """read_plan_joints picks the robot's joint columns of plan.csv (given as the file or its
+    folder), in the robot's order; a missing joint column, a ragged row or a value that is
+    not a number raise PlanFileError naming the problem."""
+    from selfmotion.viewer.plan_file import PlanFileError, read_plan_joints
+
+    robot = sm.models.panda()
+    theta = robot.random_configurations(9, np.random.default_rng(8))
+    file = _write_plan_csv(tmp_path / "plan", robot, theta)
+    assert np.array_equal(read_plan_joints(file, robot), theta)
+    assert np.array_equal(read_plan_joints(file.parent, robot), theta)
+    with pytest.raises(PlanFileError, match="no column for the joints"):
+        read_plan_joints(file, sm.models.iiwa14())
+    text = file.read_text().splitlines()
+    for bad, message in ((text[1] + ",7", "row 2 has"), (text[1].replace(",", ",x", 1), "row 2")):
+        file.write_text("\n".join([text[0], bad]) + "\n")
+        with pytest.raises(PlanFileError, match=message):
+            read_plan_joints(file, robot)
+
+
 def test_cli_with_a_bad_scene_file_exits_1(tmp_path: Path, capsys: Any) -> None:
     """--scene naming a file with an unknown shape: exit 1, the reason on stderr."""
     from selfmotion.viewer.cli import main
@@ -1112,10 +1143,16 @@ def test_cli_urdf_page_p_slider_moves_p(browser: Any, mesh_urdf: Path, tmp_path:
     """``python -m selfmotion.viewer --urdf arm.urdf`` (base and tip found in the file) prints
     its URL; on its page, typing 0.5 into the p slider's box brings the controller's p (the
     page's readout) to +0.500 and its status to reached; the box's yellow is drawn; Ctrl-C
-    then exits 130.  ``--scene`` draws its sphere (the obstacles' blue)."""
+    then exits 130.  ``--scene`` draws its sphere (the obstacles' blue), ``--plan`` the
+    plan's hand path (violet), from whose first waypoint the arm starts."""
     scene = tmp_path / "scene.json"
     scene.write_text('{"sphere": [{"radius": 0.1, "center": [0.0, 0.45, 0.3]}]}')
-    proc = _viewer_process("--urdf", str(mesh_urdf), "--scene", str(scene), "--port", "0")
+    robot = sm.Chain.from_urdf(mesh_urdf, "link0", "tip")
+    turn = np.linspace(0.0, 0.6, 30)[:, None] * np.eye(robot.n)[0]  # joint 1: the hand on an arc
+    plan = _write_plan_csv(tmp_path / "plan", robot, np.array(KNOWN_STARTS["panda"]) + turn)
+    proc = _viewer_process(
+        "--urdf", str(mesh_urdf), "--scene", str(scene), "--plan", str(plan), "--port", "0"
+    )
     try:
         assert proc.stdout is not None
         line = proc.stdout.readline()
@@ -1128,13 +1165,14 @@ def test_cli_urdf_page_p_slider_moves_p(browser: Any, mesh_urdf: Path, tmp_path:
         img = _steady_canvas(page, tmp_path / "cli_urdf_p05.png")
         page.close()
         print(
-            "box, arm, obstacle pixels:",
+            "box, arm, obstacle, path pixels:",
             mesh_mask(img).sum(),
             arm_mask(img).sum(),
             obstacle_mask(img).sum(),
+            path_mask(img).sum(),
         )
         assert mesh_mask(img).sum() > 300 and arm_mask(img).sum() > 500
-        assert obstacle_mask(img).sum() > 1000
+        assert obstacle_mask(img).sum() > 1000 and path_mask(img).sum() > 100
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 130, (out, err)

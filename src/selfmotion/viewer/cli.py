@@ -9,6 +9,7 @@ python -m selfmotion.viewer --live 3 --out runs/l3   # run an experiment as the 
                                                     # system and watch it live
 python -m selfmotion.viewer runs/e3 --port 0        # a free port; --host to listen elsewhere
 python -m selfmotion.viewer runs/e3 --scene obstacles.toml   # with boxes, spheres, capsules
+python -m selfmotion.viewer --urdf panda.urdf --plan runs/plan  # a plan's hand path
 ```
 
 ``--urdf`` without ``--base``/``--tip`` takes the URDF's root link and walks down to where
@@ -17,7 +18,9 @@ the serial chain branches or meets a gripper joint
 drawn where they load, cylinders elsewhere (a warning names the mesh files that did not).
 
 ``--scene FILE`` draws obstacles (boxes, spheres, capsules) from a TOML or JSON file in any
-mode; the format is in :mod:`selfmotion.viewer.scene_file`.
+mode; the format is in :mod:`selfmotion.viewer.scene_file`.  ``--plan PATH`` draws the hand
+path of a ``plan.csv`` (:mod:`selfmotion.viewer.plan_file`; its joint columns named as the
+robot's joints); the interactive arm starts at its first waypoint unless ``--theta0`` says.
 
 The URL is printed as soon as the server listens.  The server runs until Ctrl-C (closing
 the browser tab does not stop it; a live run's page stays up after the run ends, showing its
@@ -84,6 +87,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="obstacles to draw: a TOML or JSON file of box, sphere, capsule entries [m, rad]",
     )
+    parser.add_argument(
+        "--plan",
+        type=Path,
+        metavar="PATH",
+        help="a planned path to draw: plan.csv (or its folder) of 'selfmotion plan --out'",
+    )
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (127.0.0.1)")
     parser.add_argument("--port", type=int, default=8080, help="port (8080; 0: any free port)")
     return parser
@@ -102,6 +111,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--theta0 goes with --robot or --urdf")
     if (args.base is not None or args.tip is not None) and args.urdf is None:
         parser.error("--base and --tip go with --urdf")
+    if args.plan is not None and args.live is not None:
+        parser.error("--plan goes with a run folder, --robot or --urdf")
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
@@ -133,6 +144,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer | LiveServer:
+    from .plan_file import read_plan_joints
+
     obstacles = None
     if args.scene is not None:
         from .scene_file import load_scene_file
@@ -149,7 +162,14 @@ def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer | LiveS
         from .run_folder import load_run
 
         run = load_run(args.run_dir)
-        return ReplayServer(run, host=args.host, port=args.port, obstacles=obstacles)
+        path = None if args.plan is None else read_plan_joints(args.plan, run.robot)
+        return ReplayServer(
+            run,
+            host=args.host,
+            port=args.port,
+            obstacles=obstacles,
+            path=None if path is None else run.robot.fk(path, backend="numpy"),
+        )
     from .interactive import InteractiveServer
 
     if args.urdf is not None:
@@ -163,6 +183,15 @@ def _start(args: argparse.Namespace) -> ReplayServer | InteractiveServer | LiveS
     theta0 = None if args.theta0 is None else np.array(args.theta0)
     if theta0 is not None and theta0.shape != (robot.n,):
         raise ViewerError(f"--theta0: {robot.name} has {robot.n} joints, got {theta0.size} values")
+    plan = None if args.plan is None else read_plan_joints(args.plan, robot)
+    if plan is not None and theta0 is None:
+        theta0 = plan[0]  # the arm starts where the plan does
     return InteractiveServer(
-        robot, theta0, host=args.host, port=args.port, urdf=args.urdf, obstacles=obstacles
+        robot,
+        theta0,
+        host=args.host,
+        port=args.port,
+        urdf=args.urdf,
+        obstacles=obstacles,
+        path=None if plan is None else robot.fk(plan, backend="numpy"),
     )
