@@ -374,6 +374,34 @@ def test_shared_benchmark_urdfs_load_with_the_capsule_fallback(
 
 @needs_viser
 @needs_urdf_meshes
+@pytest.mark.skipif(not SHARED_ROBOTS.is_dir(), reason=f"no {SHARED_ROBOTS}")
+@pytest.mark.parametrize(
+    "file, base, tip",
+    [
+        ("panda/panda_arm_hand_formatted.urdf", "panda_link0", "panda_hand"),
+        ("fetch/fetch_formatted.urdf", "base_link", "gripper_link"),
+    ],
+)
+def test_shared_benchmark_urdfs_drive_interactively(file: str, base: str, tip: str) -> None:
+    """The interactive view of each benchmark URDF (capsules: its meshes are not shipped)
+    brings every p to 0.4 (the Fetch from its base link has k = 2) with the hand held
+    within 1 mm, and no error stops the loop."""
+    from selfmotion.viewer import InteractiveServer
+
+    path = SHARED_ROBOTS / file
+    robot = sm.Chain.from_urdf(path, base, tip)
+    with pytest.warns(sm.viewer.ViewerWarning), InteractiveServer(robot, port=0, urdf=path) as view:
+        start = view.state()
+        view.set_p([0.4] * view.k)
+        reached = _wait_for(lambda: np.abs(view.state().p - 0.4).max() < 1e-3, 20.0)
+        now = view.state()
+    moved = float(np.linalg.norm(now.hand[:3, 3] - start.hand[:3, 3]))
+    print(f"{file} ({base} → {tip}): k = {view.k}, p = {now.p}, hand moved {moved:.1e} m")
+    assert reached and now.error == "" and moved < 1e-3
+
+
+@needs_viser
+@needs_urdf_meshes
 def test_interactive_server_draws_urdf_meshes_and_capsules_for_the_rest(
     mesh_urdf: Path, tmp_path: Path
 ) -> None:
