@@ -4,11 +4,14 @@
 ``python -m selfmotion.viewer --robot panda`` drives :class:`selfmotion.Controller` with a
 hand gizmo and p sliders (:mod:`.interactive`); ``python -m selfmotion.viewer --live 3 --out
 DIR`` runs an experiment as the multi-process system and draws it from its records
-(:mod:`.live`).  From Python::
+(:mod:`.live`); ``--urdf arm.urdf`` drives a URDF robot drawn with its ``<visual>`` meshes
+(:mod:`.urdf_visual`); ``--scene FILE`` adds obstacles (:mod:`.scene_file`), ``--plan PATH``
+a planned hand path (:mod:`.plan_file`).  From Python::
 
     from selfmotion.viewer import InteractiveServer, ReplayServer, load_run
-    with ReplayServer(load_run("runs/e3"), port=0) as view:
+    with ReplayServer(load_run("runs/e3"), port=0, obstacles=scene, path=poses) as view:
         print(view.url)
+        view.set_obstacles(None)        # or another selfmotion.collision.Scene
 
 viser (the ``viewer`` extra) is imported when a server starts, not by this package: without
 it, starting one raises :class:`ViewerUnavailableError`.  Nothing below this layer imports it.
