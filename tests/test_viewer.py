@@ -911,6 +911,33 @@ def test_cli_urdf_is_one_source_and_base_tip_go_with_it(argv: list[str]) -> None
     assert info.value.code == 2
 
 
+@needs_viser
+@needs_urdf_meshes
+def test_cli_urdf_with_a_missing_mesh_warns_and_serves(tmp_path: Path) -> None:
+    """--urdf with a mesh file that is not there: one "selfmotion view: warning:" line on
+    stderr naming the file, and the page is served all the same (capsules)."""
+    import urllib.request
+
+    path = tmp_path / "arm.urdf"
+    path.write_text(urdf_of(sm.models.panda(), {4: _mesh_visual("gone.stl")}))
+    proc = _viewer_process("--urdf", str(path), "--port", "0")
+    try:
+        assert proc.stdout is not None
+        url = proc.stdout.readline().split()[2]
+        with urllib.request.urlopen(url, timeout=30) as page:
+            assert page.status == 200
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    print(err)
+    lines = [line for line in err.splitlines() if "warning" in line.lower()]
+    assert len(lines) == 1 and lines[0].startswith("selfmotion view: warning: ")
+    assert "not found: gone.stl" in lines[0] and proc.returncode == 130
+
+
 @needs_urdf_meshes
 def test_cli_urdf_with_an_unknown_tip_exits_1(mesh_urdf: Path, capsys: Any) -> None:
     """--tip naming no link of the URDF: exit 1, the link named on stderr, no server."""

@@ -35,6 +35,7 @@ import argparse
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -43,7 +44,7 @@ import numpy as np
 
 from .. import models
 from ..errors import SelfMotionError
-from .errors import ViewerError
+from .errors import ViewerError, ViewerWarning
 
 if TYPE_CHECKING:
     from .interactive import InteractiveServer
@@ -116,12 +117,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        server = _start(args)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ViewerWarning)
+            server = _start(args)
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except SelfMotionError as exc:
         print(f"selfmotion view: error: {exc}", file=sys.stderr)
         return 1
+    for warning in caught:  # what the view draws less of (meshes that did not load, ...)
+        if issubclass(warning.category, ViewerWarning):
+            print(f"selfmotion view: warning: {warning.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
     try:
         print(f"selfmotion view: {server.url}  (Ctrl-C to stop)", flush=True)
         if args.live is not None:
