@@ -299,6 +299,41 @@ def test_urdf_visual_links_sit_at_the_chains_partial_products(
 
 
 @needs_urdf_meshes
+@pytest.mark.parametrize("suffix", ["stl", "obj", "dae"])
+def test_urdf_meshes_of_each_format_load_with_their_extent(tmp_path: Path, suffix: str) -> None:
+    """A box exported by trimesh as STL, OBJ or DAE (pycollada) loads as the visual of body 4
+    with the box's extent (0.08 × 0.3 × 0.08 m); a <box> primitive on body 2 too; with viser,
+    the interactive view draws both (a DAE's PBR material made matte, not refused)."""
+    import trimesh
+
+    from selfmotion.viewer.urdf_visual import load_urdf_visual
+
+    trimesh.creation.box(extents=(0.08, 0.3, 0.08)).export(tmp_path / f"forearm.{suffix}")
+    box = '<visual><geometry><box size="0.1 0.1 0.2"/></geometry></visual>'
+    path = tmp_path / "arm.urdf"
+    path.write_text(urdf_of(sm.models.panda(), {4: _mesh_visual(f"forearm.{suffix}"), 2: box}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        visual = load_urdf_visual(path, sm.Chain.from_urdf(path, "link0", "tip"))
+    assert [i for i, b in enumerate(visual.bodies) if b] == [2, 4]
+    graph = visual.urdf.scene.graph
+    extents = {
+        str(graph.transforms.parents[name]): np.sort(geometry.extents)
+        for name, geometry in visual.urdf.scene.geometry.items()
+    }
+    print(suffix, extents)
+    assert np.allclose(extents["link4"], [0.08, 0.08, 0.3]) and np.allclose(
+        extents["link2"], [0.1, 0.1, 0.2]
+    )
+    if HAS_VISER:
+        from selfmotion.viewer import InteractiveServer
+
+        robot = sm.Chain.from_urdf(path, "link0", "tip")
+        with InteractiveServer(robot, port=0, urdf=path) as view:
+            assert [i for i, c in enumerate(view.scene.capsule_bodies) if not c] == [2, 4]
+
+
+@needs_urdf_meshes
 @pytest.mark.parametrize(
     "content, kind", [(None, "not found"), (b"solid x\nnot a mesh\n", "unreadable")]
 )

@@ -291,7 +291,9 @@ def _make_matte(geometry: Any) -> None:
     pbr_material: Any = importlib.import_module("trimesh.visual.material").PBRMaterial
 
     if isinstance(geometry.visual, texture_visuals) and geometry.visual.material is not None:
-        material = geometry.visual.material.to_pbr()
+        material = geometry.visual.material
+        # A SimpleMaterial (OBJ's .mtl) converts; a PBRMaterial (DAE, glTF) is one already.
+        material = material.copy() if isinstance(material, pbr_material) else material.to_pbr()
         material.metallicFactor = 0.0
         geometry.visual.material = material
         return
