@@ -269,7 +269,10 @@ class ArmScene:
         from viser.extras import ViserUrdf
 
         for geometry in visual.urdf.scene.geometry.values():
-            _make_matte(geometry)
+            try:
+                _make_matte(geometry)
+            except Exception:  # a material trimesh cannot convert: drawn as the file says
+                pass
         server.scene.add_frame(
             "/robot/urdf",
             show_axes=False,
