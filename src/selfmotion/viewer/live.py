@@ -18,12 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from .._validate import FloatArray
+from ..collision import Scene
 from ..experiment_file import ExperimentSpec, base_rotation
 from ..runtime import RecordReader, RunOutcome, SeqlockRecord, StartedSystem, run_processes
 from ..runtime.layout import GOAL, STATE, system_layouts
 from .errors import ViewerError
 from .geometry import arm_points, camera_for, up_rotation
+from .run_folder import urdf_of_label
 from .server import ArmScene, start_viser, stop_viser
+from .urdf_visual import load_urdf_visual
 
 #: Reads of the records and redraws per second [Hz] (the issue asks for at least 20).
 DRAW_RATE_HZ = 30.0
@@ -46,11 +49,20 @@ class LiveState:
 
 
 class LiveServer:
-    """The page of a live run of ``spec`` on ``host:port`` (0: a free port)."""
+    """The page of a live run of ``spec`` on ``host:port`` (0: a free port), with
+    ``obstacles`` (a :class:`~selfmotion.collision.Scene`) if given."""
 
-    def __init__(self, spec: ExperimentSpec, host: str = "127.0.0.1", port: int = 8080) -> None:
+    def __init__(
+        self,
+        spec: ExperimentSpec,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        obstacles: Scene | None = None,
+    ) -> None:
         self.spec = spec
         robot = spec.robot
+        urdf = urdf_of_label(spec.robot_name, spec.source)
+        self.visual = None if urdf is None else load_urdf_visual(urdf[0], robot)
         self.k = max(robot.n - robot.m, 0)
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -66,7 +78,10 @@ class LiveServer:
             base = base_rotation(np.array(spec.robot_base_rpy))
             points = arm_points(robot, spec.theta0) @ up_rotation(robot).T
             floor = min(0.0, float(points[:, 2].min())) - 0.01
-            self.scene = ArmScene(self.server, robot, base, spec.theta0, floor, camera_for(points))
+            self.scene = ArmScene(
+                self.server, robot, base, spec.theta0, floor, camera_for(points), self.visual
+            )
+            self.scene.show_obstacles(obstacles)
             self.server.gui.add_markdown(f"**{spec.name}** · {robot.name} · live")
             self._readout = self.server.gui.add_markdown("waiting for the system to start …")
         except BaseException:

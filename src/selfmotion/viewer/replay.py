@@ -15,9 +15,11 @@ from typing import Any
 import numpy as np
 
 from .._validate import FloatArray
+from ..collision import Scene
 from .geometry import arm_points, camera_for, up_rotation
 from .run_folder import RecordedRun
 from .server import ArmScene, BackgroundServer, start_viser, stop_viser
+from .urdf_visual import load_urdf_visual
 
 #: Redraws per second while playing [Hz].
 PLAY_RATE_HZ = 30.0
@@ -45,10 +47,20 @@ def _fmt(values: FloatArray) -> str:
 
 class ReplayServer(BackgroundServer):
     """A viser server replaying ``run`` on ``host:port`` (0: a free port); see the module
-    docstring.  Use it as a context manager or call :meth:`close`."""
+    docstring.  ``obstacles`` (a :class:`~selfmotion.collision.Scene`) and ``path`` (hand
+    poses (N, 4, 4) or a :class:`~selfmotion.plan.PathPlan`) are drawn with the arm.  Use it
+    as a context manager or call :meth:`close`."""
 
-    def __init__(self, run: RecordedRun, host: str = "127.0.0.1", port: int = 8080) -> None:
+    def __init__(
+        self,
+        run: RecordedRun,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        obstacles: Scene | None = None,
+        path: Any = None,
+    ) -> None:
         self.run = run
+        self.visual = None if run.urdf is None else load_urdf_visual(run.urdf, run.robot)
         self._lock = threading.RLock()
         self._closed = threading.Event()
         self._playing = False
@@ -58,6 +70,8 @@ class ReplayServer(BackgroundServer):
         self.server = start_viser(host, port, f"selfmotion · {run.name}")
         try:
             self._build()
+            self.scene.show_obstacles(obstacles)
+            self.scene.show_path(path)
         except BaseException:
             stop_viser(self.server)
             raise
@@ -71,7 +85,13 @@ class ReplayServer(BackgroundServer):
         scene_points = points @ up_rotation(run.robot).T
         floor = min(0.0, float(scene_points[..., 2].min())) - 0.01
         self.scene = ArmScene(
-            self.server, run.robot, run.base, run.theta[0], floor, camera_for(scene_points)
+            self.server,
+            run.robot,
+            run.base,
+            run.theta[0],
+            floor,
+            camera_for(scene_points),
+            self.visual,
         )
         self._trail_points = run.hand[:, :3, 3]
         gui = self.server.gui
