@@ -1,5 +1,6 @@
 """The multi-process real-time system of the paper's Sec. 3 (Fig. 4): modules as OS processes
-talking through fixed-layout shared-memory records under sequence locks.
+talking through fixed-layout records — in shared memory under sequence locks, or as zenoh
+messages between machines (:mod:`.transport`).
 
 ``run_processes(spec, out_dir)`` runs an experiment with the arm (host interface), relay
 (Control), controller (Control_x), sequencer (Monitor_x) and recorder (Capture) modules.
@@ -17,7 +18,8 @@ from .layout import LAYOUT_VERSION, MODULES, LayoutMismatchError, RecordLayout, 
 from .loops import FixedRateLoop, LoopReport, Tick, histogram_quantile
 from .modules import JOINTS_FILE, SAMPLES_FILE, joint_columns
 from .options import RuntimeOptions
-from .seqlock import RecordReader, SeqlockRecord, TornReadError
+from .records import Record, RecordReader, RecordSet
+from .seqlock import SeqlockRecord, TornReadError
 
 __all__ = [
     "EXIT_MODULE_FAILED",
@@ -30,8 +32,10 @@ __all__ = [
     "LayoutMismatchError",
     "LoopReport",
     "ModuleReport",
+    "Record",
     "RecordLayout",
     "RecordReader",
+    "RecordSet",
     "RunOutcome",
     "RuntimeOptions",
     "SeqlockRecord",

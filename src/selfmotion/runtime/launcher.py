@@ -2,9 +2,13 @@
 
 :func:`run_processes` is what ``selfmotion run EXPERIMENT.toml --out DIR --processes`` calls:
 
-1. create every shared-memory record of the run (:func:`~.layout.system_layouts`), named
-   ``smrt_<launcher pid>_<random token>_<record>`` so that concurrent runs never collide;
-2. start one process per module (``spawn`` by default; BLAS/OpenMP threads pinned to 1 in the
+1. create every record of the run (:func:`~.layout.system_layouts`) on its transport
+   (:mod:`.transport`): shared-memory segments named
+   ``smrt_<launcher pid>_<random token>_<record>`` so that concurrent runs never collide, or
+   zenoh key expressions ``selfmotion/<system id>/<record>`` (the same unique name is the
+   system id unless ``RuntimeOptions.system_id`` gives one);
+2. start one process per module (but the ``remote_modules``, started by hand elsewhere;
+   ``spawn`` by default; BLAS/OpenMP threads pinned to 1 in the
    children; SIGINT blocked while starting so that a Ctrl-C cannot hit a half-started child);
 3. wait until every module is ready, publish t₀ (experiment time 0) a little later;
 4. supervise: the run ends when every module has finished its last tick (experiment time
@@ -23,7 +27,7 @@
 5. stop: set the stop flag, wait ``stop_timeout_s``, then SIGTERM, then SIGKILL stragglers;
 6. in a ``finally`` block, read every module's final state, log the rows the recorder did not
    write before the end as a trailing gap in ``gaps.csv`` (:mod:`.modules.recorder`), and
-   unlink every segment — also after a crash of a module or of the supervision itself.  The
+   release the transport (unlink every segment, close the zenoh session) — also after a crash of a module or of the supervision itself.  The
    SIGINT/SIGTERM handlers only set a flag, so a signal leads to step 5 and 6 instead of
    killing the launcher mid-run.
 
@@ -64,7 +68,6 @@ from ..errors import InvalidInputError
 from ..experiment_file import ExperimentSpec
 from .layout import (
     CONTROL,
-    LAUNCHER,
     MODULE_EXTRAS,
     MODULES,
     PHASE_FAILED,
@@ -79,8 +82,15 @@ from .layout import (
 )
 from .loops import LoopReport
 from .modules import GAP_COLUMNS, GAPS_FILE, JOINTS_FILE, SAMPLES_FILE, append_gap, module_main
-from .options import ModuleConfig, RuntimeOptions, module_rates, stall_tolerances_s
-from .seqlock import RecordReader, SeqlockRecord
+from .options import (
+    ModuleConfig,
+    RuntimeOptions,
+    config_digest,
+    module_rates,
+    stall_tolerances_s,
+)
+from .records import RecordReader, RecordSet
+from .transport import SharedMemoryTransport, Transport
 
 EXIT_OK = 0
 EXIT_MODULE_FAILED = 1
@@ -114,6 +124,16 @@ _PROCESS_STATES = {
 #: machine — measured here as "sleeping" 17 ms past its release at load 11 on 2 cores) or a
 #: hang, told apart only by how long it lasts.
 _NOT_STOPPED = frozenset("RSDI")
+
+
+def make_transport(options: RuntimeOptions, name: str) -> Transport:
+    """The transport ``options.transport`` names, for the run whose unique name is ``name``
+    (the shared-memory segments' prefix; the zenoh system id unless ``options.system_id``)."""
+    if options.transport == "zenoh":
+        from .zenoh_transport import ZenohTransport
+
+        return ZenohTransport.from_options(options, options.system_id or name)
+    return SharedMemoryTransport(name)
 
 
 def process_state(pid: int) -> str | None:
@@ -156,8 +176,8 @@ class RunOutcome:
     ``exit_code`` (0 / 1 / 128 + signal), the ``failed_module`` (None if none) and a
     human-readable ``reason``, with ``failed_at_s`` the experiment time the launcher noticed it
     (NaN if nothing failed); per-module :class:`ModuleReport`; the files the recorder wrote
-    (``gaps_path``: the rows it could not write); the shared-memory ``segments`` used (all
-    unlinked by now); t₀ on ``time.monotonic`` (NaN if the run never started), the launcher's
+    (``gaps_path``: the rows it could not write); the ``segments`` used (shared-memory segment
+    names, all unlinked by now, or zenoh key expressions); t₀ on ``time.monotonic`` (NaN if the run never started), the launcher's
     wall time [s], and ``supervision_max_gap_s``, the longest the launcher went between two
     looks at the modules (its own lateness, which widens every detection time).
     """
@@ -196,8 +216,9 @@ class RunOutcome:
 
 @dataclass(frozen=True)
 class StartedSystem:
-    """Handed to ``on_started`` once t₀ is published: module ``pids``, ``t0_s`` (on
-    ``time.monotonic``; experiment time is ``time.monotonic() − t0_s``) and the segments."""
+    """Handed to ``on_started`` once t₀ is published: module ``pids`` (of the processes the
+    launcher started), ``t0_s`` (on ``time.monotonic``; experiment time is
+    ``time.monotonic() − t0_s``) and the segments (or key expressions)."""
 
     pids: Mapping[str, int]
     t0_s: float
@@ -270,7 +291,9 @@ class _Run:
         robot = spec.robot
         self.layouts = system_layouts(robot.n, robot.m, max(robot.n - robot.m, 0))
         self.prefix = f"smrt_{os.getpid()}_{secrets.token_hex(4)}"
-        self.records: dict[str, SeqlockRecord] = {}
+        self.transport = make_transport(options, self.prefix)
+        self.records: RecordSet = RecordSet({})
+        self.remote = tuple(m for m in MODULES if m in options.remote_modules)
         self.procs: dict[str, BaseProcess] = {}
         self.status: dict[str, RecordReader] = {}
         self.guard = _SignalGuard()
@@ -292,12 +315,9 @@ class _Run:
 
     # -- set-up -------------------------------------------------------------------------------
     def create_records(self) -> None:
-        for name, layout in self.layouts.items():
-            writer = LAUNCHER if layout.writer == LAUNCHER else None
-            self.records[name] = SeqlockRecord.create(
-                f"{self.prefix}_{name}", layout, writer=writer
-            )
+        self.records = self.transport.open(self.layouts)
         self.control_buf["duration_s"] = self.spec.duration_s
+        self.control_buf["config_digest"] = config_digest(self.spec, self.options)
         self.records[CONTROL].write(self.control_buf)
         for module in MODULES:
             self.status[module] = RecordReader(self.records[status_record(module)])
@@ -308,11 +328,13 @@ class _Run:
             if self.options.start_method == "spawn"
             else mp.get_context("forkserver")
         )
-        segments = {name: rec.name for name, rec in self.records.items()}
+        endpoint = self.transport.endpoint()
         with _child_start_conditions():
             for module in MODULES:
+                if module in self.remote:
+                    continue
                 config = ModuleConfig(
-                    module, self.spec, self.options, segments, str(self.out_dir), os.getpid()
+                    module, self.spec, self.options, endpoint, str(self.out_dir), os.getpid()
                 )
                 proc = ctx.Process(
                     target=module_main, args=(config,), name=f"selfmotion-{module}", daemon=True
@@ -369,6 +391,18 @@ class _Run:
                 seen_s=now,
             )
             return
+        for module in self.remote:
+            age = self._heartbeat_age(module, t)
+            if age is not None and age > max(
+                self.tolerances[module], self.options.starvation_timeout_s
+            ):
+                self._fail(
+                    module,
+                    f"went stale: no heartbeat for {age * 1e3:.0f} ms from the remote module "
+                    f"(more than starvation_timeout_s = {self.options.starvation_timeout_s} s)",
+                    seen_s=now,
+                )
+                return
 
     def _heartbeat_age(self, module: str, t: float) -> float | None:
         """How long ago [s] ``module`` last ticked, at experiment time ``t``; None if it is not
@@ -431,8 +465,14 @@ class _Run:
                 return False
             self._wait(_POLL_S)
 
+    def remote_done(self) -> bool:
+        """True when every remote module has published a final phase (or there are none)."""
+        return all(self.phase(m) not in (PHASE_READY, PHASE_RUNNING) for m in self.remote)
+
     def go(self) -> None:
-        self.t0 = time.monotonic() + self.options.start_lead_s
+        lead = self.options.start_lead_s
+        self.t0 = time.monotonic() + lead
+        self.control_buf["t0_unix_s"] = time.time() + lead
         self.control_buf["t0_s"] = self.t0
         self.records[CONTROL].write(self.control_buf)
 
@@ -456,7 +496,7 @@ class _Run:
                     failed_at = now
             if now - failed_at >= self.options.failure_grace_s:
                 return
-            if all(p.exitcode is not None for p in self.procs.values()):
+            if all(p.exitcode is not None for p in self.procs.values()) and self.remote_done():
                 return
             if now > end and self.failed is None:
                 late = [m for m, p in self.procs.items() if p.exitcode is None]
@@ -477,6 +517,8 @@ class _Run:
         deadline = time.monotonic() + self.options.stop_timeout_s
         for proc in self.procs.values():
             proc.join(max(deadline - time.monotonic(), 0.0))
+        while self.remote and not self.remote_done() and time.monotonic() < deadline:
+            time.sleep(_POLL_S)  # a remote module's last state has yet to arrive
         for proc in self.procs.values():
             if proc.exitcode is None:
                 proc.terminate()
@@ -500,7 +542,7 @@ class _Run:
             phase = int(state["phase"])
             out[module] = ModuleReport(
                 name=module,
-                pid=(proc.pid or 0) if proc is not None else 0,
+                pid=(proc.pid or 0) if proc is not None else int(state["pid"]),
                 exit_code=proc.exitcode if proc is not None else None,
                 phase=PHASE_NAMES.get(phase, str(phase)),
                 loop=LoopReport.from_state(state),
@@ -535,12 +577,9 @@ class _Run:
             append_gap(fh, written_to + 1, due_to, rate, trailing=True)
 
     def release(self) -> None:
-        """Unlink every segment (closing this process's mapping first, if it can)."""
+        """Release the transport: unlink every segment, close the zenoh session."""
         self.released = True
-        for rec in self.records.values():
-            with contextlib.suppress(BufferError):
-                rec.close()
-            rec.unlink()
+        self.transport.release()
 
 
 def run_processes(
@@ -576,7 +615,7 @@ def run_processes(
             run.go()
             if on_started is not None:
                 pids = {m: p.pid or 0 for m, p in run.procs.items()}
-                on_started(StartedSystem(pids, run.t0, tuple(r.name for r in run.records.values())))
+                on_started(StartedSystem(pids, run.t0, run.transport.names()))
             run.supervise()
     finally:
         try:
@@ -588,7 +627,8 @@ def run_processes(
             run.guard.restore()
     if run.failed is None and not run.guard.signum:
         for module, report in modules.items():
-            if report.exit_code != 0 or report.phase != "finished":
+            remote = module in run.remote
+            if (report.exit_code != 0 and not remote) or report.phase != "finished":
                 run._fail(
                     module,
                     f"{_exit_description(report.exit_code, report.error)} (phase {report.phase})",
@@ -611,7 +651,7 @@ def run_processes(
         samples_path=out / SAMPLES_FILE,
         joints_path=out / JOINTS_FILE,
         gaps_path=out / GAPS_FILE,
-        segments=tuple(f"{run.prefix}_{name}" for name in run.layouts),
+        segments=run.transport.names(),
         t0_s=run.t0,
         wall_time_s=time.monotonic() - started,
         failed_at_s=run.failed_at,
@@ -626,6 +666,7 @@ __all__ = [
     "ModuleReport",
     "RunOutcome",
     "StartedSystem",
+    "make_transport",
     "process_state",
     "run_processes",
 ]

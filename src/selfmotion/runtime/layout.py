@@ -117,9 +117,21 @@ def _dtype(fields: list[tuple[Any, ...]]) -> np.dtype[np.void]:
 
 def control_dtype() -> np.dtype[np.void]:
     """The launcher's record: ``t0_s`` (monotonic epoch of experiment time 0; 0 before the
-    start), ``duration_s``, ``stop`` (1 = every module must stop now) and ``halt`` (1 = the
-    arm must stop now and hold, whatever it is sent: a module failed or went stale)."""
-    return _dtype([("t0_s", "f8"), ("duration_s", "f8"), ("stop", "u4"), ("halt", "u4")])
+    start) and ``t0_unix_s`` (the same instant on the launcher's wall clock, for a module on
+    another host), ``duration_s``, ``stop`` (1 = every module must stop now), ``halt`` (1 = the
+    arm must stop now and hold, whatever it is sent: a module failed or went stale) and
+    ``config_digest`` (:func:`~.options.config_digest` of the run: a module started by hand
+    refuses a launcher running another experiment or other options)."""
+    return _dtype(
+        [
+            ("t0_s", "f8"),
+            ("t0_unix_s", "f8"),
+            ("duration_s", "f8"),
+            ("stop", "u4"),
+            ("halt", "u4"),
+            ("config_digest", "S16"),
+        ]
+    )
 
 
 def goal_dtype(n: int, m: int, k: int) -> np.dtype[np.void]:
@@ -248,6 +260,9 @@ _LOOP_FIELDS: list[tuple[Any, ...]] = [
     ("rss_bytes", "u8"),
     ("peak_rss_bytes", "u8"),
     ("error", f"S{ERROR_TEXT_BYTES}"),
+    ("messages_dropped", "u8"),
+    ("messages_late", "u8"),
+    ("messages_refused", "u8"),
 ]
 
 #: Module-specific counters, after the loop fields.
@@ -292,7 +307,9 @@ MODULE_EXTRAS: dict[str, list[tuple[str, str]]] = {
 def module_state_dtype(module: str) -> np.dtype[np.void]:
     """A module's own state: the loop fields (ticks, missed deadlines = overruns + skipped,
     lateness and period-error statistics, the period-error histogram over
-    :data:`PERIOD_ERROR_EDGES_S`), memory, phase and error text, then its extras."""
+    :data:`PERIOD_ERROR_EDGES_S`), memory, phase and error text, the messages of the records
+    it reads that its transport dropped, delivered late or refused (:mod:`.records`; always 0
+    on shared memory), then its extras."""
     if module not in MODULE_EXTRAS:
         raise RuntimeSystemError(f"unknown module {module!r}; known: {', '.join(MODULES)}")
     return _dtype(_LOOP_FIELDS + list(MODULE_EXTRAS[module]))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -11,6 +13,7 @@ from .._validate import check_bool, check_integer, check_number
 from ..errors import OptionsError
 from ..experiment_file import ExperimentSpec
 from .layout import ARM, CONTROLLER, MODULES, RECORDER, RELAY, SEQUENCER
+from .transport import TRANSPORTS, Endpoint
 
 #: Accepted rates [Hz]: (lowest, highest) of each module's loop (the controller's and the
 #: recorder's come from the experiment file and are checked by :func:`module_rates`).
@@ -36,6 +39,10 @@ TIME_LIMITS_S: Mapping[str, tuple[float, float]] = MappingProxyType(
     }
 )
 _OPEN_AT_ZERO = ("starvation_timeout_s", "startup_timeout_s", "stop_timeout_s")
+#: A zenoh locator: ``<protocol>/<address>`` (e.g. ``tcp/127.0.0.1:7447``).
+_LOCATOR = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream)/\S+$")
+#: A system id: one chunk of a key expression (no ``/``, ``*``, ``$``, ``?``, ``#``).
+_SYSTEM_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 #: The highest ``realtime_priority``: the fastest of up to five rates gets it + 4.
 MAX_BASE_PRIORITY = 95
 
@@ -89,6 +96,26 @@ class RuntimeOptions:
         :class:`selfmotion.Controller`.  It compiles or loads its kernels while the module
         starts (before the ready signal), never inside the control loop.
 
+    transport: how the records travel (:mod:`.transport`): ``"shared_memory"`` (one machine,
+        the default) or ``"zenoh"`` (extra ``zenoh``: key expressions
+        ``selfmotion/<system id>/<record>``, :mod:`.zenoh_transport`).
+    zenoh_mode: ``"peer"`` (the default: the modules' sessions connect to the launcher's and
+        then to each other, no router) or ``"client"`` (every session talks through the
+        router at ``zenoh_connect``).
+    zenoh_connect: locators every session connects to (a router, or peers), e.g.
+        ``("tcp/127.0.0.1:7447",)``; empty (the default, peer mode only): the launcher's session
+        listens on ``zenoh_listen`` and the modules connect to it.
+    zenoh_listen: where the launcher's session listens when ``zenoh_connect`` is empty, and
+        where each module's peer session listens for the other peers; port 0 = a free port
+        (the launcher picks one before it starts the modules).  Loopback by default.
+    system_id: the ``<system id>`` of the key expressions (letters, digits, ``_ . -``); empty:
+        a fresh one per run.  A module started by hand on another host (``selfmotion module
+        NAME --connect …``) needs the run's id.
+    remote_modules: modules the launcher does not start: they are started elsewhere
+        (``selfmotion module NAME --connect …``, zenoh only) and the launcher waits for them
+        like the others (up to ``startup_timeout_s``), supervising them through their
+        heartbeats alone (no process to look at: stale after ``starvation_timeout_s``).
+
     Every rate and time is bounded (:data:`RATE_LIMITS_HZ`, :data:`TIME_LIMITS_S`): a run is
     sized by them, and a value outside is a typing slip, not a wish.
     """
@@ -107,6 +134,12 @@ class RuntimeOptions:
     realtime_priority: int | None = None
     controller_spin_s: float = 1e-4
     fast_controller: bool = False
+    transport: Literal["shared_memory", "zenoh"] = "shared_memory"
+    zenoh_mode: Literal["peer", "client"] = "peer"
+    zenoh_connect: tuple[str, ...] = ()
+    zenoh_listen: str = "tcp/127.0.0.1:0"
+    system_id: str = ""
+    remote_modules: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("arm_rate_hz", "relay_rate_hz", "sequencer_rate_hz"):
@@ -129,6 +162,41 @@ class RuntimeOptions:
             raise OptionsError(
                 f"start_method must be 'spawn' or 'forkserver', got {self.start_method!r}"
             )
+        self._check_transport()
+
+    def _check_transport(self) -> None:
+        if self.transport not in TRANSPORTS:
+            raise OptionsError(f"transport must be one of {TRANSPORTS}, got {self.transport!r}")
+        if self.zenoh_mode not in ("peer", "client"):
+            raise OptionsError(f"zenoh_mode must be 'peer' or 'client', got {self.zenoh_mode!r}")
+        if not isinstance(self.zenoh_connect, tuple):
+            raise OptionsError(f"zenoh_connect must be a tuple, got {self.zenoh_connect!r}")
+        for locator in (*self.zenoh_connect, self.zenoh_listen):
+            if not (isinstance(locator, str) and _LOCATOR.match(locator)):
+                raise OptionsError(
+                    f"zenoh locator {locator!r}: expected <protocol>/<address>, e.g. "
+                    "tcp/127.0.0.1:7447"
+                )
+        if self.zenoh_mode == "client" and not self.zenoh_connect:
+            raise OptionsError("zenoh_mode 'client' needs a router to connect to (zenoh_connect)")
+        if not isinstance(self.system_id, str) or (
+            self.system_id and not _SYSTEM_ID.match(self.system_id)
+        ):
+            raise OptionsError(
+                f"system_id must be empty or 1-64 of letters, digits, '_', '.', '-'; got "
+                f"{self.system_id!r}"
+            )
+        if not isinstance(self.remote_modules, tuple) or any(
+            m not in MODULES for m in self.remote_modules
+        ):
+            raise OptionsError(
+                f"remote_modules must be a tuple of {', '.join(MODULES)}; got "
+                f"{self.remote_modules!r}"
+            )
+        if len(set(self.remote_modules)) != len(self.remote_modules):
+            raise OptionsError(f"remote_modules names a module twice: {self.remote_modules!r}")
+        if self.remote_modules and self.transport != "zenoh":
+            raise OptionsError("remote_modules need transport = 'zenoh' (shared memory is local)")
 
 
 def module_rates(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str, float]:
@@ -175,6 +243,28 @@ def module_priorities(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str
     return {module: base + levels.index(rates[module]) for module in MODULES}
 
 
+def config_digest(spec: ExperimentSpec, options: RuntimeOptions) -> bytes:
+    """16 bytes identifying what every module of a run must agree on: the experiment (name,
+    robot dimensions, θ₀, duration, goal times), every module's rate and the watchdog's and
+    heartbeat's period counts (published in the control record; :class:`ModuleConfig`)."""
+    robot = spec.robot
+    rates = sorted(module_rates(spec, options).items())
+    text = repr(
+        (
+            spec.name,
+            robot.n,
+            robot.m,
+            [float(v) for v in spec.theta0],
+            float(spec.duration_s),
+            [float(e.time_s) for e in spec.schedule],
+            rates,
+            options.stale_periods,
+            options.stall_periods,
+        )
+    )
+    return hashlib.blake2b(text.encode(), digest_size=16).digest()
+
+
 def stall_tolerances_s(spec: ExperimentSpec, options: RuntimeOptions) -> dict[str, float]:
     """How old each module's heartbeat may grow before it is stale (its process not runnable):
     ``stall_periods`` of the module's own periods [s]."""
@@ -184,12 +274,16 @@ def stall_tolerances_s(spec: ExperimentSpec, options: RuntimeOptions) -> dict[st
 @dataclass(frozen=True, eq=False)
 class ModuleConfig:
     """What the launcher hands a module process: its ``module`` name, the experiment, the
-    options, the shared-memory ``segments`` (record name → segment name), the output folder
-    and the launcher's pid (a module exits when its parent is gone)."""
+    options, the transport's ``endpoint`` (how to open the records), the output folder and the
+    launcher's pid (a module exits when its parent is gone).  ``remote``: the module was
+    started by hand, possibly on another host (``selfmotion module``): it has no parent to
+    watch, and takes t₀ from the launcher's wall clock (``t0_unix_s``), which assumes the
+    hosts' clocks agree (NTP/PTP) to well within the relay's watchdog window."""
 
     module: str
     spec: ExperimentSpec
     options: RuntimeOptions
-    segments: Mapping[str, str]
+    endpoint: Endpoint
     out_dir: str
     launcher_pid: int
+    remote: bool = False

@@ -14,9 +14,19 @@ survives (``gc.freeze``); with ``RuntimeOptions.realtime_priority`` it ticks und
 at its priority by rate (:func:`~.options.module_priorities`: the faster loop preempts the
 slower) and returns to ordinary scheduling before it tears down.
 
+Records: the module opens them on the run's transport (``config.endpoint``, :mod:`.transport`)
+and, before reporting ready, waits until every record it reads reaches its writer
+(:meth:`~.records.RecordSet.wait_connected`); each tick its state record carries the messages
+its transport dropped, delivered late or refused.
+
 Signals: SIGINT is ignored (a terminal's Ctrl-C reaches the whole process group; only the
 launcher acts on it, and stops the modules in order); SIGTERM requests a clean stop.  Modules
 never unlink shared memory (see :mod:`.seqlock`).
+
+A module started by hand (``config.remote``, ``selfmotion module NAME --connect …``) has no
+parent process: it stops on the launcher's stop request, SIGTERM or its last tick, checks the
+control record's :func:`~.options.config_digest` against its own, and takes t₀ from the
+launcher's wall clock.
 """
 
 from __future__ import annotations
@@ -49,8 +59,8 @@ from .layout import (
     system_layouts,
 )
 from .loops import Clock, FixedRateLoop, Tick
-from .options import ModuleConfig, module_priorities
-from .seqlock import SeqlockRecord
+from .options import ModuleConfig, config_digest, module_priorities
+from .records import Record, RecordSet
 
 _GO_POLL_S = 0.002
 
@@ -58,7 +68,7 @@ _GO_POLL_S = 0.002
 class ModuleBody(abc.ABC):
     """What one module does; :func:`run_module` supplies the process frame around it."""
 
-    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+    def __init__(self, config: ModuleConfig, records: Mapping[str, Record]) -> None:
         self.config = config
         self.records = records
         self.spec = config.spec
@@ -122,26 +132,16 @@ def _set_realtime(priority: int) -> None:
         ) from exc
 
 
-def attach_records(config: ModuleConfig) -> dict[str, SeqlockRecord]:
-    """Attach every segment of the run; the module's own records are opened as their writer."""
+def attach_records(config: ModuleConfig) -> RecordSet:
+    """Open every record of the run on its transport; the module's own as their writer."""
     robot = config.spec.robot
     layouts = system_layouts(robot.n, robot.m, max(robot.n - robot.m, 0))
-    records: dict[str, SeqlockRecord] = {}
-    try:
-        for name, shm_name in config.segments.items():
-            layout = layouts[name]
-            writer = config.module if layout.writer == config.module else None
-            records[name] = SeqlockRecord.attach(shm_name, layout, writer=writer)
-    except BaseException:
-        for rec in records.values():
-            rec.close()
-        raise
-    return records
+    return config.endpoint.open(config.module, layouts)
 
 
 def run_module(
     config: ModuleConfig,
-    make_body: Callable[[ModuleConfig, Mapping[str, SeqlockRecord]], ModuleBody],
+    make_body: Callable[[ModuleConfig, Mapping[str, Record]], ModuleBody],
 ) -> None:
     """Run one module to its end in this process (module docstring); raises on failure."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -155,9 +155,16 @@ def run_module(
     state["pid"] = os.getpid()
     body: ModuleBody | None = None
 
+    def count_messages() -> None:
+        dropped, late, refused = records.message_counts()
+        state["messages_dropped"] = dropped
+        state["messages_late"] = late
+        state["messages_refused"] = refused
+
     def publish(phase: int) -> None:
         state["phase"] = phase
         state["rss_bytes"], state["peak_rss_bytes"] = _memory_bytes()
+        count_messages()
         status.write(state)
 
     try:
@@ -166,6 +173,7 @@ def run_module(
         if priorities is not None:
             _set_realtime(priorities[config.module])
         body = make_body(config, records)
+        records.wait_connected(config.options.startup_timeout_s)
         body.setup()
         body.extras(state)
         # What exists now (numpy, the robot, the module) lives until the end: move it out of
@@ -197,6 +205,7 @@ def run_module(
             loop.fill(state)
             body.extras(state)
             state["heartbeat_s"] = tick.woke_s
+            count_messages()
             if loop.ticks % memory_every == 1:
                 state["rss_bytes"], state["peak_rss_bytes"] = _memory_bytes()
             status.write(state)
@@ -219,12 +228,14 @@ def run_module(
     finally:
         if body is not None:
             body.close()
-        for rec in records.values():
-            rec.close()
+        records.close()
 
 
 def _parent_alive(config: ModuleConfig) -> bool:
-    """False once the launcher is gone (its sentinel pipe closed; for spawn, also a new ppid)."""
+    """False once the launcher is gone (its sentinel pipe closed; for spawn, also a new ppid).
+    A remote module has no parent to watch: always True."""
+    if config.remote:
+        return True
     parent = multiprocessing.parent_process()
     if parent is not None:
         return parent.is_alive()
@@ -232,23 +243,41 @@ def _parent_alive(config: ModuleConfig) -> bool:
 
 
 def _wait_for_go(
-    control: SeqlockRecord, ctl: NDArray[np.void], config: ModuleConfig, stop: _StopFlag
+    control: Record, ctl: NDArray[np.void], config: ModuleConfig, stop: _StopFlag
 ) -> float | None:
-    """The run's t₀ once the launcher publishes it, or None if asked to stop first."""
+    """The run's t₀ on this process's ``time.monotonic`` once the launcher publishes it, or
+    None if asked to stop first (a remote module: converted from the launcher's wall clock,
+    and only after the control record's config digest matched its own; it waits at most
+    ``startup_timeout_s``)."""
+    deadline = time.monotonic() + config.options.startup_timeout_s
+    digest = config_digest(config.spec, config.options) if config.remote else b""
     while True:
         got = control.try_read(ctl)
-        if got is not None:
+        if got is not None and int(control.version) > 0:
+            if config.remote and ctl["config_digest"].tobytes() != digest:
+                raise RuntimeSystemError(
+                    f"{config.module}: the launcher runs another experiment or other runtime "
+                    "options (their config digests differ): start this module with the same "
+                    "experiment file and options"
+                )
             if int(ctl["stop"]):
                 return None
             if float(ctl["t0_s"]) > 0:
+                if config.remote:
+                    return float(ctl["t0_unix_s"]) - time.time() + time.monotonic()
                 return float(ctl["t0_s"])
         if stop.signum or not _parent_alive(config):
             return None
+        if config.remote and time.monotonic() > deadline:
+            raise RuntimeSystemError(
+                f"{config.module}: no start from the launcher within "
+                f"{config.options.startup_timeout_s} s"
+            )
         time.sleep(_GO_POLL_S)
 
 
 def _stop_requested(
-    control: SeqlockRecord, ctl: NDArray[np.void], config: ModuleConfig, stop: _StopFlag
+    control: Record, ctl: NDArray[np.void], config: ModuleConfig, stop: _StopFlag
 ) -> bool:
     if stop.signum or not _parent_alive(config):
         return True

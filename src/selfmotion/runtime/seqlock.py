@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 
 from ..errors import RuntimeSystemError
 from .layout import LAYOUT_VERSION, LayoutMismatchError, RecordLayout, field_text
+from .records import DEFAULT_READ_ATTEMPTS, Record, RecordReader
 
 MAGIC = b"SMRTREC1"
 _LINE = 64
@@ -75,9 +76,6 @@ HEADER_DTYPE = np.dtype(
 _SEQ_OFFSET = -(-HEADER_DTYPE.itemsize // _LINE) * _LINE
 _PAYLOAD_OFFSET = _SEQ_OFFSET + _LINE
 
-#: Default bound on read attempts of :meth:`SeqlockRecord.try_read`.
-DEFAULT_READ_ATTEMPTS = 2000
-
 _ATTACH_KWARGS: dict[str, Any] = {"track": False} if sys.version_info >= (3, 13) else {}
 
 
@@ -97,8 +95,9 @@ def _yield_cpu() -> None:
         time.sleep(0)
 
 
-class SeqlockRecord:
-    """One record of a :class:`~selfmotion.runtime.layout.RecordLayout` in shared memory.
+class SeqlockRecord(Record):
+    """One record of a :class:`~selfmotion.runtime.layout.RecordLayout` in shared memory
+    (the shared-memory :class:`~.records.Record`).
 
     Make one with :meth:`create` (the launcher) or :meth:`attach` (every module).  A record
     opened with ``writer=`` its layout's writer may :meth:`write`; any may :meth:`try_read`.
@@ -337,22 +336,12 @@ def _check_header(
         )
 
 
-class RecordReader:
-    """The latest consistent copy of a record: :meth:`refresh` reads, :attr:`value` keeps the
-    last good copy (a zeroed record before the first), :attr:`failures` counts failed reads."""
-
-    def __init__(self, record: SeqlockRecord, max_attempts: int = DEFAULT_READ_ATTEMPTS) -> None:
-        self.record = record
-        self.max_attempts = max_attempts
-        self.value: NDArray[np.void] = record.layout.empty()
-        self._scratch: NDArray[np.void] = record.layout.empty()
-        self.failures = 0
-
-    def refresh(self) -> bool:
-        """Read the record; False (and :attr:`value` unchanged) if no consistent copy was had."""
-        got = self.record.try_read(self._scratch, self.max_attempts)
-        if got is None:
-            self.failures += 1
-            return False
-        self.value, self._scratch = self._scratch, self.value
-        return True
+__all__ = [
+    "DEFAULT_READ_ATTEMPTS",
+    "HEADER_DTYPE",
+    "MAGIC",
+    "RecordReader",
+    "SeqlockRecord",
+    "TornReadError",
+    "segment_size",
+]

@@ -30,13 +30,13 @@ from ..layout import CONTROL, HOST_COMMAND, JOINTS
 from ..loops import Clock, Tick
 from ..options import ModuleConfig
 from ..process import ModuleBody
-from ..seqlock import RecordReader, SeqlockRecord
+from ..records import Record, RecordReader
 
 
 class ArmModule(ModuleBody):
     """The simulated host interface: :class:`~selfmotion.arm.SimulatedArm` in real time."""
 
-    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+    def __init__(self, config: ModuleConfig, records: Mapping[str, Record]) -> None:
         super().__init__(config, records)
         self.arm = make_arm(
             self.spec.arm_backend, self.spec.robot, self.spec.theta0, self.spec.arm_options

@@ -7,10 +7,10 @@ from numpy.typing import NDArray
 
 from ...control import JointCommand
 from ...control.codes import ModeCode
-from ..seqlock import SeqlockRecord
+from ..records import Record
 
 
-def write_command(record: SeqlockRecord, buf: NDArray[np.void], command: JointCommand) -> None:
+def write_command(record: Record, buf: NDArray[np.void], command: JointCommand) -> None:
     """Set ``buf``'s ``mode`` code and ``values`` from ``command`` and write it to ``record``."""
     buf["mode"] = ModeCode.of(command.mode)
     buf["values"] = command.values

@@ -17,7 +17,7 @@ from ..layout import COMMAND, GOAL, JOINTS, STATE
 from ..loops import Clock, Tick
 from ..options import ModuleConfig
 from ..process import ModuleBody
-from ..seqlock import RecordReader, SeqlockRecord
+from ..records import Record, RecordReader
 from .common import write_command
 
 if TYPE_CHECKING:
@@ -34,7 +34,7 @@ class ControllerModule(ModuleBody):
     lasts, and the arm's own command validity if the relay cannot.
     """
 
-    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+    def __init__(self, config: ModuleConfig, records: Mapping[str, Record]) -> None:
         super().__init__(config, records)
         self.robot = self.spec.robot
         self.controller: Controller | FastController = Controller(

@@ -31,7 +31,7 @@ from ..layout import COMMAND, GOAL, JOINTS, STATE
 from ..loops import Clock, Tick
 from ..options import ModuleConfig
 from ..process import ModuleBody
-from ..seqlock import RecordReader, SeqlockRecord
+from ..records import Record, RecordReader
 
 #: File names the recorder writes in the output folder.
 SAMPLES_FILE = "samples.csv"
@@ -86,7 +86,7 @@ def joint_columns(n: int) -> list[str]:
 class RecorderModule(ModuleBody):
     """The paper's Capture: one row per tick into each file, flushed at once; a gap logged."""
 
-    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+    def __init__(self, config: ModuleConfig, records: Mapping[str, Record]) -> None:
         super().__init__(config, records)
         robot = self.spec.robot
         self.n, self.m, self.k = robot.n, robot.m, max(robot.n - robot.m, 0)

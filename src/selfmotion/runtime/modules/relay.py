@@ -14,7 +14,7 @@ from ..layout import COMMAND, HOST_COMMAND
 from ..loops import Clock, Tick
 from ..options import ModuleConfig
 from ..process import ModuleBody
-from ..seqlock import RecordReader, SeqlockRecord
+from ..records import Record, RecordReader
 from .common import write_command
 
 
@@ -33,7 +33,7 @@ class RelayModule(ModuleBody):
     (N + 1)·T_r (plus that tick's period error) after the last command was written.
     """
 
-    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+    def __init__(self, config: ModuleConfig, records: Mapping[str, Record]) -> None:
         super().__init__(config, records)
         self.command = RecordReader(records[COMMAND])
         self.host = records[HOST_COMMAND]

@@ -12,13 +12,13 @@ from ..layout import GOAL
 from ..loops import Clock, Tick
 from ..options import ModuleConfig
 from ..process import ModuleBody
-from ..seqlock import SeqlockRecord
+from ..records import Record
 
 
 class SequencerModule(ModuleBody):
     """The paper's Monitor_x: goal i is written at the first tick at or after its time t_i."""
 
-    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+    def __init__(self, config: ModuleConfig, records: Mapping[str, Record]) -> None:
         super().__init__(config, records)
         self.goal = records[GOAL]
         self.buf = self.goal.layout.empty()
