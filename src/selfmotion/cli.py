@@ -5,6 +5,8 @@ selfmotion experiment 3 --out runs/e3        # one of the paper's experiments, l
 selfmotion experiment all --out runs         # all five, into runs/experiment1 … experiment5
 selfmotion run my.toml --out runs/x          # any experiment file, lock-step
 selfmotion run my.toml --out runs/x --processes   # ... as the multi-process system
+selfmotion run my.toml --out runs/x --processes --transport zenoh   # ... its records over zenoh
+selfmotion module arm my.toml --connect tcp/HOST:7447 --system-id ID  # one module, by hand
 selfmotion report runs --out report.md       # our tables next to the paper's
 ```
 
@@ -29,13 +31,14 @@ import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from . import __version__
 from .errors import SelfMotionError
 
 if TYPE_CHECKING:
     from .experiments import RunResult
+    from .runtime import RuntimeOptions
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -61,7 +64,64 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--processes", action="store_true", help="run the multi-process system, not lock-step"
     )
+    run.add_argument(
+        "--transport",
+        choices=["shared_memory", "zenoh"],
+        default="shared_memory",
+        help="how the multi-process system's records travel (zenoh: extra 'zenoh')",
+    )
+    run.add_argument(
+        "--listen",
+        default=None,
+        metavar="LOCATOR",
+        help="zenoh: where the launcher listens (default tcp/127.0.0.1:0, a free port)",
+    )
+    run.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="LOCATOR",
+        help="zenoh: a router to connect to (every session then talks through it)",
+    )
+    run.add_argument("--system-id", default="", help="zenoh: the run's system id")
+    run.add_argument(
+        "--remote",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="zenoh: a module the launcher does not start (run it with 'selfmotion module')",
+    )
     _output_flags(run)
+
+    mod = sub.add_parser(
+        "module", help="run one module of a zenoh multi-process system here (e.g. on another host)"
+    )
+    mod.add_argument("module", choices=["arm", "relay", "controller", "sequencer", "recorder"])
+    mod.add_argument("file", type=Path, help="the experiment file the launcher runs")
+    mod.add_argument(
+        "--connect",
+        action="append",
+        required=True,
+        metavar="LOCATOR",
+        help="the launcher's (or a router's) locator, e.g. tcp/HOST:7447",
+    )
+    mod.add_argument("--system-id", required=True, help="the run's system id")
+    mod.add_argument(
+        "--mode",
+        choices=["peer", "client"],
+        default="peer",
+        help="peer (meet the other modules directly) or client (through a router)",
+    )
+    mod.add_argument(
+        "--listen",
+        default="tcp/0.0.0.0:0",
+        metavar="LOCATOR",
+        help="peer mode: where this module listens for the others (default tcp/0.0.0.0:0)",
+    )
+    mod.add_argument("--out", type=Path, default=Path("."), help="folder for a recorder's files")
+    mod.add_argument(
+        "--arm", choices=["simulated", "mujoco"], default=None, help="the arm host interface"
+    )
 
     sub.add_parser(
         "view",
@@ -139,7 +199,11 @@ def _command(args: argparse.Namespace) -> int:
         elif args.command == "run":
             if args.processes:
                 result = experiments.run_multiprocess(
-                    args.file, args.out, arm_backend=args.arm, **output
+                    args.file,
+                    args.out,
+                    arm_backend=args.arm,
+                    options=_runtime_options(args),
+                    **output,
                 )
             else:
                 result = experiments.run(
@@ -150,6 +214,8 @@ def _command(args: argparse.Namespace) -> int:
                     **output,
                 )
             _print_run(result)
+        elif args.command == "module":
+            return _module(args)
         else:
             report = experiments.write_report(args.runs, args.out, baselines=not args.no_baselines)
             done = sum(s.run_dir is not None for s in report.sections)
@@ -172,6 +238,42 @@ def _command(args: argparse.Namespace) -> int:
     except OSError as exc:  # e.g. --out under a regular file, a full disk, no permission
         print(f"selfmotion: error: {exc}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _runtime_options(args: argparse.Namespace) -> RuntimeOptions:
+    from .runtime import RuntimeOptions
+
+    fields: dict[str, Any] = {"transport": args.transport, "system_id": args.system_id}
+    if args.listen is not None:
+        fields["zenoh_listen"] = args.listen
+    if args.connect:
+        fields["zenoh_connect"] = tuple(args.connect)
+        fields["zenoh_mode"] = "client"
+    if args.remote:
+        fields["remote_modules"] = tuple(args.remote)
+    return RuntimeOptions(**fields)
+
+
+def _module(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from .experiment_file import load_experiment
+    from .runtime import RuntimeOptions
+    from .runtime.remote import run_module_here
+
+    spec = load_experiment(args.file)
+    if args.arm is not None:
+        spec = dataclasses.replace(spec, arm_backend=args.arm)
+    options = RuntimeOptions(
+        transport="zenoh",
+        zenoh_mode=args.mode,
+        zenoh_connect=tuple(args.connect),
+        zenoh_listen=args.listen,
+        system_id=args.system_id,
+    )
+    run_module_here(spec, args.module, options, args.out)
+    print(f"{args.module}: finished")
     return 0
 
 

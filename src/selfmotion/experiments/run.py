@@ -38,7 +38,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -59,6 +59,9 @@ from .run_folder import (
     write_run_json,
 )
 from .tables import RunTable, build_tables, write_tables
+
+if TYPE_CHECKING:
+    from ..runtime import RuntimeOptions
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,12 +173,14 @@ def run_multiprocess(
     figures: bool = True,
     gif: bool = False,
     arm_backend: str | None = None,
+    options: RuntimeOptions | None = None,
 ) -> RunResult:
     """Run an experiment as the multi-process system (:func:`selfmotion.runtime.run_processes`),
     then write the tables, figures and ``run.json`` from the ``samples.csv`` its recorder wrote.
     The folder is cleared first; a run the launcher reports as interrupted (exit code 128 +
     signal) writes run.json with status "interrupted" and raises :class:`Interrupted`.
-    ``arm_backend`` as for :func:`run`."""
+    ``arm_backend`` as for :func:`run`; ``options`` the runtime's (transport, rates; default
+    :class:`~selfmotion.runtime.RuntimeOptions`)."""
     from ..runtime import run_processes
 
     spec = _with_arm(load_experiment(name_or_path), arm_backend)
@@ -184,7 +189,7 @@ def run_multiprocess(
     clear_run_folder(out)
     started = time.perf_counter()
     try:
-        outcome = run_processes(spec, out)
+        outcome = run_processes(spec, out, options)
     except KeyboardInterrupt as exc:  # a signal before the launcher's own handlers took over
         _write_interrupted(spec, out, "processes", signal_of(exc), "run", started, None, {})
         raise Interrupted(signal_of(exc), out) from exc

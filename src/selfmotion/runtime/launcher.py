@@ -27,7 +27,8 @@
 5. stop: set the stop flag, wait ``stop_timeout_s``, then SIGTERM, then SIGKILL stragglers;
 6. in a ``finally`` block, read every module's final state, log the rows the recorder did not
    write before the end as a trailing gap in ``gaps.csv`` (:mod:`.modules.recorder`), and
-   release the transport (unlink every segment, close the zenoh session) — also after a crash of a module or of the supervision itself.  The
+   release the transport (unlink every segment, close the zenoh session) — also after a crash
+   of a module or of the supervision itself.  The
    SIGINT/SIGTERM handlers only set a flag, so a signal leads to step 5 and 6 instead of
    killing the launcher mid-run.
 
@@ -153,9 +154,10 @@ def process_state(pid: int) -> str | None:
 class ModuleReport:
     """A module's final state: its process ``pid`` and ``exit_code`` (negative: killed by that
     signal; None: never started), ``phase``, loop statistics, memory [bytes], error text, and
-    its module-specific counters (``extras``, see :data:`~.layout.MODULE_EXTRAS`), and the
+    its module-specific counters (``extras``, see :data:`~.layout.MODULE_EXTRAS`), the
     oldest its heartbeat was when the launcher looked (``max_heartbeat_age_s``, NaN if it never
-    looked)."""
+    looked), and the messages of the records it reads that the transport dropped, delivered
+    late or refused (:mod:`.records`; 0 on shared memory)."""
 
     name: str
     pid: int
@@ -167,6 +169,9 @@ class ModuleReport:
     error: str
     extras: Mapping[str, float]
     max_heartbeat_age_s: float = math.nan
+    messages_dropped: int = 0
+    messages_late: int = 0
+    messages_refused: int = 0
 
 
 @dataclass(frozen=True)
@@ -177,9 +182,10 @@ class RunOutcome:
     human-readable ``reason``, with ``failed_at_s`` the experiment time the launcher noticed it
     (NaN if nothing failed); per-module :class:`ModuleReport`; the files the recorder wrote
     (``gaps_path``: the rows it could not write); the ``segments`` used (shared-memory segment
-    names, all unlinked by now, or zenoh key expressions); t₀ on ``time.monotonic`` (NaN if the run never started), the launcher's
-    wall time [s], and ``supervision_max_gap_s``, the longest the launcher went between two
-    looks at the modules (its own lateness, which widens every detection time).
+    names, all unlinked by now, or zenoh key expressions); t₀ on ``time.monotonic`` (NaN if
+    the run never started), the launcher's wall time [s], and ``supervision_max_gap_s``, the
+    longest the launcher went between two looks at the modules (its own lateness, which widens
+    every detection time).
     """
 
     exit_code: int
@@ -551,6 +557,9 @@ class _Run:
                 error=field_text(state, "error"),
                 extras={name: float(state[name]) for name, _ in MODULE_EXTRAS[module]},
                 max_heartbeat_age_s=self.max_age.get(module, math.nan),
+                messages_dropped=int(state["messages_dropped"]),
+                messages_late=int(state["messages_late"]),
+                messages_refused=int(state["messages_refused"]),
             )
         return out
 

@@ -101,7 +101,7 @@ class RecordSet(Mapping[str, Record]):
     def __len__(self) -> int:
         return len(self._records)
 
-    def wait_connected(self, timeout_s: float) -> None:  # noqa: B027 - nothing to wait for here
+    def wait_connected(self, timeout_s: float) -> None:
         """Return once every record read here reaches its writer; raise after ``timeout_s``."""
 
     def message_counts(self) -> tuple[int, int, int]:
@@ -141,5 +141,5 @@ class RecordReader:
 
 
 def record_key(system_id: str, record: str) -> str:
-    """The key expression of ``record`` in the system ``system_id``: ``selfmotion/<id>/<record>``."""
+    """The key expression of ``record`` in system ``system_id``: ``selfmotion/<id>/<record>``."""
     return f"selfmotion/{system_id}/{record}"

@@ -110,4 +110,3 @@ class SharedMemoryTransport(Transport):
             with contextlib.suppress(BufferError):
                 rec.close()
             rec.unlink()
-
