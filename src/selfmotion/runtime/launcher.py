@@ -76,6 +76,7 @@ from .layout import (
     PHASE_NAMES,
     PHASE_READY,
     PHASE_RUNNING,
+    PHASE_STARTING,
     RECORDER,
     field_text,
     status_record,
@@ -107,6 +108,8 @@ CHILD_ENVIRONMENT = {
 
 _POLL_S = 0.02
 _MIN_POLL_S = 0.001
+#: How long the launcher waits for the last state of a module that exited (zenoh) [s].
+_FINAL_STATE_WAIT_S = 1.0
 
 #: What the state letter of ``/proc/<pid>/stat`` says about a process whose heartbeat is late.
 _PROCESS_STATES = {
@@ -433,7 +436,7 @@ class _Run:
             code = proc.exitcode
             if code is None:
                 continue
-            phase = self.phase(module)
+            phase = self.final_phase(module)
             if code != 0 or phase == PHASE_FAILED:
                 error = field_text(self.status[module].value, "error")
                 self._fail(module, _exit_description(code, error))
@@ -441,6 +444,21 @@ class _Run:
                 self._fail(
                     module, f"{_exit_description(code, '')} (phase {PHASE_NAMES.get(phase, phase)})"
                 )
+
+    def final_phase(self, module: str) -> int:
+        """The phase of a module whose process has exited.  Over shared memory its last state
+        is already in its record; over zenoh it may still be on its way, so a phase that is not
+        final is looked at again for up to :data:`_FINAL_STATE_WAIT_S`."""
+        deadline = time.monotonic() + _FINAL_STATE_WAIT_S
+        phase = self.phase(module)
+        while phase in (PHASE_STARTING, PHASE_READY, PHASE_RUNNING) and self.options.transport == (
+            "zenoh"
+        ):
+            if time.monotonic() > deadline:
+                break
+            time.sleep(_MIN_POLL_S)
+            phase = self.phase(module)
+        return phase
 
     def _wait(self, timeout_s: float) -> None:
         alive = [p.sentinel for p in self.procs.values() if p.exitcode is None]

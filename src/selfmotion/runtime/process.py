@@ -173,6 +173,7 @@ def run_module(
         if priorities is not None:
             _set_realtime(priorities[config.module])
         body = make_body(config, records)
+        control = records[CONTROL]
         records.wait_connected(config.options.startup_timeout_s)
         body.setup()
         body.extras(state)
@@ -182,7 +183,6 @@ def run_module(
         gc.collect()
         gc.freeze()
         publish(PHASE_READY)
-        control = records[CONTROL]
         ctl = control.layout.empty()
         t0 = _wait_for_go(control, ctl, config, stop)
         if t0 is None:

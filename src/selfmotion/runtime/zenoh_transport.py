@@ -43,6 +43,7 @@ loopback in tests).  Messages are sent ``express`` (not batched) with congestion
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import secrets
@@ -57,7 +58,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import RuntimeSystemError
-from .layout import LAUNCHER, LAYOUT_VERSION, LayoutMismatchError, RecordLayout, field_text
+from .layout import (
+    CONTROL,
+    LAUNCHER,
+    LAYOUT_VERSION,
+    LayoutMismatchError,
+    RecordLayout,
+    field_text,
+)
 from .options import RuntimeOptions
 from .records import DEFAULT_READ_ATTEMPTS, Record, RecordSet, record_key
 from .transport import Endpoint, Transport
@@ -218,6 +226,7 @@ class ZenohRecord(Record):
         self._size = self._message.size
         self._payload = self._message[_HEADER_SIZE:]
         self._seq = 0
+        self._queried = -1  # the number of the message last taken from the writer's queryable
         self._latest: bytes | None = None  # the newest message taken (a reader)
         self._token: int | None = None
         self._connected = False
@@ -227,13 +236,21 @@ class ZenohRecord(Record):
         self._refused = 0
         self._entities: list[Any] = []
         self._subscriber: Any = None
+        self._query: Any = None
         zenoh = import_zenoh()
         if writer:
             self._refuse_second_writer()
             self._header["token"] = secrets.randbits(64)
             self._sent = self._message.tobytes()  # seq 0: connected, nothing written yet
+            # Supervision records (module states, the launcher's control) must not lose their
+            # last message (a phase change): they wait for room; data records drop.
+            congestion = (
+                zenoh.CongestionControl.BLOCK
+                if layout.writer == LAUNCHER or layout.kind.startswith("state_")
+                else zenoh.CongestionControl.DROP
+            )
             self._publisher = session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.DROP, express=True
+                key, congestion_control=congestion, express=True
             )
             self._entities += [self._publisher, session.declare_queryable(key, self._on_query)]
         else:
@@ -241,6 +258,10 @@ class ZenohRecord(Record):
                 key, zenoh.handlers.FifoChannel(QUEUE_MESSAGES)
             )
             self._entities.append(self._subscriber)
+            # Ask the writer for its newest message now, without waiting: the answer is taken
+            # with the queued messages at the next read (a reader opened after t0 still gets a
+            # record written only once before it).
+            self._query = session.get(key, zenoh.handlers.FifoChannel(4), timeout=_QUERY_S)
 
     # -- writer -------------------------------------------------------------------------------
     def _refuse_second_writer(self) -> None:
@@ -296,17 +317,29 @@ class ZenohRecord(Record):
             return False  # the writer's queryable: connected, nothing written yet
         last = self._seq
         if seq <= last:
-            if not from_query:
+            # A reader that joined late may get, by subscription, messages up to the one the
+            # queryable answered with: joining, not lateness.
+            if not from_query and seq > self._queried:
                 self._late += 1
             return False
         if last > 0:
             self._dropped += seq - last - 1
         self._seq = seq
+        if from_query:
+            self._queried = seq
         self._latest = message
         return True
 
     def take_queued(self) -> None:
         """Take every message queued since the last call, in order (:meth:`accept`)."""
+        query = self._query
+        if query is not None:
+            try:
+                while (reply := query.try_recv()) is not None:
+                    if reply.ok is not None:
+                        self.accept(reply.ok.payload.to_bytes(), from_query=True)
+            except import_zenoh().ZError:  # the query is over (every answer taken)
+                self._query = None
         subscriber = self._subscriber
         if subscriber is None:
             return
@@ -387,6 +420,7 @@ class ZenohRecord(Record):
             entity.undeclare()
         self._entities.clear()
         self._subscriber = None
+        self._query = None
 
 
 class ZenohRecordSet(RecordSet):
@@ -443,8 +477,15 @@ class ZenohRecordSet(RecordSet):
         return dropped, late, refused
 
     def close(self) -> None:
+        """Close the records and the session.  A module first asks the launcher's control
+        queryable once: messages on one route arrive in order, so when the answer is back the
+        module's last messages (its final state) have reached the launcher — closing a session
+        may drop what it has not sent yet."""
         if self.session.is_closed():
             return
+        if self.module != LAUNCHER and any(rec.connected for rec in self._open.values()):
+            for _ in self.session.get(record_key(self.system_id, CONTROL), timeout=_QUERY_S):
+                pass
         for rec in self._open.values():
             rec.close()
         if self._own_session:
@@ -476,11 +517,13 @@ class ZenohTransport(Transport):
         mode: Literal["peer", "client"],
         connect: tuple[str, ...],
         listen: str,
+        options: RuntimeOptions | None = None,
     ) -> None:
         self.system_id = system_id
         self.mode = mode
         self.connect = connect
         self.listen = listen
+        self.options = options
         self.session: zenoh.Session | None = None
         self._records: ZenohRecordSet | None = None
         self._names: tuple[str, ...] = ()
@@ -489,7 +532,9 @@ class ZenohTransport(Transport):
     def from_options(cls, options: RuntimeOptions, system_id: str) -> ZenohTransport:
         """The transport of ``options`` (``zenoh_mode``, ``zenoh_connect``, ``zenoh_listen``)."""
         import_zenoh()
-        return cls(system_id, options.zenoh_mode, options.zenoh_connect, options.zenoh_listen)
+        return cls(
+            system_id, options.zenoh_mode, options.zenoh_connect, options.zenoh_listen, options
+        )
 
     @property
     def locator(self) -> str:
@@ -505,6 +550,12 @@ class ZenohTransport(Transport):
             self.session = open_session("peer", (), (self.listen,))
         self._names = tuple(record_key(self.system_id, name) for name in layouts)
         self._records = ZenohRecordSet(self.session, self.system_id, LAUNCHER, layouts)
+        if self.options is not None:
+            text = json.dumps(dataclasses.asdict(self.options)).encode()
+            key = record_key(self.system_id, OPTIONS_KEY)
+            self._options_queryable = self.session.declare_queryable(
+                key, lambda query: query.reply(key, text)
+            )
         return self._records
 
     def endpoint(self) -> Endpoint:
@@ -520,6 +571,26 @@ class ZenohTransport(Transport):
             self._records = None
 
 
+#: The launcher's queryable answering with its RuntimeOptions as JSON (for remote modules).
+OPTIONS_KEY = "runtime_options"
+
+
+def launcher_options(
+    session: zenoh.Session, system_id: str, timeout_s: float
+) -> dict[str, Any] | None:
+    """The RuntimeOptions fields (JSON) the launcher of ``system_id`` runs with, or None if no
+    launcher answered within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    key = record_key(system_id, OPTIONS_KEY)
+    while time.monotonic() < deadline:
+        for reply in session.get(key, timeout=_QUERY_S):
+            if reply.ok is not None:
+                fields: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
+                return fields
+        time.sleep(0.05)
+    return None
+
+
 def _listen_of(locator: str) -> str:
     """Where a module's peer session listens: the launcher's host, a free port."""
     match = re.match(r"^(?P<proto>[a-z-]+)/(?P<host>.+):(?P<port>\d+)$", locator)
@@ -531,11 +602,13 @@ def _listen_of(locator: str) -> str:
 __all__ = [
     "MESSAGE_HEADER",
     "MESSAGE_MAGIC",
+    "OPTIONS_KEY",
     "ZenohEndpoint",
     "ZenohRecord",
     "ZenohRecordSet",
     "ZenohTransport",
     "free_locator",
     "import_zenoh",
+    "launcher_options",
     "open_session",
 ]
