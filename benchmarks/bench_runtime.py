@@ -18,15 +18,25 @@ modules SCHED_FIFO with priorities by rate from PRIO up (the fastest loop highes
 ``--seqlock`` also measures how fast one process can rewrite a record while two read it (the
 rate the seqlock stress test used to assert).
 
+``--transports shared_memory zenoh`` (the default: both, when the ``zenoh`` extra is
+installed) runs every rate on each transport in the same invocation and prints, per
+transport, the **record latency** — one-way time of a 7-joint command record between two
+processes, half the round trip of a ping answered by an echo process polling every 0.1 ms
+(p50 / p99 over ``--latency-samples`` pings, both through the runtime's Transport/Endpoint
+interface) — and the loop figures above, then the ratios zenoh / shared memory.  Zenoh runs on
+loopback in peer mode (no router).
+
     python benchmarks/bench_runtime.py                  # 20 s per rate
     python benchmarks/bench_runtime.py --duration 600   # the 10-minute memory run
     python benchmarks/bench_runtime.py --rates 1000 --fast --duration 15 --repeat 3 --realtime 10
     python benchmarks/bench_runtime.py --rates 1000 --out runs/bench
+    python benchmarks/bench_runtime.py --duration 10 --transports shared_memory zenoh
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import multiprocessing as mp
 import os
@@ -41,9 +51,11 @@ import numpy as np
 
 from selfmotion.experiment_file import ExperimentSpec, parse_experiment
 from selfmotion.runtime import RunOutcome, RuntimeOptions, StartedSystem, run_processes
-from selfmotion.runtime.layout import RecordLayout, command_dtype
+from selfmotion.runtime.launcher import make_transport
+from selfmotion.runtime.layout import LAUNCHER, RecordLayout, command_dtype
 from selfmotion.runtime.options import module_priorities
 from selfmotion.runtime.seqlock import SeqlockRecord
+from selfmotion.runtime.transport import Endpoint
 
 THETA0 = [0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3]
 GOAL_PERIOD_S = 3.0
@@ -201,6 +213,70 @@ def seqlock_rate(duration_s: float = 2.0) -> float:
     return rate
 
 
+PING = RecordLayout("ping", command_dtype(7), LAUNCHER)
+PONG = RecordLayout("pong", command_dtype(7), "echo")
+LATENCY_LAYOUTS = {"ping": PING, "pong": PONG}
+_POLL_S = 1e-4
+
+
+def _echo(endpoint: Endpoint, count: int) -> None:
+    """Answer every ping (a new ``count``) with a pong of the same count, polling."""
+    records = endpoint.open("echo", LATENCY_LAYOUTS)
+    try:
+        ping, pong = records["ping"], records["pong"]
+        records.wait_connected(60.0)
+        buf = PONG.empty()
+        seen = 0
+        got = PING.empty()
+        deadline = time.monotonic() + 300.0
+        while seen < count and time.monotonic() < deadline:
+            if ping.try_read(got) is not None and int(got["count"]) != seen:
+                seen = int(got["count"])
+                buf["count"] = seen
+                pong.write(buf)
+            time.sleep(_POLL_S)
+    finally:
+        records.close()
+
+
+def record_latency_ms(transport_name: str, samples: int) -> tuple[float, float]:
+    """(p50, p99) one-way record latency [ms] on ``transport_name`` (module docstring)."""
+    options = RuntimeOptions(transport=transport_name)  # type: ignore[arg-type]
+    transport = make_transport(options, f"smrt_lat_{os.getpid()}")
+    records = transport.open(LATENCY_LAYOUTS)
+    ctx = mp.get_context("spawn")
+    echo = ctx.Process(target=_echo, args=(transport.endpoint(), samples))
+    echo.start()
+    try:
+        ping, pong = records["ping"], records["pong"]
+        records.wait_connected(60.0)
+        buf = PING.empty()
+        got = PONG.empty()
+        while int(pong.version) == 0 and echo.is_alive():  # the echo's first answer
+            buf["count"] = 1
+            ping.write(buf)
+            time.sleep(0.01)
+        half_trips = []
+        for k in range(2, samples + 1):
+            buf["count"] = k
+            start = time.monotonic()
+            ping.write(buf)
+            while not (pong.try_read(got) is not None and int(got["count"]) == k):
+                if time.monotonic() - start > 5.0:
+                    raise RuntimeError(f"{transport_name}: no answer to ping {k} in 5 s")
+                time.sleep(_POLL_S)
+            half_trips.append((time.monotonic() - start) / 2)
+            time.sleep(0.002)
+        echo.join(30)
+    finally:
+        if echo.is_alive():
+            echo.terminate()
+        records.close()
+        transport.release()
+    ms = np.array(half_trips) * 1e3
+    return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
+
+
 def _spread(values: list[float]) -> str:
     return f"min {min(values):.3f}  median {statistics.median(values):.3f}  max {max(values):.3f}"
 
@@ -235,8 +311,24 @@ def main() -> int:
     parser.add_argument(
         "--seqlock", action="store_true", help="also measure the seqlock's write rate"
     )
+    try:
+        import zenoh  # noqa: F401
+
+        default_transports = ["shared_memory", "zenoh"]
+    except ImportError:
+        default_transports = ["shared_memory"]
+    parser.add_argument(
+        "--transports",
+        nargs="+",
+        choices=["shared_memory", "zenoh"],
+        default=default_transports,
+        help="transports to run each rate on (default: both if zenoh is installed)",
+    )
+    parser.add_argument(
+        "--latency-samples", type=int, default=2000, help="pings per record-latency measurement"
+    )
     args = parser.parse_args()
-    options = RuntimeOptions(
+    base = RuntimeOptions(
         realtime_priority=args.realtime,
         fast_controller=args.fast,
         controller_spin_s=args.spin_us * 1e-6,
@@ -248,32 +340,47 @@ def main() -> int:
     )
     if args.seqlock:
         print(f"seqlock: {seqlock_rate():,.0f} writes/s of a 4 KB record with two readers")
-    results: dict[float, list[dict[str, float]]] = {}
+    latency: dict[str, tuple[float, float]] = {}
+    for name in args.transports:
+        load = os.getloadavg()[0]
+        latency[name] = record_latency_ms(name, args.latency_samples)
+        p50, p99 = latency[name]
+        print(
+            f"record latency, {name}: p50 {p50:.3f} ms, p99 {p99:.3f} ms "
+            f"({args.latency_samples} pings; load average before {load:.2f})"
+        )
+    results: dict[tuple[str, float], list[dict[str, float]]] = {}
     failed = False
     with tempfile.TemporaryDirectory() as tmp:
         root = args.out or Path(tmp)
         for rate in args.rates:
             spec = experiment(args.duration, rate)
-            priorities = module_priorities(spec, options)
+            priorities = module_priorities(spec, base)
             if priorities:
                 print(f"priorities by rate: {priorities}")
             for run in range(args.repeat):
-                memory = MemorySampler()
-                load = os.getloadavg()[0]
-                try:
-                    outcome = run_processes(
-                        spec,
-                        root / f"controller_{rate:g}hz_{run}",
-                        options,
-                        on_started=memory.start,
+                # The transports alternate within each repeat, so both see the same load.
+                for name in args.transports:
+                    options = dataclasses.replace(base, transport=name)
+                    memory = MemorySampler()
+                    load = os.getloadavg()[0]
+                    try:
+                        outcome = run_processes(
+                            spec,
+                            root / f"{name}_controller_{rate:g}hz_{run}",
+                            options,
+                            on_started=memory.start,
+                        )
+                    finally:
+                        memory.stop()
+                    failed |= not outcome.ok
+                    print(
+                        f"\n[{name}] run {run + 1}/{args.repeat}, load average before: {load:.2f}"
                     )
-                finally:
-                    memory.stop()
-                failed |= not outcome.ok
-                print(f"\nrun {run + 1}/{args.repeat}, load average before: {load:.2f}")
-                results.setdefault(rate, []).append(report(rate, outcome, memory))
+                    results.setdefault((name, rate), []).append(report(rate, outcome, memory))
     print("\n=== targets")
-    for rate, runs in results.items():
+    for (name, rate), runs in results.items():
+        print(f"--- {name}")
         missed = [r["controller_missed_pct"] for r in runs]
         p99 = [r["controller_p99_ms"] for r in runs]
         worst = max(r["worst_p99_ms"] for r in runs)
@@ -297,6 +404,25 @@ def main() -> int:
             f"{rate:g} Hz: peak resident {peak:.1f} MB, target < 150 MB: {verdict}; "
             f"growth after warm-up {growth:+.2f} MB"
         )
+    if "shared_memory" in latency and "zenoh" in latency:
+        print("\n=== zenoh / shared memory (same invocation)")
+        (s50, s99), (z50, z99) = latency["shared_memory"], latency["zenoh"]
+        print(
+            f"record latency: p50 {z50:.3f} / {s50:.3f} ms = {z50 / s50:.1f}x, "
+            f"p99 {z99:.3f} / {s99:.3f} ms = {z99 / s99:.1f}x"
+        )
+        for rate in args.rates:
+            shm, zen = results[("shared_memory", rate)], results[("zenoh", rate)]
+            for key, label in (
+                ("controller_p99_ms", "controller p99 period error [ms]"),
+                ("worst_p99_ms", "worst module p99 period error [ms]"),
+                ("controller_missed_pct", "controller missed deadlines [%]"),
+                ("peak_mb", "peak resident [MB]"),
+            ):
+                a = statistics.median(r[key] for r in zen)
+                b = statistics.median(r[key] for r in shm)
+                ratio = f"{a / b:.2f}x" if b > 0 else ("1.00x" if a == 0 else "inf")
+                print(f"{rate:g} Hz {label}: zenoh {a:.3f} / shared memory {b:.3f} = {ratio}")
     return 1 if failed else 0
 
 
