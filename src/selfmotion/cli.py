@@ -38,6 +38,7 @@ from .errors import SelfMotionError
 
 if TYPE_CHECKING:
     from .experiments import RunResult
+    from .experiments.overlay import ArmComparison
     from .runtime import RuntimeOptions
 
 
@@ -147,10 +148,11 @@ def _output_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
         "--arm",
-        choices=["simulated", "mujoco"],
+        choices=["simulated", "mujoco", "both"],
         default=None,
         help="the arm host interface (default: the file's arm_backend, else simulated; "
-        "mujoco: the physics arm, extra 'mujoco'; lock-step runs)",
+        "mujoco: the physics arm, extra 'mujoco'; both: a lock-step run on each, into "
+        "OUT/simulated and OUT/mujoco, and figures overlaying them in OUT)",
     )
 
 
@@ -188,7 +190,28 @@ def _command(args: argparse.Namespace) -> int:
                 "figures": not args.no_figures,
                 "gif": args.gif,
             }
-        if args.command == "experiment":
+        if args.command in ("experiment", "run") and args.arm == "both":
+            if args.command == "run" and args.processes:
+                raise SelfMotionError("--arm both runs lock-step (drop --processes)")
+            which = [args.file] if args.command == "run" else None
+            if which is None:
+                which = list(range(1, 6)) if args.which == "all" else [int(args.which)]
+            for k in which:
+                out = (
+                    args.out / f"experiment{k}"
+                    if args.command == "experiment" and (args.which == "all")
+                    else args.out
+                )
+                _print_comparison(
+                    experiments.compare_arms(
+                        k,
+                        out,
+                        quick=args.quick,
+                        figures=not args.no_figures,
+                        progress=False if args.quiet else None,
+                    )
+                )
+        elif args.command == "experiment":
             numbers = range(1, 6) if args.which == "all" else [int(args.which)]
             for k in numbers:
                 out = args.out / f"experiment{k}" if args.which == "all" else args.out
@@ -239,6 +262,17 @@ def _command(args: argparse.Namespace) -> int:
         print(f"selfmotion: error: {exc}", file=sys.stderr)
         return 1
     return 0
+
+
+def _print_comparison(comparison: ArmComparison) -> None:
+    for arm, result in comparison.runs.items():
+        drift = comparison.drift[arm]
+        print(
+            f"{result.spec.name} on {arm}: {final_status(result)[0]}, hand drift "
+            f"{drift.position_m * 1e3:.3f} mm / {drift.orientation_rad * 1e3:.3f} mrad, joints "
+            f"back to {result.joint_return_error:.1e} rad; wrote {result.out_dir}"
+        )
+    print("overlay: " + ", ".join(str(f) for f in comparison.files))
 
 
 def _runtime_options(args: argparse.Namespace) -> RuntimeOptions:

@@ -15,6 +15,7 @@ from ..experiment_file import (
     load_experiment,
     parse_experiment,
 )
+from .overlay import ArmComparison, HandDrift, compare_arms, hand_drift
 from .paper import TABLES as PAPER_TABLES
 from .paper import PaperTable
 from .report import Report, build_report, write_report
@@ -25,7 +26,9 @@ from .tables import RunTable, build_tables
 __all__ = [
     "BUILTIN",
     "PAPER_TABLES",
+    "ArmComparison",
     "ExperimentSpec",
+    "HandDrift",
     "Interrupted",
     "PaperTable",
     "Report",
@@ -34,6 +37,8 @@ __all__ = [
     "base_rotation",
     "build_report",
     "build_tables",
+    "compare_arms",
+    "hand_drift",
     "load_experiment",
     "parse_experiment",
     "run",
