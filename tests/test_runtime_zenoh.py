@@ -545,3 +545,29 @@ def test_late_dropped_and_foreign_messages_are_counted_in_the_relays_state(
     assert relay.messages_dropped >= 1
     assert relay.messages_refused >= 1
     assert math.isfinite(relay.loop.period_error_max_s)
+
+
+def test_the_runtime_imports_zenoh_only_when_the_transport_is_used() -> None:
+    """``import selfmotion.runtime`` (and building zenoh options) leaves the zenoh package
+    unloaded: the extra is imported lazily, when a zenoh run opens its sessions."""
+    code = (
+        "import sys, selfmotion.runtime as r; r.RuntimeOptions(transport='zenoh'); "
+        "assert 'zenoh' not in sys.modules, 'zenoh imported'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_cli_flags_map_to_the_runtime_options() -> None:
+    """``selfmotion run … --processes --transport zenoh --connect R --remote arm --system-id S``
+    gives RuntimeOptions with the zenoh transport, client mode through R, the arm left out."""
+    from selfmotion.cli import _parser, _runtime_options
+
+    words = ["run", "x.toml", "--out", "o", "--processes", "--transport", "zenoh"]
+    words += ["--connect", "tcp/127.0.0.1:7447", "--remote", "arm", "--system-id", "lab1"]
+    options = _runtime_options(_parser().parse_args(words))
+    print(options)
+    assert options.transport == "zenoh" and options.zenoh_mode == "client"
+    assert options.zenoh_connect == ("tcp/127.0.0.1:7447",)
+    assert options.remote_modules == ("arm",) and options.system_id == "lab1"
+    plain = _runtime_options(_parser().parse_args(["run", "x.toml", "--out", "o", "--processes"]))
+    assert plain.transport == "shared_memory" and plain.remote_modules == ()
