@@ -28,17 +28,31 @@ Record ``r`` of the system ``id`` lives on the key expression ``selfmotion/<id>/
 **Late joiners.**  Zenoh delivers a message only to the subscribers present when it is sent,
 while a shared-memory record always holds its newest value.  So each writer also declares a
 queryable on its key that answers with its newest message (header only, ``seq`` 0, before the
-first write); a reader asks it when the module gets ready (:meth:`ZenohRecordSet.wait_connected`
-— which also proves the route to the writer exists before t₀) and takes the answer like any
-message.
+first write); a reader asks it as soon as it is opened (the answer is taken with the queued
+messages at the next read) and again, waiting, before its module reports ready
+(:meth:`ZenohRecordSet.wait_connected` — which also proves the route to the writer exists
+before t₀).  Messages up to the one answered that then come by subscription are joining, not
+late.
+
+**Reading.**  A reader's subscriber queues messages in zenoh's own threads (a FIFO of
+:data:`QUEUE_MESSAGES`); :meth:`ZenohRecord.try_read` takes the queue in order in the reading
+thread, applying the rules above.  No Python runs in zenoh's threads per message (a callback
+there costs the reading process a GIL hand-off each time: measured at load 10 on 2 cores, the
+arm module missed 84 % of its 250 Hz ticks with callbacks, 5 % with the queue).
 
 **Sessions.**  Each process opens one session.  In ``peer`` mode (no router) the launcher's
 session listens on ``RuntimeOptions.zenoh_listen`` and every module's session connects to it,
 listens itself, and meets the other modules through zenoh's gossip; in ``client`` mode every
 session connects to the router at ``zenoh_connect`` (a ``zenohd``, or a zenoh session in
 ``router`` mode).  Multicast scouting is off: sessions meet only at the stated locators (on
-loopback in tests).  Messages are sent ``express`` (not batched) with congestion control
-*drop* (a writer never blocks on a slow reader; what is dropped is counted by the readers).
+loopback in tests).  Messages are sent ``express`` (not batched); data records with
+congestion control *drop* (a writer never blocks on a slow link; what is dropped is counted
+by the readers), supervision records (module states, the launcher's control) with *block*
+(their last message, a phase change, must arrive).  A module's session, when it closes, first
+asks the launcher's control queryable once, so its last messages are through.
+
+Byte order: the header is native (little-endian on x86-64 and AArch64); a payload's dtype
+digest includes its byte order, so hosts that differ refuse each other's messages.
 """
 
 from __future__ import annotations
