@@ -13,8 +13,8 @@ the system tests start the five module processes for real:
   counted in the relay's state (late, dropped, refused).
 
 Nothing asserts a rate or a duration: bounds on time are in the modules' own periods, widened
-by the jitter they report.  Each run takes 8–12 s on the 2-core machine: all but the first are
-marked slow.
+by the jitter they report.  Each run takes 10–15 s on the 2-core machine: they are marked
+slow (``--run-slow``, as CI runs).
 """
 
 from __future__ import annotations
@@ -303,6 +303,7 @@ def test_transport_options_are_checked(fields: dict[str, object], match: str) ->
 # the system over zenoh
 
 
+@pytest.mark.slow
 def test_two_goal_run_over_zenoh_in_peer_mode_reaches_its_goals(tmp_path: Path) -> None:
     """Five processes, zenoh peers on loopback (no router): the run completes and both goals
     are reached as on shared memory; no message is refused."""
