@@ -98,7 +98,11 @@ class RuntimeOptions:
 
     transport: how the records travel (:mod:`.transport`): ``"shared_memory"`` (one machine,
         the default) or ``"zenoh"`` (extra ``zenoh``: key expressions
-        ``selfmotion/<system id>/<record>``, :mod:`.zenoh_transport`).
+        ``selfmotion/<system id>/<record>``, :mod:`.zenoh_transport`).  Over zenoh the age of
+        a joint reading includes its message's trip (sub-millisecond on an idle loopback, tens
+        of milliseconds on a loaded machine or a network): the controller's freshness bound of
+        ``stall_periods`` arm periods (12 ms by default) may then need more periods or a slower
+        ``arm_rate_hz`` (the zenoh tests use 5 periods at 100 Hz).
     zenoh_mode: ``"peer"`` (the default: the modules' sessions connect to the launcher's and
         then to each other, no router) or ``"client"`` (every session talks through the
         router at ``zenoh_connect``).
