@@ -244,6 +244,12 @@ def _option_cases() -> list[Case]:
         "RuntimeOptions.realtime_priority[str]": lambda: RuntimeOptions(realtime_priority="9"),  # type: ignore[arg-type]
         "RuntimeOptions.fast_controller[1]": lambda: RuntimeOptions(fast_controller=1),  # type: ignore[arg-type]
         "RuntimeOptions.start_method[fork]": lambda: RuntimeOptions(start_method="fork"),  # type: ignore[arg-type]
+        "RuntimeOptions.transport[udp]": lambda: RuntimeOptions(transport="udp"),  # type: ignore[arg-type]
+        "RuntimeOptions.zenoh_connect[str]": lambda: RuntimeOptions(
+            transport="zenoh",
+            zenoh_connect="tcp/127.0.0.1:7447",  # type: ignore[arg-type]
+        ),
+        "RuntimeOptions.system_id[wildcard]": lambda: RuntimeOptions(system_id="**"),
         "Controller[limit_margin_too_wide]": lambda: sm.Controller(
             PANDA, sm.ControllerOptions(limit_margin=4.0)
         ),
