@@ -47,8 +47,9 @@ session connects to the router at ``zenoh_connect`` (a ``zenohd``, or a zenoh se
 ``router`` mode).  Multicast scouting is off: sessions meet only at the stated locators (on
 loopback in tests).  Messages are sent ``express`` (not batched); data records with
 congestion control *drop* (a writer never blocks on a slow link; what is dropped is counted
-by the readers), supervision records (module states, the launcher's control) with *block*
-(their last message, a phase change, must arrive).  A module's session, when it closes, first
+by the readers), the launcher's control with *block* (a few writes a run, each of which
+matters).  A writer that closes sends its last message once more, blocking (a module's final
+phase must arrive; readers ignore the repeat), and a module's session, when it closes, first
 asks the launcher's control queryable once, so its last messages are through.
 
 Byte order: the header is native (little-endian on x86-64 and AArch64); a payload's dtype
@@ -102,13 +103,14 @@ MESSAGE_HEADER = np.dtype(
         ("token", "u8"),
         ("seq", "u8"),
         ("sent_s", "f8"),
+        ("repeat", "u8"),
     ],
     align=True,
 )
 _HEADER_SIZE = MESSAGE_HEADER.itemsize
 #: Bytes of the header that are the same in every message of one layout (magic … digest).
 _FIXED_SIZE = int(MESSAGE_HEADER.fields["token"][1])  # type: ignore[index]
-_TOKEN_SEQ = struct.Struct("<QQ")
+_TOKEN_SEQ_SENT_REPEAT = struct.Struct("<QQdQ")
 
 #: Messages a reader's queue holds between two reads (each read takes them all, in order).
 QUEUE_MESSAGES = 1024
@@ -249,6 +251,7 @@ class ZenohRecord(Record):
         self._late = 0
         self._refused = 0
         self._entities: list[Any] = []
+        self._repeated = False
         self._subscriber: Any = None
         self._query: Any = None
         zenoh = import_zenoh()
@@ -256,11 +259,11 @@ class ZenohRecord(Record):
             self._refuse_second_writer()
             self._header["token"] = secrets.randbits(64)
             self._sent = self._message.tobytes()  # seq 0: connected, nothing written yet
-            # Supervision records (module states, the launcher's control) must not lose their
-            # last message (a phase change): they wait for room; data records drop.
+            # The launcher's control (a few writes a run: t0, halt, stop) waits for room on a
+            # full link; every module's record drops (a module never blocks on the link).
             congestion = (
                 zenoh.CongestionControl.BLOCK
-                if layout.writer == LAUNCHER or layout.kind.startswith("state_")
+                if layout.writer == LAUNCHER
                 else zenoh.CongestionControl.DROP
             )
             self._publisher = session.declare_publisher(
@@ -319,7 +322,7 @@ class ZenohRecord(Record):
                 header = np.frombuffer(message, MESSAGE_HEADER, count=1)[0]
                 self._problem = _header_problem(header, len(message), self.layout)
             return False
-        token, seq = _TOKEN_SEQ.unpack_from(message, _FIXED_SIZE)
+        token, seq, _, repeat = _TOKEN_SEQ_SENT_REPEAT.unpack_from(message, _FIXED_SIZE)
         if self._token is None:
             self._token = token
         elif token != self._token:
@@ -330,6 +333,8 @@ class ZenohRecord(Record):
         if seq == 0:
             return False  # the writer's queryable: connected, nothing written yet
         last = self._seq
+        if repeat and seq == last:
+            return False  # the writer's repeat of its last message when it closed
         if seq <= last:
             # A reader that joined late may get, by subscription, messages up to the one the
             # queryable answered with: joining, not lateness.
@@ -429,7 +434,21 @@ class ZenohRecord(Record):
         """True once the writer has been heard from (a reader; the writer itself: True)."""
         return self._writer or self._connected
 
+    def repeat_last(self) -> None:
+        """A writer: send the last message again, waiting for room on the link (a dropped last
+        message — a module's final phase — would stay lost; readers ignore the repeat)."""
+        if self._writer and self._seq > 0 and self._entities and not self._repeated:
+            self._header["repeat"] = 1
+            self._session.put(
+                self._key,
+                self._message.tobytes(),
+                congestion_control=import_zenoh().CongestionControl.BLOCK,
+            )
+            self._repeated = True
+
     def close(self) -> None:
+        """Undeclare this handle (a writer: after :meth:`repeat_last`)."""
+        self.repeat_last()
         for entity in self._entities:
             entity.undeclare()
         self._entities.clear()
@@ -491,12 +510,15 @@ class ZenohRecordSet(RecordSet):
         return dropped, late, refused
 
     def close(self) -> None:
-        """Close the records and the session.  A module first asks the launcher's control
+        """Close the records and the session.  The writers repeat their last messages
+        (:meth:`ZenohRecord.repeat_last`); a module then asks the launcher's control
         queryable once: messages on one route arrive in order, so when the answer is back the
         module's last messages (its final state) have reached the launcher — closing a session
         may drop what it has not sent yet."""
         if self.session.is_closed():
             return
+        for rec in self._open.values():
+            rec.repeat_last()
         if self.module != LAUNCHER and any(rec.connected for rec in self._open.values()):
             for _ in self.session.get(record_key(self.system_id, CONTROL), timeout=_QUERY_S):
                 pass
