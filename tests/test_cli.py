@@ -144,7 +144,7 @@ def test_processes_flag_runs_the_multiprocess_launcher(
     samples.csv it wrote, and run.json records mode "processes" and the launcher's report."""
     calls: list[tuple[ExperimentSpec, Path]] = []
 
-    def fake_run_processes(spec: ExperimentSpec, out_dir: Path) -> _Outcome:
+    def fake_run_processes(spec: ExperimentSpec, out_dir: Path, options: object) -> _Outcome:
         calls.append((spec, Path(out_dir)))
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -293,7 +293,7 @@ def test_interrupted_multiprocess_run_writes_run_json_and_exits_128_plus_signal(
     """When the launcher reports an interrupt (exit code 128 + SIGTERM), `run --processes`
     writes run.json with status "interrupted" and mode "processes" and exits 143, not 1."""
 
-    def interrupted_run_processes(spec: ExperimentSpec, out_dir: Path) -> _Outcome:
+    def interrupted_run_processes(spec: ExperimentSpec, out_dir: Path, options: object) -> _Outcome:
         out = Path(out_dir)
         result = run_lockstep(spec.robot, spec.theta0, spec.schedule, 1.0)
         result.samples.write_csv(out / "samples.csv")
