@@ -2,9 +2,13 @@
 
 :func:`run_processes` is what ``selfmotion run EXPERIMENT.toml --out DIR --processes`` calls:
 
-1. create every shared-memory record of the run (:func:`~.layout.system_layouts`), named
-   ``smrt_<launcher pid>_<random token>_<record>`` so that concurrent runs never collide;
-2. start one process per module (``spawn`` by default; BLAS/OpenMP threads pinned to 1 in the
+1. create every record of the run (:func:`~.layout.system_layouts`) on its transport
+   (:mod:`.transport`): shared-memory segments named
+   ``smrt_<launcher pid>_<random token>_<record>`` so that concurrent runs never collide, or
+   zenoh key expressions ``selfmotion/<system id>/<record>`` (the same unique name is the
+   system id unless ``RuntimeOptions.system_id`` gives one);
+2. start one process per module (but the ``remote_modules``, started by hand elsewhere;
+   ``spawn`` by default; BLAS/OpenMP threads pinned to 1 in the
    children; SIGINT blocked while starting so that a Ctrl-C cannot hit a half-started child);
 3. wait until every module is ready, publish t₀ (experiment time 0) a little later;
 4. supervise: the run ends when every module has finished its last tick (experiment time
@@ -23,7 +27,8 @@
 5. stop: set the stop flag, wait ``stop_timeout_s``, then SIGTERM, then SIGKILL stragglers;
 6. in a ``finally`` block, read every module's final state, log the rows the recorder did not
    write before the end as a trailing gap in ``gaps.csv`` (:mod:`.modules.recorder`), and
-   unlink every segment — also after a crash of a module or of the supervision itself.  The
+   release the transport (unlink every segment, close the zenoh session) — also after a crash
+   of a module or of the supervision itself.  The
    SIGINT/SIGTERM handlers only set a flag, so a signal leads to step 5 and 6 instead of
    killing the launcher mid-run.
 
@@ -64,7 +69,6 @@ from ..errors import InvalidInputError
 from ..experiment_file import ExperimentSpec
 from .layout import (
     CONTROL,
-    LAUNCHER,
     MODULE_EXTRAS,
     MODULES,
     PHASE_FAILED,
@@ -72,6 +76,7 @@ from .layout import (
     PHASE_NAMES,
     PHASE_READY,
     PHASE_RUNNING,
+    PHASE_STARTING,
     RECORDER,
     field_text,
     status_record,
@@ -79,8 +84,15 @@ from .layout import (
 )
 from .loops import LoopReport
 from .modules import GAP_COLUMNS, GAPS_FILE, JOINTS_FILE, SAMPLES_FILE, append_gap, module_main
-from .options import ModuleConfig, RuntimeOptions, module_rates, stall_tolerances_s
-from .seqlock import RecordReader, SeqlockRecord
+from .options import (
+    ModuleConfig,
+    RuntimeOptions,
+    config_digest,
+    module_rates,
+    stall_tolerances_s,
+)
+from .records import RecordReader, RecordSet
+from .transport import SharedMemoryTransport, Transport
 
 EXIT_OK = 0
 EXIT_MODULE_FAILED = 1
@@ -96,6 +108,8 @@ CHILD_ENVIRONMENT = {
 
 _POLL_S = 0.02
 _MIN_POLL_S = 0.001
+#: How long the launcher waits for the last state of a module that exited (zenoh) [s].
+_FINAL_STATE_WAIT_S = 1.0
 
 #: What the state letter of ``/proc/<pid>/stat`` says about a process whose heartbeat is late.
 _PROCESS_STATES = {
@@ -116,6 +130,16 @@ _PROCESS_STATES = {
 _NOT_STOPPED = frozenset("RSDI")
 
 
+def make_transport(options: RuntimeOptions, name: str) -> Transport:
+    """The transport ``options.transport`` names, for the run whose unique name is ``name``
+    (the shared-memory segments' prefix; the zenoh system id unless ``options.system_id``)."""
+    if options.transport == "zenoh":
+        from .zenoh_transport import ZenohTransport
+
+        return ZenohTransport.from_options(options, options.system_id or name)
+    return SharedMemoryTransport(name)
+
+
 def process_state(pid: int) -> str | None:
     """The state letter of process ``pid`` from ``/proc/<pid>/stat`` (``R`` runnable, ``S``
     sleeping, ``D`` in I/O, ``T`` stopped, …), or None where there is no /proc or no such
@@ -133,9 +157,10 @@ def process_state(pid: int) -> str | None:
 class ModuleReport:
     """A module's final state: its process ``pid`` and ``exit_code`` (negative: killed by that
     signal; None: never started), ``phase``, loop statistics, memory [bytes], error text, and
-    its module-specific counters (``extras``, see :data:`~.layout.MODULE_EXTRAS`), and the
+    its module-specific counters (``extras``, see :data:`~.layout.MODULE_EXTRAS`), the
     oldest its heartbeat was when the launcher looked (``max_heartbeat_age_s``, NaN if it never
-    looked)."""
+    looked), and the messages of the records it reads that the transport dropped, delivered
+    late or refused (:mod:`.records`; 0 on shared memory)."""
 
     name: str
     pid: int
@@ -147,6 +172,9 @@ class ModuleReport:
     error: str
     extras: Mapping[str, float]
     max_heartbeat_age_s: float = math.nan
+    messages_dropped: int = 0
+    messages_late: int = 0
+    messages_refused: int = 0
 
 
 @dataclass(frozen=True)
@@ -156,10 +184,11 @@ class RunOutcome:
     ``exit_code`` (0 / 1 / 128 + signal), the ``failed_module`` (None if none) and a
     human-readable ``reason``, with ``failed_at_s`` the experiment time the launcher noticed it
     (NaN if nothing failed); per-module :class:`ModuleReport`; the files the recorder wrote
-    (``gaps_path``: the rows it could not write); the shared-memory ``segments`` used (all
-    unlinked by now); t₀ on ``time.monotonic`` (NaN if the run never started), the launcher's
-    wall time [s], and ``supervision_max_gap_s``, the longest the launcher went between two
-    looks at the modules (its own lateness, which widens every detection time).
+    (``gaps_path``: the rows it could not write); the ``segments`` used (shared-memory segment
+    names, all unlinked by now, or zenoh key expressions); t₀ on ``time.monotonic`` (NaN if
+    the run never started), the launcher's wall time [s], and ``supervision_max_gap_s``, the
+    longest the launcher went between two looks at the modules (its own lateness, which widens
+    every detection time).
     """
 
     exit_code: int
@@ -196,8 +225,9 @@ class RunOutcome:
 
 @dataclass(frozen=True)
 class StartedSystem:
-    """Handed to ``on_started`` once t₀ is published: module ``pids``, ``t0_s`` (on
-    ``time.monotonic``; experiment time is ``time.monotonic() − t0_s``) and the segments."""
+    """Handed to ``on_started`` once t₀ is published: module ``pids`` (of the processes the
+    launcher started), ``t0_s`` (on ``time.monotonic``; experiment time is
+    ``time.monotonic() − t0_s``) and the segments (or key expressions)."""
 
     pids: Mapping[str, int]
     t0_s: float
@@ -270,7 +300,9 @@ class _Run:
         robot = spec.robot
         self.layouts = system_layouts(robot.n, robot.m, max(robot.n - robot.m, 0))
         self.prefix = f"smrt_{os.getpid()}_{secrets.token_hex(4)}"
-        self.records: dict[str, SeqlockRecord] = {}
+        self.transport = make_transport(options, self.prefix)
+        self.records: RecordSet = RecordSet({})
+        self.remote = tuple(m for m in MODULES if m in options.remote_modules)
         self.procs: dict[str, BaseProcess] = {}
         self.status: dict[str, RecordReader] = {}
         self.guard = _SignalGuard()
@@ -292,12 +324,9 @@ class _Run:
 
     # -- set-up -------------------------------------------------------------------------------
     def create_records(self) -> None:
-        for name, layout in self.layouts.items():
-            writer = LAUNCHER if layout.writer == LAUNCHER else None
-            self.records[name] = SeqlockRecord.create(
-                f"{self.prefix}_{name}", layout, writer=writer
-            )
+        self.records = self.transport.open(self.layouts)
         self.control_buf["duration_s"] = self.spec.duration_s
+        self.control_buf["config_digest"] = config_digest(self.spec, self.options)
         self.records[CONTROL].write(self.control_buf)
         for module in MODULES:
             self.status[module] = RecordReader(self.records[status_record(module)])
@@ -308,11 +337,13 @@ class _Run:
             if self.options.start_method == "spawn"
             else mp.get_context("forkserver")
         )
-        segments = {name: rec.name for name, rec in self.records.items()}
+        endpoint = self.transport.endpoint()
         with _child_start_conditions():
             for module in MODULES:
+                if module in self.remote:
+                    continue
                 config = ModuleConfig(
-                    module, self.spec, self.options, segments, str(self.out_dir), os.getpid()
+                    module, self.spec, self.options, endpoint, str(self.out_dir), os.getpid()
                 )
                 proc = ctx.Process(
                     target=module_main, args=(config,), name=f"selfmotion-{module}", daemon=True
@@ -369,6 +400,18 @@ class _Run:
                 seen_s=now,
             )
             return
+        for module in self.remote:
+            age = self._heartbeat_age(module, t)
+            if age is not None and age > max(
+                self.tolerances[module], self.options.starvation_timeout_s
+            ):
+                self._fail(
+                    module,
+                    f"went stale: no heartbeat for {age * 1e3:.0f} ms from the remote module "
+                    f"(more than starvation_timeout_s = {self.options.starvation_timeout_s} s)",
+                    seen_s=now,
+                )
+                return
 
     def _heartbeat_age(self, module: str, t: float) -> float | None:
         """How long ago [s] ``module`` last ticked, at experiment time ``t``; None if it is not
@@ -393,7 +436,7 @@ class _Run:
             code = proc.exitcode
             if code is None:
                 continue
-            phase = self.phase(module)
+            phase = self.final_phase(module)
             if code != 0 or phase == PHASE_FAILED:
                 error = field_text(self.status[module].value, "error")
                 self._fail(module, _exit_description(code, error))
@@ -401,6 +444,21 @@ class _Run:
                 self._fail(
                     module, f"{_exit_description(code, '')} (phase {PHASE_NAMES.get(phase, phase)})"
                 )
+
+    def final_phase(self, module: str) -> int:
+        """The phase of a module whose process has exited.  Over shared memory its last state
+        is already in its record; over zenoh it may still be on its way, so a phase that is not
+        final is looked at again for up to :data:`_FINAL_STATE_WAIT_S`."""
+        deadline = time.monotonic() + _FINAL_STATE_WAIT_S
+        phase = self.phase(module)
+        while phase in (PHASE_STARTING, PHASE_READY, PHASE_RUNNING) and self.options.transport == (
+            "zenoh"
+        ):
+            if time.monotonic() > deadline:
+                break
+            time.sleep(_MIN_POLL_S)
+            phase = self.phase(module)
+        return phase
 
     def _wait(self, timeout_s: float) -> None:
         alive = [p.sentinel for p in self.procs.values() if p.exitcode is None]
@@ -431,8 +489,14 @@ class _Run:
                 return False
             self._wait(_POLL_S)
 
+    def remote_done(self) -> bool:
+        """True when every remote module has published a final phase (or there are none)."""
+        return all(self.phase(m) not in (PHASE_READY, PHASE_RUNNING) for m in self.remote)
+
     def go(self) -> None:
-        self.t0 = time.monotonic() + self.options.start_lead_s
+        lead = self.options.start_lead_s
+        self.t0 = time.monotonic() + lead
+        self.control_buf["t0_unix_s"] = time.time() + lead
         self.control_buf["t0_s"] = self.t0
         self.records[CONTROL].write(self.control_buf)
 
@@ -456,7 +520,7 @@ class _Run:
                     failed_at = now
             if now - failed_at >= self.options.failure_grace_s:
                 return
-            if all(p.exitcode is not None for p in self.procs.values()):
+            if all(p.exitcode is not None for p in self.procs.values()) and self.remote_done():
                 return
             if now > end and self.failed is None:
                 late = [m for m, p in self.procs.items() if p.exitcode is None]
@@ -477,6 +541,8 @@ class _Run:
         deadline = time.monotonic() + self.options.stop_timeout_s
         for proc in self.procs.values():
             proc.join(max(deadline - time.monotonic(), 0.0))
+        while self.remote and not self.remote_done() and time.monotonic() < deadline:
+            time.sleep(_POLL_S)  # a remote module's last state has yet to arrive
         for proc in self.procs.values():
             if proc.exitcode is None:
                 proc.terminate()
@@ -500,7 +566,7 @@ class _Run:
             phase = int(state["phase"])
             out[module] = ModuleReport(
                 name=module,
-                pid=(proc.pid or 0) if proc is not None else 0,
+                pid=(proc.pid or 0) if proc is not None else int(state["pid"]),
                 exit_code=proc.exitcode if proc is not None else None,
                 phase=PHASE_NAMES.get(phase, str(phase)),
                 loop=LoopReport.from_state(state),
@@ -509,6 +575,9 @@ class _Run:
                 error=field_text(state, "error"),
                 extras={name: float(state[name]) for name, _ in MODULE_EXTRAS[module]},
                 max_heartbeat_age_s=self.max_age.get(module, math.nan),
+                messages_dropped=int(state["messages_dropped"]),
+                messages_late=int(state["messages_late"]),
+                messages_refused=int(state["messages_refused"]),
             )
         return out
 
@@ -535,12 +604,9 @@ class _Run:
             append_gap(fh, written_to + 1, due_to, rate, trailing=True)
 
     def release(self) -> None:
-        """Unlink every segment (closing this process's mapping first, if it can)."""
+        """Release the transport: unlink every segment, close the zenoh session."""
         self.released = True
-        for rec in self.records.values():
-            with contextlib.suppress(BufferError):
-                rec.close()
-            rec.unlink()
+        self.transport.release()
 
 
 def run_processes(
@@ -576,7 +642,7 @@ def run_processes(
             run.go()
             if on_started is not None:
                 pids = {m: p.pid or 0 for m, p in run.procs.items()}
-                on_started(StartedSystem(pids, run.t0, tuple(r.name for r in run.records.values())))
+                on_started(StartedSystem(pids, run.t0, run.transport.names()))
             run.supervise()
     finally:
         try:
@@ -588,7 +654,8 @@ def run_processes(
             run.guard.restore()
     if run.failed is None and not run.guard.signum:
         for module, report in modules.items():
-            if report.exit_code != 0 or report.phase != "finished":
+            remote = module in run.remote
+            if (report.exit_code != 0 and not remote) or report.phase != "finished":
                 run._fail(
                     module,
                     f"{_exit_description(report.exit_code, report.error)} (phase {report.phase})",
@@ -611,7 +678,7 @@ def run_processes(
         samples_path=out / SAMPLES_FILE,
         joints_path=out / JOINTS_FILE,
         gaps_path=out / GAPS_FILE,
-        segments=tuple(f"{run.prefix}_{name}" for name in run.layouts),
+        segments=run.transport.names(),
         t0_s=run.t0,
         wall_time_s=time.monotonic() - started,
         failed_at_s=run.failed_at,
@@ -626,6 +693,7 @@ __all__ = [
     "ModuleReport",
     "RunOutcome",
     "StartedSystem",
+    "make_transport",
     "process_state",
     "run_processes",
 ]

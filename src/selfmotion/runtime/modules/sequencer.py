@@ -32,7 +32,7 @@ from ..layout import GOAL, STATE
 from ..loops import Clock, Tick
 from ..options import ModuleConfig, sequencer_rate_hz
 from ..process import ModuleBody
-from ..seqlock import RecordReader, SeqlockRecord
+from ..records import Record, RecordReader
 
 #: How many sequencer periods a reader extrapolates a streamed setpoint at most.
 STREAM_STALL_PERIODS = 3
@@ -96,7 +96,7 @@ class SequencerModule(ModuleBody):
     """The paper's Monitor_x: goal i is written at the first tick at or after its time t_i; a
     running segment's setpoint at every tick (module docstring)."""
 
-    def __init__(self, config: ModuleConfig, records: Mapping[str, SeqlockRecord]) -> None:
+    def __init__(self, config: ModuleConfig, records: Mapping[str, Record]) -> None:
         super().__init__(config, records)
         spec = self.spec
         self.goal = records[GOAL]
