@@ -129,6 +129,9 @@ _PROCESS_STATES = {
 #: hang, told apart only by how long it lasts.
 _NOT_STOPPED = frozenset("RSDI")
 
+#: States of a process that has exited and awaits its parent's wait (or is being reaped).
+_EXITED = frozenset("ZX")
+
 
 def make_transport(options: RuntimeOptions, name: str) -> Transport:
     """The transport ``options.transport`` names, for the run whose unique name is ``name``
@@ -386,6 +389,8 @@ class _Run:
             if age is None or age <= self.tolerances[module]:
                 continue
             letter = process_state(proc.pid)
+            if letter in _EXITED or proc.exitcode is not None:
+                continue  # it died since the look above: _check_exits reports how (a signal)
             if letter in _NOT_STOPPED and age <= self.options.starvation_timeout_s:
                 continue  # kept from its tick by the machine: late, not (yet) stale
             age = self._heartbeat_age(module, time.monotonic() - self.t0)  # it may just have ticked
