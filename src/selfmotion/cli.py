@@ -5,6 +5,8 @@ selfmotion experiment 3 --out runs/e3        # one of the paper's experiments, l
 selfmotion experiment all --out runs         # all five, into runs/experiment1 … experiment5
 selfmotion run my.toml --out runs/x          # any experiment file, lock-step
 selfmotion run my.toml --out runs/x --processes   # ... as the multi-process system
+selfmotion run my.toml --out runs/x --processes --transport zenoh   # ... its records over zenoh
+selfmotion module arm my.toml --connect tcp/HOST:7447 --system-id ID  # one module, by hand
 selfmotion report runs --out report.md       # our tables next to the paper's
 selfmotion plan problems/panda__1cube.yaml --out runs/plan   # a TORM/CppFlow path problem
 ```
@@ -30,13 +32,15 @@ import sys
 import threading
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from . import __version__
 from .errors import SelfMotionError
 
 if TYPE_CHECKING:
     from .experiments import RunResult
+    from .experiments.overlay import ArmComparison
+    from .runtime import RuntimeOptions
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -62,7 +66,64 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--processes", action="store_true", help="run the multi-process system, not lock-step"
     )
+    run.add_argument(
+        "--transport",
+        choices=["shared_memory", "zenoh"],
+        default="shared_memory",
+        help="how the multi-process system's records travel (zenoh: extra 'zenoh')",
+    )
+    run.add_argument(
+        "--listen",
+        default=None,
+        metavar="LOCATOR",
+        help="zenoh: where the launcher listens (default tcp/127.0.0.1:0, a free port)",
+    )
+    run.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="LOCATOR",
+        help="zenoh: a router to connect to (every session then talks through it)",
+    )
+    run.add_argument("--system-id", default="", help="zenoh: the run's system id")
+    run.add_argument(
+        "--remote",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="zenoh: a module the launcher does not start (run it with 'selfmotion module')",
+    )
     _output_flags(run)
+
+    mod = sub.add_parser(
+        "module", help="run one module of a zenoh multi-process system here (e.g. on another host)"
+    )
+    mod.add_argument("module", choices=["arm", "relay", "controller", "sequencer", "recorder"])
+    mod.add_argument("file", type=Path, help="the experiment file the launcher runs")
+    mod.add_argument(
+        "--connect",
+        action="append",
+        required=True,
+        metavar="LOCATOR",
+        help="the launcher's (or a router's) locator, e.g. tcp/HOST:7447",
+    )
+    mod.add_argument("--system-id", required=True, help="the run's system id")
+    mod.add_argument(
+        "--mode",
+        choices=["peer", "client"],
+        default="peer",
+        help="peer (meet the other modules directly) or client (through a router)",
+    )
+    mod.add_argument(
+        "--listen",
+        default="tcp/0.0.0.0:0",
+        metavar="LOCATOR",
+        help="peer mode: where this module listens for the others (default tcp/0.0.0.0:0)",
+    )
+    mod.add_argument("--out", type=Path, default=Path("."), help="folder for a recorder's files")
+    mod.add_argument(
+        "--arm", choices=["simulated", "mujoco"], default=None, help="the arm host interface"
+    )
 
     sub.add_parser(
         "view",
@@ -126,10 +187,11 @@ def _output_flags(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument(
         "--arm",
-        choices=["simulated", "mujoco"],
+        choices=["simulated", "mujoco", "both"],
         default=None,
         help="the arm host interface (default: the file's arm_backend, else simulated; "
-        "mujoco: the physics arm, extra 'mujoco'; lock-step runs)",
+        "mujoco: the physics arm, extra 'mujoco'; both: a lock-step run on each, into "
+        "OUT/simulated and OUT/mujoco, and figures overlaying them in OUT)",
     )
 
 
@@ -170,7 +232,28 @@ def _command(args: argparse.Namespace) -> int:
                 "figures": not args.no_figures,
                 "gif": args.gif,
             }
-        if args.command == "experiment":
+        if args.command in ("experiment", "run") and args.arm == "both":
+            if args.command == "run" and args.processes:
+                raise SelfMotionError("--arm both runs lock-step (drop --processes)")
+            which = [args.file] if args.command == "run" else None
+            if which is None:
+                which = list(range(1, 6)) if args.which == "all" else [int(args.which)]
+            for k in which:
+                out = (
+                    args.out / f"experiment{k}"
+                    if args.command == "experiment" and (args.which == "all")
+                    else args.out
+                )
+                _print_comparison(
+                    experiments.compare_arms(
+                        k,
+                        out,
+                        quick=args.quick,
+                        figures=not args.no_figures,
+                        progress=False if args.quiet else None,
+                    )
+                )
+        elif args.command == "experiment":
             numbers = range(1, 6) if args.which == "all" else [int(args.which)]
             for k in numbers:
                 out = args.out / f"experiment{k}" if args.which == "all" else args.out
@@ -181,7 +264,11 @@ def _command(args: argparse.Namespace) -> int:
         elif args.command == "run":
             if args.processes:
                 result = experiments.run_multiprocess(
-                    args.file, args.out, arm_backend=args.arm, **output
+                    args.file,
+                    args.out,
+                    arm_backend=args.arm,
+                    options=_runtime_options(args),
+                    **output,
                 )
             else:
                 result = experiments.run(
@@ -192,6 +279,8 @@ def _command(args: argparse.Namespace) -> int:
                     **output,
                 )
             _print_run(result)
+        elif args.command == "module":
+            return _module(args)
         else:
             report = experiments.write_report(args.runs, args.out, baselines=not args.no_baselines)
             done = sum(s.run_dir is not None for s in report.sections)
@@ -214,6 +303,53 @@ def _command(args: argparse.Namespace) -> int:
     except OSError as exc:  # e.g. --out under a regular file, a full disk, no permission
         print(f"selfmotion: error: {exc}", file=sys.stderr)
         return 1
+    return 0
+
+
+def _print_comparison(comparison: ArmComparison) -> None:
+    for arm, result in comparison.runs.items():
+        drift = comparison.drift[arm]
+        print(
+            f"{result.spec.name} on {arm}: {final_status(result)[0]}, hand drift "
+            f"{drift.position_m * 1e3:.3f} mm / {drift.orientation_rad * 1e3:.3f} mrad, joints "
+            f"back to {result.joint_return_error:.1e} rad; wrote {result.out_dir}"
+        )
+    print("overlay: " + ", ".join(str(f) for f in comparison.files))
+
+
+def _runtime_options(args: argparse.Namespace) -> RuntimeOptions:
+    from .runtime import RuntimeOptions
+
+    fields: dict[str, Any] = {"transport": args.transport, "system_id": args.system_id}
+    if args.listen is not None:
+        fields["zenoh_listen"] = args.listen
+    if args.connect:
+        fields["zenoh_connect"] = tuple(args.connect)
+        fields["zenoh_mode"] = "client"
+    if args.remote:
+        fields["remote_modules"] = tuple(args.remote)
+    return RuntimeOptions(**fields)
+
+
+def _module(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from .experiment_file import load_experiment
+    from .runtime import RuntimeOptions
+    from .runtime.remote import run_module_here
+
+    spec = load_experiment(args.file)
+    if args.arm is not None:
+        spec = dataclasses.replace(spec, arm_backend=args.arm)
+    options = RuntimeOptions(
+        transport="zenoh",
+        zenoh_mode=args.mode,
+        zenoh_connect=tuple(args.connect),
+        zenoh_listen=args.listen,
+        system_id=args.system_id,
+    )
+    run_module_here(spec, args.module, options, args.out)
+    print(f"{args.module}: finished")
     return 0
 
 

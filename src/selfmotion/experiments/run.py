@@ -38,7 +38,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -59,6 +59,9 @@ from .run_folder import (
     write_run_json,
 )
 from .tables import RunTable, build_tables, write_tables
+
+if TYPE_CHECKING:
+    from ..runtime import RuntimeOptions
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,7 +125,9 @@ def run(
     out.mkdir(parents=True, exist_ok=True)
     clear_run_folder(out)
     robot = spec.robot
-    columns = sample_columns(robot.n, robot.m, max(robot.n - robot.m, 0))
+    columns = sample_columns(
+        robot.n, robot.m, max(robot.n - robot.m, 0), torques=spec.arm_backend == "mujoco"
+    )
     started = time.perf_counter()
     writer: SampleWriter | None = None
     bar = ProgressBar(spec.name, enabled=False if progress is False else None)
@@ -141,6 +146,7 @@ def run(
                 sink=writer.write,
                 progress=bar.update,
                 arm_backend=spec.arm_backend,
+                segments=spec.segments,
             )
         finally:
             writer.close()
@@ -170,12 +176,14 @@ def run_multiprocess(
     figures: bool = True,
     gif: bool = False,
     arm_backend: str | None = None,
+    options: RuntimeOptions | None = None,
 ) -> RunResult:
     """Run an experiment as the multi-process system (:func:`selfmotion.runtime.run_processes`),
     then write the tables, figures and ``run.json`` from the ``samples.csv`` its recorder wrote.
     The folder is cleared first; a run the launcher reports as interrupted (exit code 128 +
     signal) writes run.json with status "interrupted" and raises :class:`Interrupted`.
-    ``arm_backend`` as for :func:`run`."""
+    ``arm_backend`` as for :func:`run`; ``options`` the runtime's (transport, rates; default
+    :class:`~selfmotion.runtime.RuntimeOptions`)."""
     from ..runtime import run_processes
 
     spec = _with_arm(load_experiment(name_or_path), arm_backend)
@@ -184,7 +192,7 @@ def run_multiprocess(
     clear_run_folder(out)
     started = time.perf_counter()
     try:
-        outcome = run_processes(spec, out)
+        outcome = run_processes(spec, out, options)
     except KeyboardInterrupt as exc:  # a signal before the launcher's own handlers took over
         _write_interrupted(spec, out, "processes", signal_of(exc), "run", started, None, {})
         raise Interrupted(signal_of(exc), out) from exc
@@ -331,7 +339,8 @@ def software_versions() -> dict[str, str]:
 
 
 def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
-    """Every parameter of an experiment as JSON-ready data (the goals as absolute x and p)."""
+    """Every parameter of an experiment as JSON-ready data (the goals as absolute x and p; each
+    segment's start, duration and end x and p)."""
     robot = spec.robot
     goals = []
     for event in spec.schedule:
@@ -341,6 +350,17 @@ def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
                 "t": event.time_s,
                 "x": robot.task.coordinates(pose).tolist(),
                 "p": event.goal.p.tolist(),
+            }
+        )
+    segments = []
+    for segment in spec.segments:
+        end = segment.trajectory.sample(segment.duration_s)
+        segments.append(
+            {
+                "t": segment.time_s,
+                "duration_s": segment.duration_s,
+                "x": robot.task.coordinates(end.pose).tolist(),
+                "p": end.p.tolist(),
             }
         )
     return {
@@ -359,6 +379,7 @@ def spec_parameters(spec: ExperimentSpec) -> dict[str, Any]:
         "controller": dataclasses.asdict(spec.controller_options),
         "arm": dataclasses.asdict(spec.arm_options),
         "goals": goals,
+        "segments": segments,
     }
 
 
