@@ -415,7 +415,7 @@ def test_command_equals_joint_command() -> None:
         out[cs.index(k.O_NEAR)] = 1.0 if near else 0.0
         out[cs.index(k.O_MODE)] = ModeCode.POSITION if near else ModeCode.VELOCITY
         K._command(cs.model, theta, out, code, fraction)
-        command, mode, theta_dot, frac = joint_command(
+        command, mode, theta_dot, frac, chord_fraction = joint_command(
             STATUS_NAMES[code], "position" if near else "velocity", theta, fraction * rate,
             fraction, horizon, bounds,
         )  # fmt: skip
@@ -423,3 +423,4 @@ def test_command_equals_joint_command() -> None:
         assert_close(out[cs.slot(k.O_VALUES)], command.values, "command")
         assert_close(out[cs.slot(k.O_THETA_DOT)], theta_dot, "θ̇")
         assert out[cs.index(k.O_FRACTION)] == frac
+        assert chord_fraction == 1.0  # no chord given: the kernel's own command

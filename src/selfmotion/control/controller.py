@@ -95,7 +95,7 @@ from ..errors import InvalidGoalError, InvalidInputError, OptionsError
 from ..kinematics import Chain
 from .codes import StatusName
 from .descent import descent_fraction
-from .finish import idle_step, joint_command, step_status
+from .finish import PositionChord, idle_step, joint_command, step_status
 from .law import control_law, damped_detail
 from .limits import JointBounds, resolve_with_limits
 from .options import ControllerOptions
@@ -175,12 +175,16 @@ class Controller:
         T_goal = goal.target_pose(robot)
         # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)
         at = tracker
-        if goal.moving and opts.prediction_s > 0.0:
+        if opts.prediction_s > 0.0:
             # A moving setpoint: the law at where the arm will be while it executes this
             # command, θ̂ = θ + θ̇_measured · prediction_s (module docstring, "Tracking").
             rate = (th - state.tracker.theta) / dt
             at = tracker.update(np.clip(th + rate * opts.prediction_s, bounds.lower, bounds.upper))
         law = control_law(at, T_goal, goal.p, opts, bounds.speed, dt, goal.twist, goal.p_rate)
+        if law.near and at is not tracker:
+            # A position command is a target, not a rate the host holds: from the measured θ.
+            at = tracker
+            law = control_law(at, T_goal, goal.p, opts, bounds.speed, dt)
         if law.damped:
             # A damped E: (x, p) no longer fixes θ to the branch (coordinates, anchor chain).
             tracker = tracker.with_branch_lost(
@@ -220,8 +224,9 @@ class Controller:
             )
             theta_dot = fraction * theta_dot
         # ---- command: stop, position θ + θ̇ h or velocity θ̇
-        command, mode, theta_dot, fraction = joint_command(
-            status, law.mode, th, theta_dot, fraction, horizon, bounds
+        chord = PositionChord.of(tracker, T_goal, Q, opts)
+        command, mode, theta_dot, fraction, chord_fraction = joint_command(
+            status, law.mode, th, theta_dot, fraction, horizon, bounds, chord
         )
         new_state = replace(
             state,
@@ -246,6 +251,7 @@ class Controller:
             detail=detail,
             limited_joints=limited,
             step_fraction=fraction,
+            chord_fraction=chord_fraction,
         )
         return command, new_state, info
 

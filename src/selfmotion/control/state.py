@@ -58,6 +58,8 @@ class StepInfo:
     (Eq. 25), ``theta_dot`` the commanded rate after scaling, limits and the descent check,
     ``goal_time`` [s], ``scale`` the speed-limit factor, ``limited_joints`` 0-based indices of
     joints stopped at a position limit, ``step_fraction`` the descent check's factor,
+    ``chord_fraction`` the share s of a position step kept so that its straight joint chord
+    stays within the tolerances (:func:`~selfmotion.control.finish.position_target`),
     ``anchor_depth`` how many anchors lie below the active one (0: p is the start's
     C₀(θ − θ₀)), ``branch_kept`` false once p could not be kept a single-valued coordinate
     (then ``branch_detail`` says why; :mod:`selfmotion.coordinates`, "The anchor chain").
@@ -85,6 +87,7 @@ class StepInfo:
     detail: str
     limited_joints: tuple[int, ...]
     step_fraction: float = 1.0
+    chord_fraction: float = 1.0
     anchor_depth: int = 0
     branch_kept: bool = True
     branch_detail: str = ""

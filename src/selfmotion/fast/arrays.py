@@ -44,6 +44,8 @@ class StepArrays:
         self.chain = AnchorChain()
         #: The goal carries a nonzero feed-forward: the reference's tracking law steps.
         self.goal_moving = False
+        #: The share of the last position step kept (the reference's ``chord_fraction``).
+        self.chord_fraction = 1.0
         out, st, sl = self.out, self.state, compiled.slot
         self.command = out[sl(k.O_VALUES)]
         self.theta_dot = out[sl(k.O_THETA_DOT)]
@@ -100,6 +102,11 @@ class StepArrays:
         self.goal[self._i_active] = 1.0
         self._goal_object = goal
         self.goal_moving = goal.moving
+
+    @property
+    def goal_active(self) -> bool:
+        """A goal is set (not a stop)."""
+        return bool(self.goal[self._i_active] != 0.0)
 
     @property
     def goal_object(self) -> ArmGoal | None:
@@ -250,6 +257,7 @@ class StepArrays:
             detail=detail,
             limited_joints=self.limited_joints,
             step_fraction=self.step_fraction,
+            chord_fraction=self.chord_fraction,
             anchor_depth=self.chain.depth,
             branch_kept=self.chain.branch_kept,
             branch_detail=self.chain.detail,

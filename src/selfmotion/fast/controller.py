@@ -50,6 +50,7 @@ skips it), ``pinv`` = J⁺ and ``V`` the QR's unit null basis, which equals the 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -63,11 +64,14 @@ from ..control import (
     JointCommand,
     StepInfo,
 )
+from ..control.codes import ModeCode
+from ..control.finish import PositionChord, position_target
 from ..control.law import damped_detail
 from ..control.limits import resolve_with_limits
 from ..control.state import check_state
 from ..errors import InvalidInputError
 from ..kinematics import Chain
+from ..nullspace import null_space_unchecked
 from ._numba import STEP, load_kernels
 from .arrays import StepArrays
 from .convert import (
@@ -120,6 +124,8 @@ class FastController:
         # The kernel's dt is only its velocity-mode look-ahead: pass max(dt, command_hold_s)
         # as the reference does (a non-positive or NaN dt still reaches its BAD_DT check).
         self._hold = float(self.options.command_hold_s)
+        # Goal-mode velocity laws at the predicted θ̂ are the reference's (no kernel section).
+        self._predicts = self.options.prediction_s > 0.0
         self._cache: tuple[ControllerState | None, FloatArray] = (None, np.zeros(0))
         self._exercise()
 
@@ -143,9 +149,12 @@ class FastController:
         if type(dt) not in (float, np.float64) or not (0.0 < dt < math.inf):
             return ref.step(state, goal, theta, dt)
         check_state(state, self.robot, self.options)
-        if state.tracker.chain.passed or (isinstance(goal, ArmGoal) and goal.moving):
-            # Anchors below the active one (the reference unwinds them, coordinates.py) or a
-            # goal with feed-forward (the reference's tracking law): the reference steps.
+        if state.tracker.chain.passed or (
+            isinstance(goal, ArmGoal) and (goal.moving or self._predicts)
+        ):
+            # Anchors below the active one (the reference unwinds them, coordinates.py), a
+            # goal with feed-forward (the reference's tracking law) or a law evaluated at the
+            # predicted θ̂ (prediction_s > 0): the reference steps.
             return ref.step(state, goal, theta, dt)
         # The reference's joint check (the same errors, the same accepted values).
         th = np.ascontiguousarray(self.robot.check_joints(theta))
@@ -180,7 +189,10 @@ class FastController:
         limited: tuple[int, ...] = ()
         if code == k.LIMITS_BIND:
             limited = self._resolve_limits(buffer, th)
+        chord = self._chord(buffer, th)
         result = buffer_to_objects(cs, state, goal, th, buffer, limited)
+        if chord < 1.0:
+            result = (result[0], result[1], replace(result[2], chord_fraction=chord))
         self._cache = (result[1], buffer[: lay.state_size].copy())
         return result
 
@@ -205,7 +217,7 @@ class FastController:
         Returns the status code (:data:`STATUS_NAMES`); the command is ``arrays.command`` in
         ``arrays.mode``.  Same results as ``Controller.step`` on ``arrays.to_state()``.
         """
-        if arrays.chain.passed or arrays.goal_moving:
+        if arrays.chain.passed or arrays.goal_moving or (self._predicts and arrays.goal_active):
             return self._complete(arrays, self.compiled.kernels.OUTSIDE, theta, dt)
         hold = self._hold
         try:
@@ -218,6 +230,7 @@ class FastController:
         if code < 10:
             arrays.reference_detail = None
             self._note_damping(arrays)
+            arrays.chord_fraction = self._chord(arrays.buffer, theta)
             return code
         return self._complete(arrays, code, theta, dt)
 
@@ -245,6 +258,7 @@ class FastController:
         if code == k.LIMITS_BIND:
             self._resolve_limits(arrays.buffer, theta)
             self._note_damping(arrays)
+            arrays.chord_fraction = self._chord(arrays.buffer, theta)
             return arrays.status_code
         # OUTSIDE: the reference step on the equivalent reference state.
         state = buffer_to_state(self.compiled, arrays.state, arrays.chain)
@@ -253,7 +267,41 @@ class FastController:
         arrays.chain = new_state.tracker.chain
         reference_to_out(self.compiled, command, new_state, info, arrays.out)
         arrays.reference_detail = info.detail
+        arrays.chord_fraction = info.chord_fraction
         return STATUS_NAMES.index(info.status)
+
+    def _chord(self, buffer: FloatArray, th: FloatArray) -> float:
+        """The command stage's bounded position step (the reference's
+        :func:`~selfmotion.control.finish.position_target`) on the kernel's finished position
+        command; returns the chord fraction s (1: the kernel's command stands)."""
+        cs = self.compiled
+        k = cs.kernels
+        parts = cs.parts(buffer)
+        goal, out = parts[1], parts[2]
+        if int(out[cs.index(k.O_MODE)]) != ModeCode.POSITION:
+            return 1.0
+        sl = cs.slot
+        n, m = cs.layout.n, cs.layout.m
+        opts = self.options
+        J = out[sl(k.O_J)].reshape(m, n).copy()
+        horizon = float(out[cs.index(k.O_HORIZON)])
+        chord = PositionChord(
+            self.robot,
+            J,
+            null_space_unchecked(J, opts.tracker.rank_rtol),
+            opts.singular_threshold,
+            goal[sl(k.G_T)].reshape(4, 4).copy(),
+            out[sl(k.O_Q)].copy(),
+            opts.position_tolerance,
+            opts.orientation_tolerance,
+        )
+        step, s = position_target(th, out[sl(k.O_THETA_DOT)] * horizon, chord)
+        if s < 1.0:
+            bounds = self.reference.bounds
+            target = np.clip(th + step, bounds.lower, bounds.upper)
+            out[sl(k.O_VALUES)] = target
+            out[sl(k.O_THETA_DOT)] = (target - th) / horizon
+        return s
 
     def _resolve_limits(self, buffer: FloatArray, th: FloatArray) -> tuple[int, ...]:
         """The limits stage's re-solve (the reference's ``resolve_with_limits``) on the
