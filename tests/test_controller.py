@@ -47,7 +47,13 @@ SPEED_RTOL = 1e-12
 
 
 def k1207() -> sm.Chain:
-    return sm.models.rrc_k1207()
+    """The K-1207 without acceleration limits: these tests check the paper's law, which has
+    none (the acceleration stage: tests/test_acceleration_limits.py)."""
+    return without_acceleration_limits(sm.models.rrc_k1207())
+
+
+def without_acceleration_limits(robot: sm.Chain) -> sm.Chain:
+    return robot.with_limits(acceleration_limits=np.full(robot.n, np.inf))
 
 
 # ---------------------------------------------------------------- oracles and helpers
@@ -181,8 +187,8 @@ def command_speeds(command: sm.JointCommand, theta: np.ndarray, gain: float) -> 
 
 
 ROBOTS = {
-    "rrc_k1207": (sm.models.rrc_k1207, K1207_THETA0),
-    "panda": (sm.models.panda, PANDA_THETA0),
+    "rrc_k1207": (k1207, K1207_THETA0),
+    "panda": (lambda: without_acceleration_limits(sm.models.panda()), PANDA_THETA0),
 }
 GOAL_COUNT = 100
 LOCKSTEP_COUNT = 20

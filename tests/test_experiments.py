@@ -355,7 +355,7 @@ def test_run_writes_samples_tables_figures_and_run_json(tmp_path: Path) -> None:
     assert doc["experiment"] == "experiment3"
     assert doc["versions"]["numpy"] == np.__version__
     assert doc["parameters"]["theta0"] == result.spec.theta0.tolist()
-    assert doc["parameters"]["controller"]["position_mode_time"] == 0.2
+    assert doc["parameters"]["controller"]["position_mode_time"] == 0.25
     assert set(doc["timings_s"]) >= {"run", "tables", "figures", "total"}
     assert doc["result"]["joint_return_error_rad"] == pytest.approx(result.joint_return_error)
 

@@ -12,6 +12,7 @@ run on a machine compiles them, about 35 s more).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -86,7 +87,7 @@ INFO_ARRAYS = (
 )  # fmt: skip
 INFO_SCALARS = (
     "cos_mu", "epsilon", "translation_error", "orientation_error", "goal_time", "scale",
-    "step_fraction",
+    "step_fraction", "acceleration_scale", "chord_fraction",
 )  # fmt: skip
 INFO_EXACT = ("rank", "k", "anchors", "mode", "status", "detail", "limited_joints")
 
@@ -164,6 +165,7 @@ def assert_step_equal(
     assert_tracker_equal(state.tracker, ref_state.tracker)
     assert state.steps == ref_state.steps
     assert state.goal_key == ref_state.goal_key
+    assert_close(state.rate, ref_state.rate, "last_rate")
     # best_error is the goal error in units of the 1e-4 tolerances: compare it in metres/rad.
     unit = 1e-4
     best, best_ref = (min(e, 1e300) * unit for e in (state.best_error, ref_state.best_error))
@@ -190,6 +192,7 @@ def assert_arrays_equal(ws: fast.StepArrays, ref: Any, case: Any = None) -> None
     assert state.goal_key == ref_state.goal_key
     assert state.steps == ref_state.steps
     assert state.steps_without_progress == ref_state.steps_without_progress
+    assert_close(state.rate, ref_state.rate, "last_rate")
 
 
 # ------------------------------------------------------------------------------ random states
@@ -206,6 +209,11 @@ def random_case(
     if rng.random() < 0.5:
         mid = np.clip(theta0 + rng.normal(scale=0.05, size=robot.n), lim[:, 0], lim[:, 1])
         state = ref.step(state, None, mid, 0.01)[1]
+    if rng.random() < 0.5:
+        # The last velocity command: the acceleration stage counts the change from it.
+        speed = robot.speed_limits
+        rate = np.clip(rng.normal(scale=0.5, size=robot.n), -speed, speed)
+        state = dataclasses.replace(state, last_rate=rate)
     theta = np.clip(state.theta + rng.normal(scale=0.05, size=robot.n), lim[:, 0], lim[:, 1])
     size = 10.0 ** rng.uniform(-5, 0.3)
     target = robot.fk(theta) @ exp_se3(rng.normal(scale=size, size=6))
@@ -252,6 +260,7 @@ def test_random_states_exercise_every_path_and_mode() -> None:
     paths: set[int] = set()
     modes: set[str] = set()
     statuses: set[str] = set()
+    accel: set[str] = set()
     for robot_name in ("panda", "rrc_k1207", "planar3r"):
         ref, fst = controllers(robot_name, "default")
         rng = np.random.default_rng(7)
@@ -262,6 +271,14 @@ def test_random_states_exercise_every_path_and_mode() -> None:
             statuses.add(fast.STATUS_NAMES[fst.step_arrays(ws, theta, dt)])
             paths.add(ws.path)
             modes.add(ws.mode)
+            if ws.acceleration_scale != 1.0:
+                accel.add(
+                    "beta"
+                    if ws.acceleration_scale > 1.0 or ws.acceleration_scale < 0.0
+                    else "scaled"
+                )
+    print(f"acceleration stage binds: {sorted(accel)}")
+    assert "scaled" in accel  # the acceleration limits bind on the random states
     assert {fast.PATH_QR, fast.PATH_SVD} <= paths
     assert any(p & fast.PATH_LIMITS for p in paths)
     assert {"velocity", "position", "stop"} <= modes

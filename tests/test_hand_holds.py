@@ -10,8 +10,6 @@ issue's: 1 mm and 2 mrad (before the bounded mode switch of
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -56,6 +54,9 @@ def test_experiment3_as_shipped_holds_the_hand_within_1_mm_and_2_mrad() -> None:
     assert trans <= MAX_TRANSLATION and rot <= MAX_ROTATION
 
 
+#: The prediction the experiment files ship for the 28 Hz host [s].
+PREDICTION_S = experiments.load_experiment(3).controller_options.prediction_s
+
 #: Start configurations of the swing, well inside the limits.
 SWING_STARTS = {
     "iiwa14": [0.2, 0.6, -0.3, -1.3, 0.4, 0.9, 0.1],
@@ -68,11 +69,11 @@ def elbow_swing(
     robot: sm.Chain, theta0: list[float], self_motion_gain: float, leg_s: float = 12.0
 ) -> tuple[np.ndarray, list[str], list[float]]:
     """p 0 → −1 → 1 → 0 at the start pose as step goals (each given once the last is reached,
-    at most ``leg_s`` s each), on SimulatedArm at 60 Hz with the options experiment 3 ships
-    but ``self_motion_gain``.  Returns the measured θ of every tick, each leg's final status
-    and the time each leg took [s]."""
-    shipped = experiments.load_experiment(3).controller_options
-    options = replace(shipped, self_motion_gain=self_motion_gain)
+    at most ``leg_s`` s each), on SimulatedArm at 60 Hz with the default options, the
+    prediction for the paper's 28 Hz host (:data:`PREDICTION_S`, as the experiment files ship
+    it) and ``self_motion_gain``.  Returns the measured θ of every tick, each leg's final
+    status and the time each leg took [s]."""
+    options = sm.ControllerOptions(self_motion_gain=self_motion_gain, prediction_s=PREDICTION_S)
     ctrl = sm.Controller(robot, options)
     arm = SimulatedArm(robot, theta0)
     state = ctrl.start(arm.read().theta)
@@ -99,7 +100,11 @@ def elbow_swing(
     return np.array(thetas), statuses, times
 
 
-@pytest.mark.parametrize("self_motion_gain", [1.0])
+@pytest.mark.parametrize(
+    "self_motion_gain",
+    # 0.3 and 3 take about 15 s together: the full suite (--run-slow) runs them.
+    [pytest.param(0.3, marks=pytest.mark.slow), 1.0, pytest.param(3.0, marks=pytest.mark.slow)],
+)
 @pytest.mark.parametrize("model", ["iiwa14", "panda", "rrc_k1207"])
 def test_elbow_swing_holds_the_hand_within_1_mm_and_2_mrad(
     model: str, self_motion_gain: float

@@ -456,7 +456,8 @@ def test_builder_options_are_keyword_only_and_misspellings_are_refused() -> None
     assert list(params) == ["rows", "convention", "options"]
     assert params["options"].kind is inspect.Parameter.VAR_KEYWORD
     assert set(sm.kinematics.ChainOptions.__optional_keys__) == {
-        "joint_kinds", "base", "tool", "position_limits", "speed_limits", "task", "name",
+        "joint_kinds", "base", "tool", "position_limits", "speed_limits",
+        "acceleration_limits", "task", "name",
         "joint_names",
     }  # fmt: skip
     with pytest.raises(sm.ModelError, match=r"unknown option.*'speed_limit'.*speed_limits"):

@@ -410,7 +410,7 @@ def test_command_equals_joint_command() -> None:
         near = bool(rng.random() < 0.5)
         code = int(rng.choice(codes))
         out = np.zeros(cs.layout.out_size)
-        out[cs.slot(k.O_THETA_DOT)] = rate
+        out[cs.slot(k.O_THETA_DOT)] = fraction * rate  # _finish applies the fraction first
         out[cs.index(k.O_HORIZON)] = horizon
         out[cs.index(k.O_NEAR)] = 1.0 if near else 0.0
         out[cs.index(k.O_MODE)] = ModeCode.POSITION if near else ModeCode.VELOCITY

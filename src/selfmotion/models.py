@@ -24,6 +24,17 @@ _INCH = 0.0254
 _HALF_PI = np.pi / 2
 
 
+#: The K-1207's joint acceleration limit [rad/s²], an estimate from the paper's Fig. 13
+#: (:func:`rrc_k1207`).
+K1207_ACCELERATION = 1.8
+#: Franka's published joint acceleration limits of the Panda [rad/s²] (:func:`panda`).
+PANDA_ACCELERATION = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+#: The iiwa 14's joint acceleration limit [rad/s²], an estimate (:func:`iiwa14`).
+IIWA_ACCELERATION = 10.0
+#: The Gen3's joint acceleration limit [rad/s²], an estimate (:func:`gen3`).
+GEN3_ACCELERATION = 5.0
+
+
 def rrc_k1207(base: np.ndarray | None = None) -> Chain:
     """Robotics Research K-1207: the arm of the paper's experiments (Sec. 3, Fig. 3).
 
@@ -34,7 +45,10 @@ def rrc_k1207(base: np.ndarray | None = None) -> Chain:
     Limits: joint 1's speed limit 1.2 rad/s is the paper's (Sec. 3, Fig. 13); the other joints'
     are not published and are *assumed* equal to it.  Position limits are not published either:
     ±π is assumed for the roll joints 1, 3, 5, 7 and ±3.0 rad (about ±172°) for the pitch joints
-    2, 4, 6; override them with :meth:`Chain.with_limits`.
+    2, 4, 6; override them with :meth:`Chain.with_limits`.  Accelerations are not published:
+    :data:`K1207_ACCELERATION` (1.8 rad/s²) is an *estimate* from the paper's Fig. 13, where
+    joint 1's target reaches its 1.2 rad/s limit 0.67 s after the goal of 2.05 s (at 2.72 s,
+    Sec. 3), i.e. 1.2 / 0.67 rad/s²; it is assumed for every joint.
 
     ``base`` is an optional constant base transform (e.g. to mount the arm upright); the paper's
     x vector is expressed in whatever base frame this leaves.
@@ -59,6 +73,7 @@ def rrc_k1207(base: np.ndarray | None = None) -> Chain:
         tool=translation(7 * _INCH * ex),
         position_limits=limits,
         speed_limits=np.full(7, 1.2),
+        acceleration_limits=np.full(7, K1207_ACCELERATION),
         name="rrc_k1207",
     )
 
@@ -156,7 +171,9 @@ def panda() -> Chain:
 
     Limits: the same page, "Limits for Panda": positions [rad] ±2.8973, ±1.7628, ±2.8973,
     [−3.0718, −0.0698], ±2.8973, [−0.0175, 3.7525], ±2.8973; speeds 2.1750 rad/s for joints 1–4
-    and 2.6100 rad/s for joints 5–7 (also the URDF ``<limit>`` values).  Not the FR3's limits.
+    and 2.6100 rad/s for joints 5–7 (also the URDF ``<limit>`` values); accelerations
+    15, 7.5, 10, 12.5, 15, 20, 20 rad/s² (:data:`PANDA_ACCELERATION`; libfranka's
+    ``kMaxJointAcceleration``).  Not the FR3's limits.
     """
     rows = [
         (0.0, 0.0, 0.333, 0.0),
@@ -181,6 +198,7 @@ def panda() -> Chain:
             [-2.8973, 2.8973],
         ],
         speed_limits=[2.1750] * 4 + [2.6100] * 3,
+        acceleration_limits=PANDA_ACCELERATION,
         name="panda",
         joint_names=[f"panda_joint{i}" for i in range(1, 8)],
     )
@@ -208,6 +226,7 @@ def iiwa14() -> Chain:
         "modified",
         position_limits=np.deg2rad(np.stack([-range_deg, range_deg], axis=1)),
         speed_limits=np.deg2rad(speed_deg),
+        acceleration_limits=np.full(7, IIWA_ACCELERATION),
         name="iiwa14",
     )
 
@@ -226,6 +245,8 @@ def gen3() -> Chain:
     Limits: Kinovarobotics/ros_kortex ``kortex_description/arms/gen3/7dof/urdf/gen3_macro.xacro``:
     joints 1, 3, 5, 7 continuous (no position limit), joints 2, 4, 6 ±2.41, ±2.66, ±2.23 rad;
     speeds 1.3963 rad/s (80 °/s) for joints 1–4 and 1.2218 rad/s (70 °/s) for joints 5–7.
+    Accelerations are not in that file: :data:`GEN3_ACCELERATION` (5 rad/s² per joint) is an
+    *estimate* for its lighter, slower actuators (half the iiwa's estimate).
     """
     pi = np.pi
     alphas = [_HALF_PI] * 6 + [pi]
@@ -246,6 +267,7 @@ def gen3() -> Chain:
             [-inf, inf],
         ],
         speed_limits=[1.3963] * 4 + [1.2218] * 3,
+        acceleration_limits=np.full(7, GEN3_ACCELERATION),
         name="gen3",
     )
 

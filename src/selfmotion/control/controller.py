@@ -27,6 +27,19 @@ are re-solved on the remaining joints (θ̇_f = J_f⁺ (Q − J_l θ̇_l) + N_f 
 joints are reported in ``limited_joints`` (0-based) and the status says so.  Nothing is
 clamped silently (a position command is clipped only against one-ulp rounding at a limit).
 
+**Accelerations.**  A velocity command differs from the last rate (the last velocity command,
+or the measured rate after a position command or a stop) by at most a_i dt per joint
+(``Chain.acceleration_limits``): the change is scaled uniformly like the speeds
+(:func:`~selfmotion.control.limits.limit_acceleration`; ``acceleration_scale`` reports the
+factor).  Position commands are left to the servo's own profile; a moving setpoint's limits
+are the tracker's setpoint clock (:mod:`selfmotion.tracking`).
+
+**Mode switch on a curved manifold.**  A position command's servo moves straight in joint
+space, off the curved self-motion manifold: the step θ + θ̇ h is cut so its second-order error
+stays within the tolerances and projected back by one Newton step
+(:func:`~selfmotion.control.finish.position_target`; ``chord_fraction`` reports the share
+kept).  Issue 10 §1: experiment 3's hand moved 13.7 mm and 26 mrad without it.
+
 **Near singularities.**  Where J is well conditioned E is exactly J⁺ (Eq. 38).  A singular
 value σ_i below σ₀ = ``singular_threshold`` · σ_max would make J⁺ Q explode like 1/σ_i, and at
 the edge of the workspace — where an unreachable goal draws the arm — the scaled step then
@@ -47,10 +60,14 @@ goal is reached.
 :mod:`selfmotion.paths`, streamed by :mod:`selfmotion.tracking`) gets the law
 θ̇ = E (Q_ff + gain Q) + F (ṗ_ff + self_motion_gain (p^G − p)) in velocity mode, without the
 descent check (:mod:`selfmotion.control.law`).  With ``prediction_s`` > 0 the law is evaluated
-at θ̂ = θ + θ̇_measured · prediction_s (θ̇ from this and the last step's joints, clipped to the
-limits): where the arm will be while the host interface executes the command, which a 28 Hz
-interface latches late and holds for a period.  The tracker, the errors and the status stay
-those of the measured θ.
+at θ̂ = θ + θ̇ · prediction_s (clipped to the limits): where the arm will be while the host
+interface executes the command, which a 28 Hz interface latches late and holds for a period.
+For a moving setpoint θ̇ is measured (from this and the last step's joints); for a step goal
+(goal mode) it is the last rate, the velocity command the host is still executing (the
+measured rate after a position command or a stop), and only velocity commands are predicted:
+a position command is a target, taken from the measured θ (one taken from θ̂ leads the arm
+on, and the lead grows with the speed it causes).  The tracker, the errors and the status
+stay those of the measured θ.
 
 **Status.**  ``reached`` (all tolerances met), ``moving``, ``joint_limit``, ``singular`` (J has
 lost rank or is damped: the task directions it cannot produce are dropped or slowed) and
@@ -77,7 +94,9 @@ progress    :func:`~.progress.pose_errors`,                 errors, the stall ru
             :func:`~.progress.track_progress`
 status      :func:`~selfmotion.control.finish.step_status`  reached, moving, ..., unreachable
 descent     :func:`~.descent.descent_fraction`              the line search on Φ
-command     :func:`~.finish.joint_command`                  the joint command
+accel.      :func:`~.limits.limit_acceleration`             |θ̇ − θ̇_prev| ≤ a dt (velocity mode)
+command     :func:`~.finish.joint_command`                  the joint command (position steps
+                                                            bounded by their chord)
 ==========  ==============================================  ===================================
 """
 
@@ -97,7 +116,7 @@ from .codes import StatusName
 from .descent import descent_fraction
 from .finish import PositionChord, idle_step, joint_command, step_status
 from .law import control_law, damped_detail
-from .limits import JointBounds, resolve_with_limits
+from .limits import JointBounds, limit_acceleration, measured_rate, resolve_with_limits
 from .options import ControllerOptions
 from .progress import goal_error, goal_key, pose_errors, track_progress
 from .records import ArmGoal, JointCommand
@@ -168,7 +187,7 @@ class Controller:
         tracker = state.tracker.update(th)
         # ---- idle: no goal
         if goal is None:
-            return idle_step(state, tracker)
+            return idle_step(state, tracker, dt)
         if not isinstance(goal, ArmGoal):
             raise InvalidGoalError(f"goal must be an ArmGoal, got {type(goal).__name__}")
         goal.check_for(robot)
@@ -176,13 +195,15 @@ class Controller:
         # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)
         at = tracker
         if opts.prediction_s > 0.0:
-            # A moving setpoint: the law at where the arm will be while it executes this
-            # command, θ̂ = θ + θ̇_measured · prediction_s (module docstring, "Tracking").
-            rate = (th - state.tracker.theta) / dt
+            # The law at where the arm will be while it executes this command, θ̂ = θ + θ̇ ·
+            # prediction_s (module docstring, "Tracking"): θ̇ measured for a moving setpoint,
+            # the last rate (the command the host still executes) for a step goal.
+            rate = (th - state.tracker.theta) / dt if goal.moving else state.rate
             at = tracker.update(np.clip(th + rate * opts.prediction_s, bounds.lower, bounds.upper))
         law = control_law(at, T_goal, goal.p, opts, bounds.speed, dt, goal.twist, goal.p_rate)
         if law.near and at is not tracker:
-            # A position command is a target, not a rate the host holds: from the measured θ.
+            # A position command is a target, not a rate the host holds: from the measured θ
+            # (one from θ̂ would lead the arm on, and the lead grows with the speed it causes).
             at = tracker
             law = control_law(at, T_goal, goal.p, opts, bounds.speed, dt)
         if law.damped:
@@ -191,11 +212,13 @@ class Controller:
                 damped_detail(tracker.null.singular_values, opts.singular_threshold)
             )
         Q, dp, horizon = law.task_error, law.p_error, law.horizon
+        base, at_base, Q_base, dp_base = th, tracker, Q, dp
         if at is not tracker:
             Q, dp = robot.task.error(T_goal, tracker.T), goal.p - tracker.p
+            Q_base, dp_base = Q, dp
         # ---- limits: speed scaling, joints stopped at a position limit, re-solve
         theta_dot, limited = resolve_with_limits(
-            th,
+            base,
             at.J,
             law.task_rate,
             law.null_motion,
@@ -220,13 +243,30 @@ class Controller:
         fraction = 1.0
         if status not in ("reached", "unreachable") and not law.tracking:
             fraction = descent_fraction(
-                th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts.self_motion_gain
+                base,
+                theta_dot * horizon,
+                T_goal,
+                goal.p,
+                at_base,
+                Q_base,
+                dp_base,
+                opts.self_motion_gain,
             )
             theta_dot = fraction * theta_dot
+        # ---- acceleration: a velocity command changes by at most a dt per joint
+        accel = 1.0
+        if law.mode == "velocity" and status != "unreachable" and not law.tracking:
+            null_part = None
+            if not limited:
+                speed_scale = max(1.0, float(np.max(np.abs(law.first) / bounds.speed)))
+                null_part = (fraction / speed_scale) * law.null_motion
+            theta_dot, accel, _ = limit_acceleration(
+                th, theta_dot, null_part, state.rate, bounds, horizon, dt
+            )
         # ---- command: stop, position θ + θ̇ h or velocity θ̇
-        chord = PositionChord.of(tracker, T_goal, Q, opts)
+        chord = PositionChord.of(at_base, T_goal, Q_base, opts)
         command, mode, theta_dot, fraction, chord_fraction = joint_command(
-            status, law.mode, th, theta_dot, fraction, horizon, bounds, chord
+            status, law.mode, base, theta_dot, fraction, horizon, bounds, chord
         )
         new_state = replace(
             state,
@@ -235,6 +275,11 @@ class Controller:
             goal_key=key,
             best_error=best,
             steps_without_progress=stale,
+            last_rate=(
+                theta_dot
+                if mode == "velocity"
+                else measured_rate(th, state.tracker.theta, dt, bounds.speed)
+            ),
         )
         info = StepInfo(
             **tracker_facts(tracker),
@@ -252,6 +297,7 @@ class Controller:
             limited_joints=limited,
             step_fraction=fraction,
             chord_fraction=chord_fraction,
+            acceleration_scale=accel,
         )
         return command, new_state, info
 

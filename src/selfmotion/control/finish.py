@@ -21,7 +21,7 @@ from ..kinematics import Chain
 from ..nullspace import NullSpace
 from .codes import StatusName
 from .law import resolved_rate_matrix
-from .limits import JointBounds
+from .limits import JointBounds, measured_rate
 from .options import ControllerOptions
 from .records import CommandMode, JointCommand
 from .state import ControllerState, StepInfo, tracker_facts
@@ -202,10 +202,11 @@ def position_target(
 
 
 def idle_step(
-    state: ControllerState, tracker: SelfMotionTracker
+    state: ControllerState, tracker: SelfMotionTracker, dt: float | None = None
 ) -> tuple[JointCommand, ControllerState, StepInfo]:
     """The step without a goal: a stop, zero errors, and the progress record forgotten (so a
-    goal given again starts afresh)."""
+    goal given again starts afresh); the last rate is the measured one over dt [s] (None: at
+    rest)."""
     m, n = tracker.J.shape
     info = StepInfo(
         **tracker_facts(tracker),
@@ -229,6 +230,9 @@ def idle_step(
         goal_key=b"",
         best_error=math.inf,
         steps_without_progress=0,
+        last_rate=None
+        if dt is None
+        else measured_rate(tracker.theta, state.tracker.theta, dt, tracker.robot.speed_limits),
     )
     return JointCommand.stop(n), idle, info
 

@@ -118,7 +118,9 @@ def control_law(
     null_motion = F @ (opts.self_motion_gain * dp)
     E, damped = resolved_rate_matrix(tracker.null, opts.singular_threshold)
     EQ = E @ Q
-    correction = EQ + null_motion  # Eq. 25, the 1-second correction Δθ (gain 1)
+    # Eq. 25, the 1-second correction Δθ at both gains 1 (the goal time and the mode switch
+    # judge what is left to go, whatever the gains; p only where it is controlled).
+    correction = EQ + F @ dp if opts.self_motion_gain > 0.0 else EQ
     first = opts.gain * EQ + null_motion
     goal_time = float(np.max(np.abs(correction) / speed))
     scale = max(1.0, float(np.max(np.abs(first) / speed)))

@@ -9,6 +9,22 @@ and the task and the self-motion are re-solved on the remaining joints,
 (E_f the damped J_f⁺ of the free columns, N_f their null basis).  The fast kernel's section
 ``# ---- limits`` checks whether a limit binds and, where one does, hands θ̇ to
 :func:`resolve_with_limits` itself.
+
+Accelerations (:func:`limit_acceleration`, the step's *acceleration* stage, after the descent
+check): a velocity command may differ from the last rate θ̇_prev by at most a_i dt per joint,
+
+    θ̇ ← θ̇_prev + α (θ̇ − θ̇_prev),   α = min(1, min_i a_i dt / |θ̇_i − θ̇_prev,i|),
+
+the uniform scaling of the speed limits applied to the change (a convex combination of two
+rates within the speed limits is within them).  First, though, only the self-motion share
+F q̇ of θ̇ is scaled, θ̇ = θ̇_task + β F q̇ with the β nearest 1 that meets every joint's
+acceleration, speed and position bounds (:func:`self_motion_scale`): a time scaling along the
+self-motion manifold that keeps the task correction's gain, so the hand holds its pose while
+the elbow speeds up or reverses.  Only where no β does (or joints were locked at a position
+limit) is the whole change scaled by α; a joint that α would carry past a position limit
+within the look-ahead then keeps its rate (the position limit wins; the hardware cannot
+brake faster either; ``acceleration_scale`` < 1 reports the step).  The fast kernel's
+``_acceleration`` computes the same.
 """
 
 from __future__ import annotations
@@ -27,11 +43,13 @@ from .law import resolved_rate_matrix
 @dataclass(frozen=True, eq=False)
 class JointBounds:
     """What a command must stay within: ``lower`` and ``upper`` (n,) position limits shrunk by
-    the limit margin [rad or m] and ``speed`` (n,) speed limits [rad/s or m/s]."""
+    the limit margin [rad or m], ``speed`` (n,) speed limits [rad/s or m/s] and
+    ``acceleration`` (n,) acceleration limits [rad/s² or m/s²; inf: none]."""
 
     lower: FloatArray
     upper: FloatArray
     speed: FloatArray
+    acceleration: FloatArray
 
     @classmethod
     def of(cls, robot: Chain, limit_margin: float) -> JointBounds:
@@ -42,6 +60,7 @@ class JointBounds:
             lower=limits[:, 0] + limit_margin,
             upper=limits[:, 1] - limit_margin,
             speed=robot.speed_limits,
+            acceleration=robot.acceleration_limits,
         )
 
     def check(self, robot: Chain, limit_margin: float) -> JointBounds:
@@ -113,4 +132,104 @@ def resolve_with_limits(
     return v, tuple(int(i) for i in np.flatnonzero(locked))
 
 
-__all__ = ["JointBounds", "resolve_with_limits"]
+def limit_acceleration(
+    theta: FloatArray,
+    theta_dot: FloatArray,
+    null_part: FloatArray | None,
+    last_rate: FloatArray,
+    bounds: JointBounds,
+    horizon: float,
+    dt: float,
+) -> tuple[FloatArray, float, tuple[int, ...]]:
+    """θ̇ within the acceleration limits from ``last_rate`` over dt [s] (module docstring).
+
+    ``null_part`` is the self-motion share F q̇ of θ̇ (None where the limits stage re-solved
+    for locked joints).  Returns the rate, the factor reported as ``acceleration_scale`` (β on
+    the self-motion, or α on the whole change; 1: no limit binds) and the joints (0-based)
+    that kept their rate because the scaled one would cross a position limit within
+    ``horizon`` [s].
+    """
+    budget = bounds.acceleration * dt
+    change = theta_dot - last_rate
+    if not float(np.max(np.abs(change) / budget)) > 1.0:
+        return theta_dot, 1.0, ()
+    if null_part is not None:
+        beta = self_motion_scale(
+            theta, theta_dot - null_part, null_part, last_rate, bounds, horizon, dt
+        )
+        if beta is not None:
+            return theta_dot - null_part + beta * null_part, beta, ()
+    alpha = 1.0 / float(np.max(np.abs(change) / budget))
+    v = last_rate + alpha * change
+    reach = theta + v * horizon
+    over = (reach > bounds.upper) | (reach < bounds.lower)
+    if over.any():
+        v = np.where(over, theta_dot, v)
+    return v, alpha, tuple(int(i) for i in np.flatnonzero(over))
+
+
+def self_motion_scale(
+    theta: FloatArray,
+    task_part: FloatArray,
+    null_part: FloatArray,
+    last_rate: FloatArray,
+    bounds: JointBounds,
+    horizon: float,
+    dt: float,
+) -> float | None:
+    """The β nearest 1 for which θ̇ = task_part + β null_part is within a dt of ``last_rate``,
+    within the speed limits, and keeps θ + θ̇ h inside the position bounds on every joint;
+    None if no β is (each condition is an interval of β per joint).
+
+    Scaling only the self-motion is a time scaling along the self-motion manifold: the task
+    correction keeps its gain (a uniform scaling of the change would also scale it and let
+    the hand drift while the elbow speeds up), and β < 0 continues the last motion while it
+    brakes when the self-motion reverses.
+    """
+    low, high = -np.inf, np.inf
+    budget = bounds.acceleration * dt
+    for centre, half in (
+        (last_rate - task_part, budget),
+        (-task_part, bounds.speed),
+    ):
+        lo_i, hi_i = _interval(centre - half, centre + half, null_part)
+        low, high = max(low, lo_i), min(high, hi_i)
+    lo_i, hi_i = _interval(
+        (bounds.lower - theta) / horizon - task_part,
+        (bounds.upper - theta) / horizon - task_part,
+        null_part,
+    )
+    low, high = max(low, lo_i), min(high, hi_i)
+    if not low <= high:
+        return None
+    return min(max(1.0, low), high)
+
+
+def _interval(lo: FloatArray, hi: FloatArray, c: FloatArray) -> tuple[float, float]:
+    """[min β, max β] with lo_i ≤ β c_i ≤ hi_i for every i (an empty interval: low > high)."""
+    low, high = -np.inf, np.inf
+    for li, hi_, ci in zip(lo, hi, c, strict=True):
+        if ci > 0.0:
+            low, high = max(low, li / ci), min(high, hi_ / ci)
+        elif ci < 0.0:
+            low, high = max(low, hi_ / ci), min(high, li / ci)
+        elif not li <= 0.0 <= hi_:
+            return np.inf, -np.inf
+    return float(low), float(high)
+
+
+def measured_rate(
+    theta: FloatArray, theta_prev: FloatArray, dt: float, speed: FloatArray
+) -> FloatArray:
+    """(θ − θ_prev) / dt [rad/s] within ±``speed``: the rate the next velocity command's
+    acceleration is counted from after a position command or a stop."""
+    return np.clip((theta - theta_prev) / dt, -speed, speed)
+
+
+__all__ = [
+    "JointBounds",
+    "limit_acceleration",
+    "measured_rate",
+    "resolve_with_limits",
+    "self_motion_scale",
+]

@@ -29,11 +29,12 @@ class ControllerOptions:
     stall_steps: [steps] no 1 % improvement of the goal error for this many steps → unreachable.
     command_hold_s: [s] how long the arm may keep executing a velocity command (the look-ahead
         of the position-limit check); default two host periods of the paper's 28 Hz interface.
-    prediction_s: [s] for a goal with feed-forward (tracking a moving setpoint), evaluate the
-        law at the configuration the arm will have while it executes the command,
-        θ̂ = θ + θ̇_measured · prediction_s (θ̇ from the last two steps' joints); about the host
-        interface's latency plus half its period (0.035 s for the paper's 28 Hz host).  0 (the
-        default, the paper's controller) evaluates it at the measured θ.
+    prediction_s: [s] evaluate a velocity command's law at the configuration the arm will have
+        while it executes the command, θ̂ = θ + θ̇ · prediction_s (θ̇ measured from the last two
+        steps' joints for a goal with feed-forward, the last velocity command for a step goal);
+        about the host interface's latency plus half its period: with a 60 Hz sender, the 28 Hz
+        host and a 10 ms servo lag, dt/2 + 36 ms/2 + 10 ms ≈ 0.035 s.  0 (the default, the
+        paper's controller) evaluates it at the measured θ.
     tracker: options of the self-motion tracker (re-anchoring threshold, rank tolerance).
     """
 

@@ -8,6 +8,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from .._validate import FloatArray
 from ..coordinates import SelfMotionTracker
 from ..errors import InvalidStateError
@@ -24,7 +26,9 @@ class ControllerState:
     ``options`` are the options of the controller that made the state (with ``tracker.robot``
     they identify it: a step refuses a state of another robot or other options);
     ``goal_key``, ``best_error`` and ``steps_without_progress`` are the progress record of the
-    stall rule (:func:`selfmotion.control.progress.track_progress`).
+    stall rule (:func:`selfmotion.control.progress.track_progress`); ``last_rate`` (n,)
+    [rad/s] the rate the next velocity command's acceleration is counted from (the last
+    velocity command, else the last measured rate; None: at rest).
     """
 
     tracker: SelfMotionTracker
@@ -33,6 +37,14 @@ class ControllerState:
     goal_key: bytes = b""
     best_error: float = math.inf
     steps_without_progress: int = 0
+    last_rate: FloatArray | None = None
+
+    @property
+    def rate(self) -> FloatArray:
+        """``last_rate``, zeros when None (at rest) [rad/s]."""
+        if self.last_rate is None:
+            return np.zeros(self.tracker.theta.size)
+        return self.last_rate
 
     @property
     def p(self) -> FloatArray:
@@ -60,6 +72,8 @@ class StepInfo:
     joints stopped at a position limit, ``step_fraction`` the descent check's factor,
     ``chord_fraction`` the share s of a position step kept so that its straight joint chord
     stays within the tolerances (:func:`~selfmotion.control.finish.position_target`),
+    ``acceleration_scale`` the factor α on the change of a velocity command that the
+    acceleration limits allowed (:func:`~selfmotion.control.limits.limit_acceleration`),
     ``anchor_depth`` how many anchors lie below the active one (0: p is the start's
     C₀(θ − θ₀)), ``branch_kept`` false once p could not be kept a single-valued coordinate
     (then ``branch_detail`` says why; :mod:`selfmotion.coordinates`, "The anchor chain").
@@ -88,6 +102,7 @@ class StepInfo:
     limited_joints: tuple[int, ...]
     step_fraction: float = 1.0
     chord_fraction: float = 1.0
+    acceleration_scale: float = 1.0
     anchor_depth: int = 0
     branch_kept: bool = True
     branch_detail: str = ""

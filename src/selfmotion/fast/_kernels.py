@@ -119,9 +119,13 @@ G_ACTIVE, G_T, G_P = 44, 45, 46
  O_V, O_B, O_X, O_Q, O_DP, O_ALIGNMENT, O_SV, O_PINV, O_ROW_BASIS, O_EPSILON, O_RANK,
  O_GOAL_TIME, O_SCALE, O_TRANS_ERR, O_ROT_ERR, O_ERR, O_HORIZON, O_NEAR, O_MODE, O_STATUS,
  O_FRACTION, O_DAMPED, O_PATH, O_LEFT, O_SV_VALID, O_WORK) = range(47, 82)
+# Acceleration limits (model), the last rate (state), the measured rate, the acceleration
+# stage's factor and the control period dt (out; dt written by Python before a step: the
+# kernel's own dt argument is the velocity-mode look-ahead).
+H_ACCEL, S_RATE, O_RATE, O_ACCEL_SCALE, O_DT = 82, 83, 84, 85, 86
 # Where state, goal and out sit in the one buffer a step takes (and its size).
-H_BUF_STATE, H_BUF_GOAL, H_BUF_OUT, H_BUF_SIZE = 82, 83, 84, 85
-HEADER_SIZE = 86
+H_BUF_STATE, H_BUF_GOAL, H_BUF_OUT, H_BUF_SIZE = 87, 88, 89, 90
+HEADER_SIZE = 91
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -168,13 +172,13 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
     # fmt: off
     model_size = carve(
         [(H_ORIGINS, 16 * n), (H_TOOL, 16), (H_AXES, 3 * n), (H_OFFSETS, n), (H_REVOLUTE, n),
-         (H_SPEED, n), (H_LOWER, n), (H_UPPER, n), (H_AXIS_KIND, n)],
+         (H_SPEED, n), (H_LOWER, n), (H_UPPER, n), (H_AXIS_KIND, n), (H_ACCEL, n)],
         HEADER_SIZE,
     )
     state_size = carve(
         [(S_THETA, n), (S_B0, k0 * n), (S_C, k0 * n), (S_THETA_ANCHOR, n), (S_P_ANCHOR, k0),
          (S_P, k0), (S_Q, k0), (S_ANCHORS, 1), (S_STEPS, 1), (S_BEST, 1), (S_STALE, 1),
-         (S_HAS_KEY, 1), (S_KEY, 16 + k0)],
+         (S_HAS_KEY, 1), (S_KEY, 16 + k0), (S_RATE, n)],
         0,
     )
     goal_size = carve([(G_ACTIVE, 1), (G_T, 16), (G_P, k0)], 0)
@@ -186,7 +190,8 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
          (O_PINV, n * m), (O_ROW_BASIS, n * m), (O_EPSILON, 1), (O_RANK, 1), (O_GOAL_TIME, 1),
          (O_SCALE, 1), (O_TRANS_ERR, 1), (O_ROT_ERR, 1), (O_ERR, 1), (O_HORIZON, 1),
          (O_NEAR, 1), (O_MODE, 1), (O_STATUS, 1), (O_FRACTION, 1), (O_DAMPED, 1), (O_PATH, 1),
-         (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work)],
+         (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work), (O_RATE, n), (O_ACCEL_SCALE, 1),
+         (O_DT, 1)],
         0,
     )
     # fmt: on
@@ -900,8 +905,9 @@ def _status(model: FloatArray, state: FloatArray, out: FloatArray) -> int:
 def _command(
     model: FloatArray, theta: FloatArray, out: FloatArray, status: int, fraction: float
 ) -> None:
-    """The command (``control.finish.joint_command``): stop once unreachable; else θ̇ scaled
-    by the descent fraction, sent as θ + θ̇ h (position mode) or θ̇ (velocity mode)."""
+    """The command (``control.finish.joint_command``): stop once unreachable; else θ̇ (already
+    scaled by the descent fraction and the acceleration stage) sent as θ + θ̇ h (position mode)
+    or θ̇ (velocity mode); the descent fraction is reported."""
     n = int(model[H_N])
     o_td = int(model[O_THETA_DOT])
     o_val = int(model[O_VALUES])
@@ -919,8 +925,7 @@ def _command(
     lo = int(model[H_LOWER])
     up = int(model[H_UPPER])
     for i in range(n):
-        td = fraction * out[o_td + i]
-        out[o_td + i] = td
+        td = out[o_td + i]
         if near:
             # θ + θ̇·h can round one ulp past a limit a locked joint was stopped at.
             out[o_val + i] = min(max(theta[i] + td * horizon, model[lo + i]), model[up + i])
@@ -940,9 +945,104 @@ def _finish(
     fraction = 1.0
     if status != STATUS_REACHED and status != STATUS_UNREACHABLE:
         fraction = _descent_fraction(model, state, goal, theta, out)
+    o_td = int(model[O_THETA_DOT])
+    for i in range(int(model[H_N])):
+        out[o_td + i] *= fraction
+    # ---- acceleration: a velocity command changes by at most a dt per joint
+    _acceleration(model, state, theta, out, status, fraction)
     # ---- command: stop, position θ + θ̇ h or velocity θ̇
     _command(model, theta, out, status, fraction)
     return status
+
+
+@njit(**_JIT)
+def _interval(lo: float, hi: float, c: float, low: float, high: float) -> tuple[float, float]:
+    """[low, high] intersected with {β : lo ≤ β c ≤ hi} (``control.limits._interval``)."""
+    if c > 0.0:
+        return max(low, lo / c), min(high, hi / c)
+    if c < 0.0:
+        return max(low, hi / c), min(high, lo / c)
+    if not (lo <= 0.0 <= hi):
+        return math.inf, -math.inf
+    return low, high
+
+
+@njit(**_JIT)
+def _acceleration(
+    model: FloatArray,
+    state: FloatArray,
+    theta: FloatArray,
+    out: FloatArray,
+    status: int,
+    fraction: float,
+) -> None:
+    """The acceleration stage (``control.limits.limit_acceleration``) on a velocity command's
+    θ̇ in O_THETA_DOT; its factor into O_ACCEL_SCALE and the next step's last rate (θ̇, or the
+    measured rate) into S_RATE."""
+    n = int(model[H_N])
+    o_td = int(model[O_THETA_DOT])
+    o_rate = int(model[O_RATE])
+    o_lim = int(model[O_LIMITED])
+    s_rate = int(model[S_RATE])
+    acc = int(model[H_ACCEL])
+    ss = int(model[H_SPEED])
+    lo = int(model[H_LOWER])
+    up = int(model[H_UPPER])
+    dt = out[int(model[O_DT])]
+    horizon = out[int(model[O_HORIZON])]
+    velocity = out[int(model[O_NEAR])] == 0.0 and status != STATUS_UNREACHABLE
+    out[int(model[O_ACCEL_SCALE])] = 1.0
+    if not velocity:
+        for i in range(n):
+            state[s_rate + i] = out[o_rate + i]
+        return
+    need = 0.0
+    for i in range(n):
+        need = max(need, abs(out[o_td + i] - state[s_rate + i]) / (model[acc + i] * dt))
+    if need > 1.0:
+        limited = False
+        for i in range(n):
+            if out[o_lim + i] != 0.0:
+                limited = True
+        beta = math.nan
+        if not limited:
+            o_first = int(model[O_FIRST])
+            o_nm = int(model[O_NULL_MOTION])
+            vscale = 1.0
+            for i in range(n):
+                vscale = max(vscale, abs(out[o_first + i]) / model[ss + i])
+            low, high = -math.inf, math.inf
+            for i in range(n):
+                c = (fraction / vscale) * out[o_nm + i]
+                task = out[o_td + i] - c
+                budget = model[acc + i] * dt
+                centre = state[s_rate + i] - task
+                low, high = _interval(centre - budget, centre + budget, c, low, high)
+                low, high = _interval(-task - model[ss + i], -task + model[ss + i], c, low, high)
+                low, high = _interval(
+                    (model[lo + i] - theta[i]) / horizon - task,
+                    (model[up + i] - theta[i]) / horizon - task,
+                    c,
+                    low,
+                    high,
+                )
+            if low <= high:
+                beta = min(max(1.0, low), high)
+                for i in range(n):
+                    c = (fraction / vscale) * out[o_nm + i]
+                    out[o_td + i] = out[o_td + i] - c + beta * c
+                out[int(model[O_ACCEL_SCALE])] = beta
+        if math.isnan(beta):
+            alpha = 1.0 / need
+            for i in range(n):
+                td = out[o_td + i]
+                v = state[s_rate + i] + alpha * (td - state[s_rate + i])
+                reach = theta[i] + v * horizon
+                if not (reach > model[up + i] or reach < model[lo + i]):
+                    out[o_td + i] = v
+            out[int(model[O_ACCEL_SCALE])] = alpha
+    for i in range(n):
+        state[s_rate + i] = out[o_td + i]
 
 
 @njit(**_JIT)
@@ -1058,6 +1158,9 @@ def _step(
             return BAD_THETA
     if not (math.isfinite(dt) and dt > 0.0):
         return BAD_DT
+    if not out[int(model[O_DT])] > 0.0:
+        # No control period given (Python writes it): the look-ahead stands in.
+        out[int(model[O_DT])] = dt
     o_w = int(model[O_WORK])
     J6 = out[o_w : o_w + 6 * n]
     w = o_w + 6 * n
@@ -1163,7 +1266,13 @@ def _step(
             acc_p += state[sc + a * n + i] * (theta[i] - state[sta + i])
         state[sq + a] += acc_q  # Eq. (26), trapezoidal
         state[sp + a] = state[spa + a] + acc_p  # Eq. (28), exact
+    o_rate = int(model[O_RATE])
+    ss0 = int(model[H_SPEED])
+    dt_real = out[int(model[O_DT])]
     for i in range(n):
+        # The measured rate, within the speed limits (``control.limits.measured_rate``).
+        rate = (theta[i] - state[st + i]) / dt_real
+        out[o_rate + i] = min(max(rate, -model[ss0 + i]), model[ss0 + i])
         state[st + i] = theta[i]
     for k in range(k0 * n):
         state[sb + k] = B[k]
@@ -1222,6 +1331,9 @@ def _step(
         state[int(model[S_HAS_KEY])] = 0.0
         state[int(model[S_BEST])] = np.inf
         state[int(model[S_STALE])] = 0.0
+        out[int(model[O_ACCEL_SCALE])] = 1.0
+        for i in range(n):
+            state[int(model[S_RATE]) + i] = out[o_rate + i]
         return STATUS_IDLE
 
     # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)
@@ -1248,7 +1360,11 @@ def _step(
     goal_time = 0.0
     scale = 1.0
     for i in range(n):
-        cor = xv[i] + out[o_nm + i]
+        # The correction at both gains 1 (p only where controlled), as control_law's.
+        cor = xv[i]
+        if smg > 0.0:
+            for a in range(k0):
+                cor += B[a * n + i] * dp[a]
         fst = gain * xv[i] + out[o_nm + i]
         out[o_cor + i] = cor
         out[o_first + i] = fst

@@ -72,6 +72,7 @@ class StepArrays:
         self._i_trans = idx(k.O_TRANS_ERR)
         self._i_rot = idx(k.O_ROT_ERR)
         self._i_fraction = idx(k.O_FRACTION)
+        self._i_accel = idx(k.O_ACCEL_SCALE)
         self._i_path = idx(k.O_PATH)
         self._i_err = idx(k.O_ERR)
         self._i_damped = idx(k.O_DAMPED)
@@ -187,6 +188,11 @@ class StepArrays:
         return int(self.out[self._i_damped])
 
     @property
+    def acceleration_scale(self) -> float:
+        """The acceleration stage's factor (the reference's ``acceleration_scale``)."""
+        return float(self.out[self._i_accel])
+
+    @property
     def step_fraction(self) -> float:
         """The descent line search's fraction 2⁻ʲ (or 0)."""
         return float(self.out[self._i_fraction])
@@ -258,6 +264,7 @@ class StepArrays:
             limited_joints=self.limited_joints,
             step_fraction=self.step_fraction,
             chord_fraction=self.chord_fraction,
+            acceleration_scale=self.acceleration_scale,
             anchor_depth=self.chain.depth,
             branch_kept=self.chain.branch_kept,
             branch_detail=self.chain.detail,

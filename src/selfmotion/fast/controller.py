@@ -121,6 +121,7 @@ class FastController:
         self._model = cs.model
         self._kernel = cs.kernels.step_kernel
         self._finish = cs.kernels.finish_kernel
+        self._i_dt = cs.index(cs.kernels.O_DT)
         # The kernel's dt is only its velocity-mode look-ahead: pass max(dt, command_hold_s)
         # as the reference does (a non-positive or NaN dt still reaches its BAD_DT check).
         self._hold = float(self.options.command_hold_s)
@@ -182,6 +183,7 @@ class FastController:
         else:
             state_to_buffer(cs, state, buffer[: lay.state_size])
         buffer[at[k.O_FULL]] = 1.0
+        buffer[at[k.O_DT]] = dt
         dt_k = float(dt)
         code = self._kernel(cs.model, buffer, th, self._hold if dt_k < self._hold else dt_k)
         if code == k.OUTSIDE or code == k.BAD_THETA or code == k.BAD_DT:
@@ -190,7 +192,7 @@ class FastController:
         if code == k.LIMITS_BIND:
             limited = self._resolve_limits(buffer, th)
         chord = self._chord(buffer, th)
-        result = buffer_to_objects(cs, state, goal, th, buffer, limited)
+        result = buffer_to_objects(cs, state, goal, th, buffer, limited, float(dt))
         if chord < 1.0:
             result = (result[0], result[1], replace(result[2], chord_fraction=chord))
         self._cache = (result[1], buffer[: lay.state_size].copy())
@@ -220,6 +222,7 @@ class FastController:
         if arrays.chain.passed or arrays.goal_moving or (self._predicts and arrays.goal_active):
             return self._complete(arrays, self.compiled.kernels.OUTSIDE, theta, dt)
         hold = self._hold
+        arrays.out[self._i_dt] = dt
         try:
             code: int = self._kernel(
                 self._model, arrays.buffer, theta, hold if 0.0 < dt < hold else dt

@@ -99,6 +99,7 @@ def state_to_buffer(cs: CompiledStep, state: ControllerState, buffer: FloatArray
     buffer[sl(k.S_STEPS)] = state.steps
     buffer[sl(k.S_BEST)] = state.best_error
     buffer[sl(k.S_STALE)] = state.steps_without_progress
+    buffer[sl(k.S_RATE)] = state.rate
     key_size = 8 * (16 + k0)
     if len(state.goal_key) == key_size:
         buffer[sl(k.S_HAS_KEY)] = 1.0
@@ -153,6 +154,7 @@ def buffer_to_state(
         goal_key=s(k.S_KEY).tobytes() if has_key else b"",
         best_error=float(state_part[cs.index(k.S_BEST)]),
         steps_without_progress=int(state_part[cs.index(k.S_STALE)]),
+        last_rate=s(k.S_RATE),
     )
 
 
@@ -187,6 +189,7 @@ def reference_to_out(
     out[sl(k.O_TRANS_ERR)] = info.translation_error
     out[sl(k.O_ROT_ERR)] = info.orientation_error
     out[sl(k.O_FRACTION)] = info.step_fraction
+    out[sl(k.O_ACCEL_SCALE)] = info.acceleration_scale
     out[sl(k.O_MODE)] = MODE_NAMES.index(info.mode)
     out[sl(k.O_STATUS)] = STATUS_NAMES.index(info.status)
     mask = np.zeros(cs.layout.n)
@@ -203,9 +206,11 @@ def buffer_to_objects(
     th: FloatArray,
     b: FloatArray,
     limited: tuple[int, ...],
+    dt: float | None = None,
 ) -> tuple[JointCommand, ControllerState, StepInfo]:
     """The reference's (command, new state, info) from a step buffer the kernel filled from
-    ``state`` toward ``goal`` at θ (the object API: the buffer must not be reused)."""
+    ``state`` toward ``goal`` at θ with period dt [s] (the object API: the buffer must not be
+    reused)."""
     k = cs.kernels
     at = cs.at
     lay = cs.layout
@@ -246,7 +251,7 @@ def buffer_to_objects(
         chain=old.chain,
     )
     if goal is None:
-        return idle_step(state, tracker)
+        return idle_step(state, tracker, dt)
     err = scalar(k.O_ERR)
     stale = int(scalar(k.S_STALE))
     damped = int(scalar(k.O_DAMPED))
@@ -260,6 +265,7 @@ def buffer_to_objects(
         goal_key=b[at[k.S_KEY]].tobytes(),
         best_error=scalar(k.S_BEST),
         steps_without_progress=stale,
+        last_rate=b[at[k.S_RATE]].copy(),
     )
     mode = MODE_NAMES[int(scalar(k.O_MODE))]
     info = StepInfo(
@@ -285,6 +291,7 @@ def buffer_to_objects(
         detail=detail,
         limited_joints=limited,
         step_fraction=scalar(k.O_FRACTION),
+        acceleration_scale=scalar(k.O_ACCEL_SCALE),
         anchor_depth=tracker.chain.depth,
         branch_kept=tracker.chain.branch_kept,
         branch_detail=tracker.chain.detail,

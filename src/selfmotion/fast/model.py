@@ -71,6 +71,7 @@ def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[Float
         k.H_LOWER: bounds.lower,
         k.H_UPPER: bounds.upper,
         k.H_AXIS_KIND: [axis_kind(axis) for axis in chain.axes],
+        k.H_ACCEL: bounds.acceleration,
     }
     for key, values in arrays.items():
         offset, size = layout.slots[key]

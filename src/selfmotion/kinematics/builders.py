@@ -33,6 +33,7 @@ class ChainOptions(TypedDict, total=False):
     ``tool``: the (4, 4) transform after the last joint [m] (identity by default).
     ``position_limits``: (n, 2) [lower, upper] [rad or m] (±inf by default).
     ``speed_limits``: (n,) largest |θ̇| [rad/s or m/s] (inf by default).
+    ``acceleration_limits``: (n,) largest |θ̈| [rad/s² or m/s²] (inf by default).
     ``task``: the :class:`TaskSpace` (spatial by default).
     ``name``: the chain's name ("dh-chain" / "poe-chain" by default).
     ``joint_names``: n unique names ("joint1", "joint2", ... by default).
@@ -43,6 +44,7 @@ class ChainOptions(TypedDict, total=False):
     tool: Any
     position_limits: Any
     speed_limits: Any
+    acceleration_limits: Any
     task: TaskSpace | None
     name: str
     joint_names: Sequence[str] | None
@@ -145,6 +147,10 @@ def assemble(
     n = len(lefts)
     check_joint_count(n, "the description")
     pl, sl = _limits(n, options.get("position_limits"), options.get("speed_limits"))
+    accel = options.get("acceleration_limits")
+    al = np.full(n, np.inf) if accel is None else np.asarray(accel, float)
+    if al.shape != (n,):
+        raise ModelError(f"acceleration_limits: expected shape ({n},), got {al.shape}")
     names = _names(n, options.get("joint_names"))
     joints: list[Joint] = []
     carry = pose_or_identity(options.get("base"), "base")
@@ -159,6 +165,7 @@ def assemble(
                 lower=float(pl[i, 0]),
                 upper=float(pl[i, 1]),
                 speed_limit=float(sl[i]),
+                acceleration_limit=float(al[i]),
             )
         )
         carry = rights[i]

@@ -174,6 +174,16 @@ class Chain:
         return np.array([j.speed_limit for j in self.joints])
 
     @property
+    def acceleration_limits(self) -> FloatArray:
+        """(n,) array of joint acceleration limits [rad/s² or m/s²] (inf: none).
+
+        The models state their source (:mod:`selfmotion.models`); a URDF has no acceleration
+        limits (its ``<limit>`` holds position, velocity and effort only), so a URDF chain
+        has none until :meth:`with_limits` gives them.
+        """
+        return np.array([j.acceleration_limit for j in self.joints])
+
+    @property
     def is_revolute(self) -> NDArray[np.bool_]:
         """(n,) boolean array, True for revolute joints."""
         return np.asarray(self._revolute).copy()
@@ -195,8 +205,10 @@ class Chain:
         self,
         position_limits: Any | None = None,
         speed_limits: Any | None = None,
+        acceleration_limits: Any | None = None,
     ) -> Chain:
-        """A copy with other limits: ``position_limits`` (n, 2), ``speed_limits`` (n,)."""
+        """A copy with other limits: ``position_limits`` (n, 2), ``speed_limits`` (n,),
+        ``acceleration_limits`` (n,) [rad/s² or m/s², > 0; inf for none]."""
         joints = list(self.joints)
         if position_limits is not None:
             pl = np.asarray(position_limits, dtype=np.float64)
@@ -211,6 +223,13 @@ class Chain:
             if sl.shape != (self.n,):
                 raise ModelError(f"speed_limits: expected shape ({self.n},), got {sl.shape}")
             joints = [_replace(j, speed_limit=float(s)) for j, s in zip(joints, sl, strict=True)]
+        if acceleration_limits is not None:
+            al = np.asarray(acceleration_limits, dtype=np.float64)
+            if al.shape != (self.n,):
+                raise ModelError(f"acceleration_limits: expected shape ({self.n},), got {al.shape}")
+            joints = [
+                _replace(j, acceleration_limit=float(a)) for j, a in zip(joints, al, strict=True)
+            ]
         return Chain(tuple(joints), self.tool, self.task, self.name)
 
     def _motions(self, theta: FloatArray) -> FloatArray:

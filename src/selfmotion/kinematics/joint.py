@@ -49,7 +49,8 @@ class Joint:
     """One joint of a chain: A(θ) = origin · M(θ + offset) about/along ``axis`` (unit, local).
 
     ``lower``/``upper`` are position limits [rad or m] (±inf for none), ``speed_limit`` is the
-    largest |θ̇| [rad/s or m/s] (inf for none).
+    largest |θ̇| [rad/s or m/s] (inf for none), ``acceleration_limit`` the largest |θ̈|
+    [rad/s² or m/s²] (inf for none).
     """
 
     name: str
@@ -60,6 +61,7 @@ class Joint:
     lower: float = -np.inf
     upper: float = np.inf
     speed_limit: float = np.inf
+    acceleration_limit: float = np.inf
 
     def __post_init__(self) -> None:
         if self.kind not in ("revolute", "prismatic"):
@@ -82,4 +84,9 @@ class Joint:
         if np.isnan(self.speed_limit) or self.speed_limit <= 0.0:
             raise ModelError(
                 f"joint {self.name!r}: speed limit must be > 0, got {self.speed_limit}"
+            )
+        if np.isnan(self.acceleration_limit) or self.acceleration_limit <= 0.0:
+            raise ModelError(
+                f"joint {self.name!r}: acceleration limit must be > 0, got "
+                f"{self.acceleration_limit}"
             )
