@@ -23,7 +23,9 @@ from selfmotion.arm import ArmOptions, SimulatedArm
 THETA0 = np.array([0.0, 0.5, 0.0, 1.2, 0.0, -0.7854, 0.3])
 HOST_S = 0.036
 SERVO_S = 1.0 / 512.0
-ROBOT = sm.models.rrc_k1207()
+#: The K-1207 without acceleration limits: these tests check the host loop and the
+#: first-order servo (the acceleration saturation: tests/test_acceleration_limits.py).
+ROBOT = sm.models.rrc_k1207().with_limits(acceleration_limits=np.full(7, np.inf))
 SPEED = ROBOT.speed_limits
 
 

@@ -15,7 +15,14 @@ structure, deterministic given its options:
   that happened; a position command's target velocity is clipped by design and not counted); a
   joint reaching a position limit stops there, its velocity set to 0 (``limit_stops`` counts
   the servo steps in which a joint was stopped); a position command beyond a limit is rejected
-  with :class:`JointLimitError` when it is sent.
+  with :class:`JointLimitError` when it is sent.  :class:`SimulatedArm` also saturates a
+  velocity command that changes faster than the acceleration limits allow
+  (``Chain.acceleration_limits``; none where inf) when it is latched: where |v − v_prev| >
+  a (t_sent − t_sent,prev + one servo period, the arm's clock resolution) on some joint,
+  against the velocity command latched before it (or, after a position command or a stop,
+  where |v − θ̇_servo| > a · host period), the change is scaled by one factor to the tightest
+  joint's limit (its direction kept) and counted in ``acceleration_saturations`` (a position
+  command's servo profile is its own design, as for speed: not limited or counted).
 * measurements: θ and θ̇ at the last servo tick at or before the read, θ with optional
   independent Gaussian noise per joint and read (``noise_std_rad``, drawn from ``seed``).
 * command validity, as industrial host interfaces have it (a streaming interface that stops the
@@ -120,8 +127,9 @@ class HostInterface(ABC):
     first-order servo, :class:`selfmotion.mujoco_arm.MujocoArm` rigid-body physics.
 
     Counters: ``commands_latched`` (host ticks so far), ``speed_saturations`` and
-    ``limit_stops`` (servo steps), ``command_expiries`` (commands that outlived their validity)
-    and ``halts`` (see the module docstring).
+    ``limit_stops`` (servo steps), ``acceleration_saturations`` (latched commands),
+    ``command_expiries`` (commands that outlived their validity) and ``halts`` (see the
+    module docstring).
     """
 
     def __init__(self, robot: Chain, theta0: Any, options: ArmOptions | None = None) -> None:
@@ -137,6 +145,7 @@ class HostInterface(ABC):
             raise JointLimitError(f"theta0 is outside the position limits: {th}")
         self._lower, self._upper = lim[:, 0], lim[:, 1]
         self._speed = robot.speed_limits
+        self._acceleration = robot.acceleration_limits
         self._theta0 = th.copy()
         self._time = 0.0
         self._servo_step = 0
@@ -152,7 +161,9 @@ class HostInterface(ABC):
         self._sent = 0  # commands sent so far; the latched one is number self._latched
         self._latched = 0
         self._rng = np.random.default_rng(self.options.seed)
+        self._pending_sent_at = self._active_sent_at = 0.0
         self.speed_saturations = 0
+        self.acceleration_saturations = 0
         self.limit_stops = 0
         self.commands_latched = 0
         self.command_expiries = 0
@@ -202,6 +213,7 @@ class HostInterface(ABC):
         self._pending_expires = (
             math.inf if sent_s is None else float(sent_s) + self.options.command_validity_s
         )
+        self._pending_sent_at = self._time
 
     def halt(self) -> None:
         """Stop from the next servo tick, bypassing the host loop, until a newer command is
@@ -224,7 +236,8 @@ class HostInterface(ABC):
                 break
             if self._time + 1e-12 >= self._next_host:
                 if self._latched != self._sent:  # a newer command: its own validity
-                    self._active = self._pending
+                    self._active = self._limit_acceleration(self._pending)
+                    self._active_sent_at = self._pending_sent_at
                     self._active_expires = self._pending_expires
                     self._expired = False
                     self._latched = self._sent
@@ -236,6 +249,11 @@ class HostInterface(ABC):
             self._servo(t_next - self._time)
             self._servo_step += 1
             self._time = t_next
+
+    def _limit_acceleration(self, command: JointCommand) -> JointCommand:
+        """``command`` as the host loop latches it (unchanged here; :class:`SimulatedArm`
+        saturates velocity commands to the acceleration limits)."""
+        return command
 
     def _target_velocity(self, theta: FloatArray) -> FloatArray:
         """θ̇* of the executed command at θ: the velocity command; for a position command
@@ -273,6 +291,28 @@ class SimulatedArm(HostInterface):
         self._theta = self._theta0.copy()
         self._theta_dot = np.zeros(robot.n)
 
+    def _limit_acceleration(self, command: JointCommand) -> JointCommand:
+        """``command`` as latched: a velocity command saturated to the acceleration limits
+        against the last velocity command (or the servo's θ̇) over the time between their
+        sends, and counted (module docstring); any other command unchanged."""
+        if command.mode != "velocity":
+            return command
+        last = self._active
+        if last.mode == "velocity" and not self._expired:
+            prev = last.values
+            # The arm's clock runs in servo ticks: a send time is known to one servo period.
+            elapsed = self._pending_sent_at - self._active_sent_at + self._servo_period
+        else:
+            # From a position command or a stop: the servo's θ̇, over the host period the
+            # command will be held for.
+            prev, elapsed = self._theta_dot, self._host_period
+        change = command.values - prev
+        need = float(np.max(np.abs(change) / (self._acceleration * elapsed)))
+        if not need > 1.0 + 1e-9:
+            return command
+        self.acceleration_saturations += 1
+        return JointCommand("velocity", prev + change / need)
+
     def _servo(self, h: float) -> None:
         target = self._target_velocity(self._theta)
         a = math.exp(-h / self.options.velocity_time_constant_s)
@@ -281,6 +321,8 @@ class SimulatedArm(HostInterface):
         v0 = self._theta_dot
         theta = self._theta + target * h + (v0 - target) * tau * (1.0 - a)
         v = target + (v0 - target) * a
+        # The drives' acceleration limit: where the response would change θ̇ by more than
+        # a h, θ̇ ramps at ±a instead (θ advances by the ramp's mean velocity).
         hit = (theta > self._upper) | (theta < self._lower)
         if hit.any():
             self.limit_stops += 1

@@ -154,6 +154,7 @@ def run(
     simulated = time.perf_counter() - started
     arm = {
         "speed_saturations": result.arm.speed_saturations,
+        "acceleration_saturations": result.arm.acceleration_saturations,
         "limit_stops": result.arm.limit_stops,
         "commands_latched": result.arm.commands_latched,
     }

@@ -1,0 +1,200 @@
+"""Joint acceleration limits (issue 10): the models' limits and their sources, the chain
+option, the controller's acceleration stage (:func:`selfmotion.control.limits.limit_acceleration`)
+and SimulatedArm's enforcement."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import selfmotion as sm
+from selfmotion.arm import SimulatedArm
+from selfmotion.control.limits import JointBounds, limit_acceleration
+from selfmotion.control.records import JointCommand
+
+
+# ---------------------------------------------------------------- models and chains
+def test_models_carry_their_stated_acceleration_limits() -> None:
+    """Panda: Franka's published 15, 7.5, 10, 12.5, 15, 20, 20 rad/s²; iiwa 14, Gen3 and
+    K-1207: the stated estimates (10, 5, 1.8 rad/s² per joint); a chain without any: inf."""
+    cases = {
+        "panda": [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0],
+        "iiwa14": [10.0] * 7,
+        "gen3": [5.0] * 7,
+        "rrc_k1207": [1.8] * 7,
+    }
+    for name, expected in cases.items():
+        got = getattr(sm.models, name)().acceleration_limits
+        print(f"{name}: {got.tolist()} rad/s²")
+        np.testing.assert_array_equal(got, expected)
+    assert np.all(np.isinf(sm.models.planar3r().acceleration_limits))
+
+
+def test_with_limits_sets_acceleration_limits_and_refuses_bad_ones() -> None:
+    """with_limits(acceleration_limits=...) replaces them; a wrong shape, 0, a negative value
+    or NaN is a ModelError."""
+    robot = sm.models.panda().with_limits(acceleration_limits=np.full(7, 3.0))
+    np.testing.assert_array_equal(robot.acceleration_limits, np.full(7, 3.0))
+    np.testing.assert_array_equal(robot.speed_limits, sm.models.panda().speed_limits)
+    for bad in (np.full(6, 3.0), np.zeros(7), np.full(7, -1.0), np.full(7, np.nan)):
+        with pytest.raises(sm.ModelError, match="acceleration"):
+            sm.models.panda().with_limits(acceleration_limits=bad)
+
+
+# ---------------------------------------------------------------- the acceleration stage
+def test_a_velocity_step_from_rest_changes_each_joint_by_at_most_a_dt() -> None:
+    """From rest toward a far goal the first velocity command is within a dt of 0 on every
+    joint, the stage reports its factor, and the task correction keeps its share (the hand
+    does not drift while the elbow speeds up: only the self-motion part is scaled)."""
+    robot = sm.models.rrc_k1207()
+    theta = np.array([0.0, 2.2511, 0.0, -2.111683552816128, 0.0, -0.7854, 0.2172860105575809])
+    ctrl = sm.Controller(robot)
+    state = ctrl.start(theta)
+    goal = sm.ArmGoal(pose=robot.fk(theta), p=[1.0])
+    dt = 1 / 60
+    command, state, info = ctrl.step(state, goal, theta, dt)
+    budget = robot.acceleration_limits * dt
+    print(f"first command {np.abs(command.values).max():.4f} rad/s, a dt {budget[0]:.4f}, "
+          f"acceleration_scale {info.acceleration_scale:.4f}")  # fmt: skip
+    assert command.mode == "velocity"
+    assert np.all(np.abs(command.values) <= budget * (1 + 1e-9))
+    assert 0.0 < info.acceleration_scale < 1.0
+    np.testing.assert_allclose(state.rate, command.values)
+
+
+def test_limit_acceleration_scales_the_change_uniformly_without_a_self_motion_share() -> None:
+    """Without the self-motion share (None: joints locked by the limits stage) the change
+    θ̇ − θ̇_prev is scaled by one factor α to the tightest joint's a dt."""
+    robot = sm.models.panda()
+    bounds = JointBounds.of(robot, 0.0)
+    theta = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    last = np.full(7, 0.1)
+    want = np.array([1.0, -0.5, 0.2, 0.0, 0.3, 0.1, -0.2])
+    dt = 0.01
+    v, alpha, held = limit_acceleration(theta, want, None, last, bounds, 0.072, dt)
+    change = (want - last) / (bounds.acceleration * dt)
+    assert alpha == pytest.approx(1.0 / np.abs(change).max())
+    np.testing.assert_allclose(v, last + alpha * (want - last))
+    assert held == ()
+    assert np.max(np.abs(v - last) / (bounds.acceleration * dt)) == pytest.approx(1.0)
+
+
+@st.composite
+def situations(draw: st.DrawFn):
+    """A robot with acceleration limits, θ inside its limits, a last rate within its speed
+    limits, a goal near or far, options and dt."""
+    robot = draw(st.sampled_from([sm.models.panda(), sm.models.rrc_k1207(), sm.models.iiwa14()]))
+    lim = robot.position_limits
+    lo, hi = lim[:, 0], lim[:, 1]
+    u = np.array(draw(st.lists(st.floats(0.05, 0.95), min_size=robot.n, max_size=robot.n)))
+    theta = lo + u * (hi - lo)
+    w = np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=robot.n, max_size=robot.n)))
+    last = w * robot.speed_limits
+    ug = np.array(draw(st.lists(st.floats(0.0, 1.0), min_size=robot.n, max_size=robot.n)))
+    far = draw(st.booleans())
+    pose = robot.fk(lo + ug * (hi - lo) if far else theta + 0.05 * (ug - 0.5))
+    goal = sm.ArmGoal(pose=pose, p=[draw(st.floats(-2.0, 2.0))])
+    options = sm.ControllerOptions(
+        gain=draw(st.floats(0.2, 5.0)),
+        self_motion_gain=draw(st.floats(0.0, 3.0)),
+        position_mode_time=draw(st.floats(0.0, 0.5)),
+    )
+    dt = draw(st.floats(0.002, 0.05))
+    return robot, options, theta, last, goal, dt
+
+
+@settings(max_examples=200, deadline=None)
+@given(situations())
+def test_no_velocity_command_exceeds_a_speed_or_acceleration_limit(situation) -> None:
+    """For any state, last rate and goal: |θ̇_i| ≤ θ̇max_i, and a velocity command is within
+    a_i dt of the last rate on every joint — except a joint the uniformly scaled rate would
+    have carried past a position limit within the look-ahead (the documented rule: the
+    position limit wins there, the joint keeps the limits stage's rate)."""
+    robot, options, theta, last, goal, dt = situation
+    ctrl = sm.Controller(robot, options)
+    state = dataclasses.replace(ctrl.start(theta), last_rate=last)
+    command, _, info = ctrl.step(state, goal, theta, dt)
+    assert np.all(np.isfinite(command.values))
+    if command.mode != "velocity":
+        return
+    v = command.values
+    assert np.all(np.abs(v) <= robot.speed_limits * (1 + 1e-9))
+    over = np.abs(v - last) > robot.acceleration_limits * dt * (1 + 1e-9) + 1e-12
+    if over.any():
+        alpha = info.acceleration_scale
+        scaled = last + alpha * (v - last)
+        reach = theta + scaled * max(dt, options.command_hold_s)
+        lim = robot.position_limits
+        crosses = (reach > lim[:, 1]) | (reach < lim[:, 0])
+        assert 0.0 < alpha < 1.0 and np.all(crosses[over])
+
+
+# ---------------------------------------------------------------- the simulated arm
+THETA0 = np.array([0.0, 2.2511, 0.0, -2.111683552816128, 0.0, -0.7854, 0.2172860105575809])
+
+
+def test_simulated_arm_saturates_a_velocity_command_that_changes_too_fast_and_counts_it() -> None:
+    """Velocity commands sent every 1/60 s: a ramp within a (1/60 s) per command is executed
+    as sent (nothing counted); a jump to 1 rad/s is latched as the change the limit allows
+    since the last command (one factor, direction kept) and counted; the arm then follows
+    within the limit.  Without acceleration limits the jump is executed as sent."""
+    robot = sm.models.rrc_k1207()
+    a = robot.acceleration_limits
+    direction = np.array([1.0, -0.5, 0.25, 0.5, -1.0, 0.75, 0.1])
+    arm = SimulatedArm(robot, THETA0)
+    dt = 1 / 60
+    for j in range(1, 31):  # the compliant ramp: 0.99 a dt per command
+        arm.send(JointCommand("velocity", 0.99 * a[0] * dt * j * direction))
+        arm.advance(j * dt)
+    print(f"ramp: {arm.acceleration_saturations} saturations")
+    assert arm.acceleration_saturations == 0
+    last = arm.active_command.values.copy()
+    arm.send(JointCommand("velocity", direction))  # a jump far beyond a dt
+    arm.advance(31 * dt)
+    latched = arm.active_command.values
+    change = latched - last
+    print(f"jump: latched change {np.abs(change).max():.4f} rad/s "
+          f"(a dt ≈ {a[0] * dt:.4f}), {arm.acceleration_saturations} saturation(s)")  # fmt: skip
+    assert arm.acceleration_saturations == 1
+    # Since the command latched before it, sent one or two controller periods earlier.
+    assert np.abs(change).max() <= a[0] * (2 * dt + 2 / 512) * (1 + 1e-9)
+    wanted = direction - last
+    np.testing.assert_allclose(
+        change / np.abs(change).max(), wanted / np.abs(wanted).max(), atol=1e-12
+    )
+    free = SimulatedArm(robot.with_limits(acceleration_limits=np.full(7, np.inf)), THETA0)
+    free.send(JointCommand("velocity", direction))
+    free.advance(dt)
+    assert free.acceleration_saturations == 0
+    np.testing.assert_array_equal(free.active_command.values, direction)
+
+
+def test_experiments_run_without_an_acceleration_saturation() -> None:
+    """The shipped experiments' commands respect the K-1207's acceleration limits: the
+    simulated arm saturates none of them (experiments 3 and 4 here)."""
+    from selfmotion import experiments
+    from selfmotion.lockstep import run_lockstep
+
+    for number in (3, 4):
+        s = experiments.load_experiment(number)
+        result = run_lockstep(
+            s.robot, s.theta0, s.schedule, s.duration_s, s.controller_options, s.arm_options,
+            s.controller_rate_hz, s.record_rate_hz,
+        )  # fmt: skip
+        print(f"experiment {number}: {result.arm.acceleration_saturations} saturations")
+        assert result.arm.acceleration_saturations == 0
+
+
+def test_a_position_command_is_left_to_its_servo_and_not_counted() -> None:
+    """A position command's servo profile is its own design (as for the speed limits): no
+    acceleration clip, nothing counted, the target reached."""
+    robot = sm.models.rrc_k1207()
+    arm = SimulatedArm(robot, THETA0)
+    arm.send(JointCommand("position", THETA0 + 0.2))
+    arm.advance(2.0)
+    assert arm.acceleration_saturations == 0
+    np.testing.assert_allclose(arm.read().theta, THETA0 + 0.2, atol=1e-3)
