@@ -10,6 +10,8 @@ issue's: 1 mm and 2 mrad (before the bounded mode switch of
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -151,3 +153,23 @@ def test_fast_controller_equals_the_reference_where_the_chord_cuts_a_position_st
         theta = np.array(c_ref.values if c_ref.mode == "position" else theta + c_ref.values / 60)
     print(f"{cut} of 40 position steps cut by the chord rule")
     assert cut > 0
+
+
+def test_report_says_what_changed_in_goal_mode_from_the_run() -> None:
+    """Experiment 3's report paragraph states the goal-mode changes with the run's own hand
+    excursion (computed from the samples, 'holds' only when within 1 mm and 2 mrad)."""
+    from selfmotion.experiments import prose
+
+    s = experiments.load_experiment(3)
+    result = run_lockstep(
+        s.robot, s.theta0, s.schedule, s.duration_s, s.controller_options, s.arm_options,
+        s.controller_rate_hz, s.record_rate_hz,
+    )  # fmt: skip
+    facts = prose.run_facts(s, result.samples)
+    text = prose._goal_mode(facts)
+    print(text)
+    assert f"{facts.max_hand_error_m * 1000:.2g} mm" in text
+    assert f"{facts.max_hand_rotation_rad * 1000:.2g} mrad" in text
+    assert "holds its pose" in text
+    worse = prose._goal_mode(dataclasses.replace(facts, max_hand_error_m=0.0137))
+    assert "does not hold its pose" in worse and "14 mm" in worse

@@ -67,6 +67,9 @@ class RunFacts:
     position_mode_time_s: float = math.nan
     joint1_speed_limit: float = math.nan
     p_end: float = math.nan
+    max_hand_rotation_rad: float = math.nan
+    prediction_s: float = math.nan
+    joint1_acceleration_limit: float = math.nan
 
 
 def run_facts(spec: ExperimentSpec, samples: Samples) -> RunFacts:
@@ -128,6 +131,11 @@ def run_facts(spec: ExperimentSpec, samples: Samples) -> RunFacts:
         if x.shape[1] == 6
         else np.zeros(1)
     )
+    turn = (
+        np.linalg.norm(x[:, :3] - samples.vector("goal_x")[:, :3], axis=1)
+        if x.shape[1] == 6
+        else np.zeros(1)
+    )
     return RunFacts(
         joint_return=float(np.max(np.abs(theta[-1] - spec.theta0))),
         epsilon_range=(float(eps.min()), float(eps.max())),
@@ -149,6 +157,9 @@ def run_facts(spec: ExperimentSpec, samples: Samples) -> RunFacts:
         position_mode_time_s=float(spec.controller_options.position_mode_time),
         joint1_speed_limit=float(robot.speed_limits[0]),
         p_end=float(p[-1]),
+        max_hand_rotation_rad=float(np.nanmax(turn)),
+        prediction_s=float(spec.controller_options.prediction_s),
+        joint1_acceleration_limit=float(robot.acceleration_limits[0]),
     )
 
 
@@ -369,6 +380,27 @@ def _experiment3(cells: Sequence[CellComparison], facts: RunFacts) -> str:
         f"  The paper's measured joint-1 speed alternates between {f.joint1_measured_peak:g} "
         f"rad/s and 0 (Fig. 13).  Ours follows its target through a first-order servo, so the "
         f"hand stays within {facts.max_hand_error_m * 1000:.2g} mm of its goal during the swings."
+        f"  {_goal_mode(facts)}"
+    )
+
+
+def _goal_mode(facts: RunFacts) -> str:
+    """What changed in goal mode (issue 10 §1), from the run's own numbers."""
+    held = facts.max_hand_error_m <= 1e-3 and facts.max_hand_rotation_rad <= 2e-3
+    verdict = "holds" if held else "does not hold"
+    accel = (
+        f", and they change by at most {facts.joint1_acceleration_limit:g} rad/s² (the "
+        "estimated acceleration limit)"
+        if math.isfinite(facts.joint1_acceleration_limit)
+        else ""
+    )
+    return (
+        "Goal mode differs from the paper's controller: a position command's step is cut to a "
+        "chord whose second-order error is within the tolerances, velocity commands are "
+        f"evaluated {facts.prediction_s * 1000:.0f} ms ahead for the host's latency{accel}.  "
+        f"With them the hand {verdict} its pose to 1 mm and 2 mrad: it moves at most "
+        f"{facts.max_hand_error_m * 1000:.2g} mm and {facts.max_hand_rotation_rad * 1000:.2g} "
+        "mrad over the run (recorded samples)."
     )
 
 
