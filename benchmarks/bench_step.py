@@ -379,6 +379,9 @@ def main() -> None:
     share = sum(p == fast.PATH_REFERENCE for p in paths) / len(paths)
     print(f"  steps on the reference (its tracking law): {100 * share:5.1f} %, {us:8.2f} µs each")
 
+    print("\ngoal mode as the experiments ship it (issue 10 §1), experiment 3 on the K-1207:")
+    goal_mode_shares()
+
     print("\nwhere the fast step's time goes (µs per step):")
     call = dispatch_ns(ctrl) / 1000
     print(f"  Python wrapper (step_arrays)          {lean - ours['kernel']:6.2f}")
@@ -403,6 +406,48 @@ def main() -> None:
         if times:
             print(f"\nwarm_up(): {times[0]:.1f} s compiling on an empty cache, "
                   f"{times[1]:.2f} s loading from it")  # fmt: skip
+
+
+def goal_mode_shares() -> None:
+    """Experiment 3 through FastController.step_arrays lock-step: the share of its steps the
+    kernel hands to the reference (velocity laws at the predicted θ̂, prediction_s > 0), the
+    share whose position command the chord rule cuts in Python (finish.position_target), and
+    the share the acceleration stage scales — and the same with prediction_s = 0."""
+    import dataclasses
+
+    from selfmotion import experiments
+    from selfmotion.arm import SimulatedArm
+    from selfmotion.lockstep import goal_at
+
+    spec = experiments.load_experiment(3)
+    for label, options in (
+        ("as shipped", spec.controller_options),
+        ("prediction_s = 0", dataclasses.replace(spec.controller_options, prediction_s=0.0)),
+    ):
+        ctrl = fast.FastController(spec.robot, options)
+        arm = SimulatedArm(spec.robot, spec.theta0, spec.arm_options)
+        ws = ctrl.start_arrays(spec.theta0)
+        dt = 1.0 / spec.controller_rate_hz
+        steps = round(spec.duration_s / dt)
+        reference = cut = scaled = 0
+        current = None
+        for j in range(steps):
+            goal = goal_at(spec.schedule, j * dt)
+            if goal is not current:
+                ws.set_goal(goal)
+                current = goal
+            theta = np.ascontiguousarray(arm.read().theta)
+            ctrl.step_arrays(ws, theta, dt)
+            reference += ws.path == fast.PATH_REFERENCE
+            cut += ws.chord_fraction < 1.0
+            scaled += ws.acceleration_scale != 1.0
+            arm.send(sm.JointCommand(ws.mode, ws.command.copy()))
+            arm.advance((j + 1) * dt)
+        print(
+            f"  {label:18s} {steps} steps: {100 * reference / steps:5.1f} % on the reference "
+            f"(fallback), {100 * cut / steps:5.1f} % chord-cut position steps, "
+            f"{100 * scaled / steps:5.1f} % acceleration-scaled"
+        )
 
 
 if __name__ == "__main__":
