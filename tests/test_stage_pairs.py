@@ -25,7 +25,7 @@ from selfmotion.control.codes import ModeCode
 from selfmotion.control.descent import MAX_HALVINGS, descent_fraction, merit
 from selfmotion.control.finish import idle_step, joint_command, step_status
 from selfmotion.control.law import control_law, resolved_rate_matrix
-from selfmotion.control.limits import JointBounds, resolve_with_limits
+from selfmotion.control.limits import JointBounds, limit_acceleration, resolve_with_limits
 from selfmotion.control.progress import goal_error, goal_key, pose_errors, track_progress
 from selfmotion.fast._numba import load_kernels
 from selfmotion.fast.convert import MODE_NAMES, STATUS_NAMES, CompiledStep, state_to_buffer
@@ -424,3 +424,56 @@ def test_command_equals_joint_command() -> None:
         assert_close(out[cs.slot(k.O_THETA_DOT)], theta_dot, "θ̇")
         assert out[cs.index(k.O_FRACTION)] == frac
         assert chord_fraction == 1.0  # no chord given: the kernel's own command
+
+
+def test_acceleration_equals_limit_acceleration() -> None:
+    """_acceleration gives limit_acceleration's rate and factor on velocity commands — the
+    self-motion time scaling β (nearest 1, > 1 or < 0 included) and the uniform α where no β
+    fits or joints are locked — and the next last rate: θ̇, or the measured rate otherwise."""
+    robot = ROBOTS["panda"]
+    options = OPTIONS["default"]
+    cs = compiled(robot, options)
+    k = K
+    bounds = JointBounds.of(robot, 0.0)
+    rng = np.random.default_rng(29)
+    kinds: set[str] = set()
+    for _ in range(400):
+        theta = robot.random_configurations(1, rng, margin=0.05)[0]
+        last = rng.uniform(-1.0, 1.0, robot.n) * bounds.speed
+        null = rng.normal(scale=rng.choice([0.01, 0.5]), size=robot.n)
+        task = rng.normal(scale=rng.choice([0.0, 0.01, 0.3]), size=robot.n)
+        first = task + null
+        scale = max(1.0, float(np.max(np.abs(first) / bounds.speed)))
+        fraction = float(rng.choice([1.0, 0.5]))
+        rate = fraction * first / scale
+        locked = bool(rng.random() < 0.2)
+        dt = float(rng.choice([1e-3, 1 / 60, 0.05]))
+        horizon = max(dt, options.command_hold_s)
+        measured = rng.normal(size=robot.n)
+        velocity = bool(rng.random() < 0.85)
+        state = np.zeros(cs.layout.state_size)
+        state[cs.slot(k.S_RATE)] = last
+        out = np.zeros(cs.layout.out_size)
+        out[cs.slot(k.O_THETA_DOT)] = rate
+        out[cs.slot(k.O_FIRST)] = first
+        out[cs.slot(k.O_NULL_MOTION)] = null
+        out[cs.slot(k.O_RATE)] = measured
+        out[cs.index(k.O_DT)] = dt
+        out[cs.index(k.O_HORIZON)] = horizon
+        out[cs.index(k.O_NEAR)] = 0.0 if velocity else 1.0
+        if locked:
+            out[cs.slot(k.O_LIMITED)][0] = 1.0
+        K._acceleration(cs.model, state, theta.copy(), out, 1, fraction)
+        if not velocity:
+            assert_close(state[cs.slot(k.S_RATE)], measured, "last rate (position)")
+            assert out[cs.index(k.O_ACCEL_SCALE)] == 1.0
+            continue
+        null_part = None if locked else (fraction / scale) * null
+        v, factor, _ = limit_acceleration(theta, rate, null_part, last, bounds, horizon, dt)
+        assert_close(out[cs.slot(k.O_THETA_DOT)], v, "θ̇")
+        assert_close(out[cs.index(k.O_ACCEL_SCALE)], factor, "acceleration_scale")
+        assert_close(state[cs.slot(k.S_RATE)], v, "last rate")
+        if factor != 1.0:
+            kinds.add("locked (uniform α)" if locked else "self-motion share given")
+    print(f"acceleration stage kinds: {sorted(kinds)}")
+    assert kinds == {"locked (uniform α)", "self-motion share given"}

@@ -29,8 +29,14 @@ progress    ``progress.track_progress`` (the stall rule)       ``_track_progress
 status      ``finish.step_status``                             ``_status``
 descent     ``descent.merit``                                  ``_merit``
 descent     ``descent.descent_fraction``                       ``_descent_fraction``
-command     ``finish.joint_command``                           ``_command``
+accel.      ``limits.limit_acceleration``                      ``_acceleration``
+command     ``finish.joint_command``                           ``_command``; a position step
+            (``finish.position_target``: the chord rule)       the chord rule cuts: Python
+                                                               runs the reference's
 ==========  =================================================  ==============================
+
+Steps with ``prediction_s`` > 0 and a goal (the law at the predicted θ̂) are the reference's
+(``benchmarks/bench_step.py`` prints the share: all of experiment 3's as shipped).
 
 The kernel takes the reference's constants from published names only: ``Chain.packed()``,
 ``control.limits.JointBounds``, ``control.descent.MAX_HALVINGS``, ``lie.SMALL_ANGLE`` and
