@@ -153,7 +153,8 @@ def track(
         host.send(command)
         t = (step + 1) * dt
         host.advance(t)
-        tau += dt / max(1.0, info.scale)
+        # The speed scale and the acceleration stage's time scaling (selfmotion.control).
+        tau += dt * max(0.0, info.acceleration_scale) / max(1.0, info.scale)
         if tau >= end and settle_until is None:
             settle_until = t + settle
         if settle_until is not None and t >= settle_until - 1e-12:

@@ -31,8 +31,8 @@ clamped silently (a position command is clipped only against one-ulp rounding at
 or the measured rate after a position command or a stop) by at most a_i dt per joint
 (``Chain.acceleration_limits``): the change is scaled uniformly like the speeds
 (:func:`~selfmotion.control.limits.limit_acceleration`; ``acceleration_scale`` reports the
-factor).  Position commands are left to the servo's own profile; a moving setpoint's limits
-are the tracker's setpoint clock (:mod:`selfmotion.tracking`).
+factor).  Position commands are left to the servo's own profile; for a moving setpoint the
+tracker's setpoint clock runs at that factor too (:mod:`selfmotion.tracking`).
 
 **Mode switch on a curved manifold.**  A position command's servo moves straight in joint
 space, off the curved self-motion manifold: the step θ + θ̇ h is cut so its second-order error
@@ -255,11 +255,16 @@ class Controller:
             theta_dot = fraction * theta_dot
         # ---- acceleration: a velocity command changes by at most a dt per joint
         accel = 1.0
-        if law.mode == "velocity" and status != "unreachable" and not law.tracking:
+        if law.mode == "velocity" and status != "unreachable":
             null_part = None
             if not limited:
+                # The share time-scaled: all but the task correction gain E Q (the self-motion,
+                # and a moving setpoint's feed-forward).
                 speed_scale = max(1.0, float(np.max(np.abs(law.first) / bounds.speed)))
-                null_part = (fraction / speed_scale) * law.null_motion
+                EQ = law.correction
+                if opts.self_motion_gain > 0.0:
+                    EQ = EQ - at.F[:, : at.k0] @ law.p_error
+                null_part = (fraction / speed_scale) * (law.first - opts.gain * EQ)
             theta_dot, accel, _ = limit_acceleration(
                 th, theta_dot, null_part, state.rate, bounds, horizon, dt
             )

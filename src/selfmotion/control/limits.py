@@ -16,10 +16,11 @@ check): a velocity command may differ from the last rate θ̇_prev by at most a_
     θ̇ ← θ̇_prev + α (θ̇ − θ̇_prev),   α = min(1, min_i a_i dt / |θ̇_i − θ̇_prev,i|),
 
 the uniform scaling of the speed limits applied to the change (a convex combination of two
-rates within the speed limits is within them).  First, though, only the self-motion share
-F q̇ of θ̇ is scaled, θ̇ = θ̇_task + β F q̇ with the β nearest 1 that meets every joint's
-acceleration, speed and position bounds (:func:`self_motion_scale`): a time scaling along the
-self-motion manifold that keeps the task correction's gain, so the hand holds its pose while
+rates within the speed limits is within them).  First, though, only the share of θ̇ beyond the
+task correction gain E Q is scaled (the self-motion F q̇, and a moving setpoint's
+feed-forward; the tracker's setpoint clock then runs at β): θ̇ = gain E Q + β (θ̇ − gain E Q)
+with the β nearest 1 that meets every joint's acceleration, speed and position bounds
+(:func:`self_motion_scale`): a time scaling along the self-motion manifold that keeps the task correction's gain, so the hand holds its pose while
 the elbow speeds up or reverses.  Only where no β does (or joints were locked at a position
 limit) is the whole change scaled by α; a joint that α would carry past a position limit
 within the look-ahead then keeps its rate (the position limit wins; the hardware cannot
@@ -143,8 +144,9 @@ def limit_acceleration(
 ) -> tuple[FloatArray, float, tuple[int, ...]]:
     """θ̇ within the acceleration limits from ``last_rate`` over dt [s] (module docstring).
 
-    ``null_part`` is the self-motion share F q̇ of θ̇ (None where the limits stage re-solved
-    for locked joints).  Returns the rate, the factor reported as ``acceleration_scale`` (β on
+    ``null_part`` is the share of θ̇ beyond the task correction gain E Q — the self-motion
+    F q̇ and a moving setpoint's feed-forward — (None where the limits stage re-solved for
+    locked joints).  Returns the rate, the factor reported as ``acceleration_scale`` (β on
     the self-motion, or α on the whole change; 1: no limit binds) and the joints (0-based)
     that kept their rate because the scaled one would cross a position limit within
     ``horizon`` [s].
