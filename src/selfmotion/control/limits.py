@@ -20,11 +20,12 @@ rates within the speed limits is within them).  First, though, only the share of
 task correction gain E Q is scaled (the self-motion F q̇, and a moving setpoint's
 feed-forward; the tracker's setpoint clock then runs at β): θ̇ = gain E Q + β (θ̇ − gain E Q)
 with the β nearest 1 that meets every joint's acceleration, speed and position bounds
-(:func:`self_motion_scale`): a time scaling along the self-motion manifold that keeps the task correction's gain, so the hand holds its pose while
-the elbow speeds up or reverses.  Only where no β does (or joints were locked at a position
-limit) is the whole change scaled by α; a joint that α would carry past a position limit
-within the look-ahead then keeps its rate (the position limit wins; the hardware cannot
-brake faster either; ``acceleration_scale`` < 1 reports the step).  The fast kernel's
+(:func:`self_motion_scale`): a time scaling along the self-motion manifold that keeps the
+task correction's gain, so the hand holds its pose while the elbow speeds up or reverses.
+Only where no β does (or joints were locked at a position limit) is the whole change scaled
+by α; a joint that α would carry past a position limit within the look-ahead then keeps its
+rate (the position limit wins; the hardware cannot brake faster either;
+``acceleration_scale`` < 1 reports the step).  The fast kernel's
 ``_acceleration`` computes the same.
 """
 
