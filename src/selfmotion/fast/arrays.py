@@ -44,6 +44,8 @@ class StepArrays:
         self.chain = AnchorChain()
         #: The goal carries a nonzero feed-forward: the reference's tracking law steps.
         self.goal_moving = False
+        #: The share of the last position step kept (the reference's ``chord_fraction``).
+        self.chord_fraction = 1.0
         out, st, sl = self.out, self.state, compiled.slot
         self.command = out[sl(k.O_VALUES)]
         self.theta_dot = out[sl(k.O_THETA_DOT)]
@@ -70,6 +72,7 @@ class StepArrays:
         self._i_trans = idx(k.O_TRANS_ERR)
         self._i_rot = idx(k.O_ROT_ERR)
         self._i_fraction = idx(k.O_FRACTION)
+        self._i_accel = idx(k.O_ACCEL_SCALE)
         self._i_path = idx(k.O_PATH)
         self._i_err = idx(k.O_ERR)
         self._i_damped = idx(k.O_DAMPED)
@@ -100,6 +103,11 @@ class StepArrays:
         self.goal[self._i_active] = 1.0
         self._goal_object = goal
         self.goal_moving = goal.moving
+
+    @property
+    def goal_active(self) -> bool:
+        """A goal is set (not a stop)."""
+        return bool(self.goal[self._i_active] != 0.0)
 
     @property
     def goal_object(self) -> ArmGoal | None:
@@ -180,6 +188,11 @@ class StepArrays:
         return int(self.out[self._i_damped])
 
     @property
+    def acceleration_scale(self) -> float:
+        """The acceleration stage's factor (the reference's ``acceleration_scale``)."""
+        return float(self.out[self._i_accel])
+
+    @property
     def step_fraction(self) -> float:
         """The descent line search's fraction 2⁻ʲ (or 0)."""
         return float(self.out[self._i_fraction])
@@ -250,6 +263,8 @@ class StepArrays:
             detail=detail,
             limited_joints=self.limited_joints,
             step_fraction=self.step_fraction,
+            chord_fraction=self.chord_fraction,
+            acceleration_scale=self.acceleration_scale,
             anchor_depth=self.chain.depth,
             branch_kept=self.chain.branch_kept,
             branch_detail=self.chain.detail,
