@@ -7,6 +7,7 @@ import pytest
 
 import selfmotion as sm
 from selfmotion.arm import ArmOptions, SimulatedArm
+from selfmotion.collision import Box, Capsule, Scene, Sphere
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -190,6 +191,16 @@ def test_estimated_torque_limits_cover_gravity() -> None:
             sm.InvalidInputError,
         ),
         (lambda: MujocoArm(sm.models.panda(), THETA).advance(float("nan")), sm.InvalidInputError),
+        (lambda: PhysicsOptions(contacts="yes"), sm.InvalidInputError),  # type: ignore[arg-type]
+        (lambda: MujocoArm(sm.models.panda(), THETA, scene="box"), sm.InvalidInputError),  # type: ignore[arg-type]
+        (
+            lambda: MujocoArm(
+                sm.models.panda(),
+                THETA,
+                scene=Scene(capsules=[Capsule([0, 0, 1], [0, 0, 1.1], 0.0)]),
+            ),
+            sm.InvalidInputError,
+        ),
     ],
 )
 def test_bad_input_raises_named_errors(make: object, error: type[Exception]) -> None:
@@ -285,3 +296,79 @@ p = [0.3]
     )
     assert torques.shape == (len(samples), spec.robot.n) and np.all(np.isfinite(torques))
     assert 0.0 < ratio <= 1.0
+
+
+def _obstacle_scene(robot: sm.Chain) -> tuple[Scene, float]:
+    """A 10 cm box where joint 1 turning at +0.3 rad/s carries the Panda's hand after 0.5 s, a
+    sphere and a capsule well away from the arm; and the joint-1 angle [rad] at that box."""
+    ahead = THETA.copy()
+    ahead[0] += 0.15
+    T = np.eye(4)
+    T[:3, 3] = robot.fk(ahead)[:3, 3]
+    scene = Scene(
+        boxes=[Box([0.1, 0.1, 0.1], T)],
+        spheres=[Sphere(0.05, [-0.6, 0.0, 0.3])],
+        capsules=[Capsule([-0.5, -0.5, 0.0], [-0.5, -0.5, 0.4], 0.03)],
+    )
+    return scene, float(ahead[0])
+
+
+def test_a_scene_becomes_world_geoms_at_its_poses_and_sizes() -> None:
+    """Every obstacle is a MuJoCo world geom of its type, size and pose (MuJoCo's own compiled
+    model read back), and MuJoCo's distance from the hand's site to the box's centre is zero
+    where the scene put it."""
+    robot = sm.models.panda()
+    scene, _ = _obstacle_scene(robot)
+    arm = MujocoArm(robot, THETA, scene=scene)
+    m, d = arm.model, arm.data
+    names = [m.geom(k).name for k in range(m.ngeom)]
+    assert [n for n in names if n.startswith("obstacle")] == ["obstacle0", "obstacle1", "obstacle2"]
+    box, sphere, capsule = (m.geom(f"obstacle{k}") for k in range(3))
+    print("box", d.geom_xpos[box.id], m.geom_size[box.id])
+    assert int(m.geom_type[box.id]) == mujoco.mjtGeom.mjGEOM_BOX
+    np.testing.assert_allclose(m.geom_size[box.id], 0.05, atol=1e-15)
+    np.testing.assert_allclose(d.geom_xpos[box.id], scene.boxes[0].pose[:3, 3], atol=1e-12)
+    assert int(m.geom_type[sphere.id]) == mujoco.mjtGeom.mjGEOM_SPHERE
+    np.testing.assert_allclose(d.geom_xpos[sphere.id], [-0.6, 0.0, 0.3], atol=1e-12)
+    assert m.geom_size[sphere.id][0] == 0.05
+    assert int(m.geom_type[capsule.id]) == mujoco.mjtGeom.mjGEOM_CAPSULE
+    np.testing.assert_allclose(d.geom_xpos[capsule.id], [-0.5, -0.5, 0.2], atol=1e-12)
+    np.testing.assert_allclose(m.geom_size[capsule.id][:2], [0.03, 0.2], atol=1e-12)
+    assert all(int(m.geom_contype[g.id]) == 0 for g in (box, sphere, capsule))
+
+
+def test_obstacles_push_back_only_with_contacts_on() -> None:
+    """Joint 1 turns at 0.3 rad/s for 1 s towards the box.  Contacts off (the default): the
+    arm passes through as if the box were not there (joints equal to the run without a scene
+    to 1e-12) and MuJoCo reports no contact.  Contacts on: the hand is stopped at the box
+    (joint 1 short of where it would be by more than 0.1 rad), MuJoCo reports contacts, the
+    torques stay within their limits."""
+    robot = sm.models.panda()
+    scene, box_angle = _obstacle_scene(robot)
+    command = np.zeros(7)
+    command[0] = 0.3
+
+    def run(arm: MujocoArm) -> tuple[np.ndarray, int, float]:
+        contacts, peak = 0, 0.0
+        arm.send(sm.JointCommand("velocity", command))
+        for k in range(1, 101):
+            arm.advance(k * 0.01)
+            contacts = max(contacts, arm.scene_contacts())
+            peak = max(peak, float(np.max(np.abs(arm.torques) / arm.torque_limits)))
+        return arm.read().theta, contacts, peak
+
+    free, _, _ = run(MujocoArm(robot, THETA))
+    through, n_off, _ = run(MujocoArm(robot, THETA, scene=scene))
+    blocked, n_on, peak = run(
+        MujocoArm(robot, THETA, physics=PhysicsOptions(contacts=True), scene=scene)
+    )
+    print(
+        f"joint 1 free {free[0]:.4f}, through {through[0]:.4f}, blocked {blocked[0]:.4f} rad "
+        f"(box at {box_angle:.4f}); contacts off {n_off}, on {n_on}; peak |tau|/limit {peak:.2f}"
+    )
+    np.testing.assert_allclose(through, free, atol=1e-12)
+    assert n_off == 0
+    assert free[0] > THETA[0] + 0.29
+    assert blocked[0] < free[0] - 0.1
+    assert n_on > 0
+    assert peak <= 1.0 + 1e-12

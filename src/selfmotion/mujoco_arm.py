@@ -27,7 +27,14 @@ slide (prismatic) joint about a_i, so MuJoCo's qpos is θ and body i's world pos
   the vendors' data.
 
 Either way the capsules are drawn (massless when URDF inertias are used).  Contacts are off
-(the arm alone).
+(the arm alone) by default.
+
+**Obstacles.**  A :class:`~selfmotion.collision.Scene` given to :class:`MujocoArm` (or
+:func:`build_mjcf`) becomes fixed world geoms — boxes, spheres, capsules at their poses — for
+the view and for collision checks (``data.contact`` / :meth:`MujocoArm.scene_contacts`).  With
+``PhysicsOptions.contacts`` they also push back: contacts between the arm's link geoms and the
+obstacles only (``contype``/``conaffinity`` keep the arm's own links from touching each other;
+adjacent links would always touch), with MuJoCo's default soft contact.
 
 **The servos** behave like an industrial host interface's joint loops.  From the latched
 command a target velocity θ̇* is formed exactly as in :class:`~selfmotion.arm.SimulatedArm`
@@ -65,6 +72,7 @@ import numpy as np
 
 from ._validate import FloatArray, as_finite_array, check_number
 from .arm import ArmOptions, ArmReading, HostInterface
+from .collision import Scene
 from .errors import InvalidInputError, ModelError, SelfMotionError
 from .kinematics import Chain
 
@@ -111,6 +119,8 @@ class PhysicsOptions:
     torque_limits_nm: per-joint torque limits [N·m or N]; None takes :func:`torque_limits`.
     urdf_inertias: use the URDF ``<inertial>`` data a chain from a URDF keeps (True); False
         takes the capsule estimates for every body.
+    contacts: the scene's obstacles push back on the arm's links (True); False (the default)
+        leaves contacts off: obstacles are drawn and can be checked, the arm passes through.
     """
 
     link_radius_m: float = 0.045
@@ -121,12 +131,14 @@ class PhysicsOptions:
     gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81)
     torque_limits_nm: tuple[float, ...] | None = None
     urdf_inertias: bool = True
+    contacts: bool = False
 
     def __post_init__(self) -> None:
-        if not isinstance(self.urdf_inertias, bool):
-            raise InvalidInputError(
-                f"urdf_inertias must be True or False, got {self.urdf_inertias!r}"
-            )
+        for flag in ("urdf_inertias", "contacts"):
+            if not isinstance(getattr(self, flag), bool):
+                raise InvalidInputError(
+                    f"{flag} must be True or False, got {getattr(self, flag)!r}"
+                )
         for name in ("link_radius_m", "link_density_kg_m", "min_link_mass_kg"):
             check_number(getattr(self, name), name, low=0.0, low_open=True)
         for name in ("damping_nms_rad", "armature_kgm2"):
@@ -216,11 +228,49 @@ def body_inertias(robot: Chain, physics: PhysicsOptions | None = None) -> list[B
     return out
 
 
-def build_mjcf(robot: Chain, physics: PhysicsOptions | None = None) -> str:
+def _scene_geoms(scene: Scene, contacts: bool) -> list[str]:
+    """World geoms ``obstacle<k>`` for the scene's obstacles (boxes, spheres, capsules in
+    that order, as :meth:`Scene.capsule_distances` numbers them); they only receive contacts
+    (``conaffinity`` 1, ``contype`` 0) and only when ``contacts``."""
+    flags = f'contype="0" conaffinity="{int(contacts)}"'
+    colour = 'rgba="0.3 0.45 0.8 0.6"'
+    out: list[str] = []
+    for box in scene.boxes:
+        out.append(
+            f'    <geom name="obstacle{len(out)}" type="box" size="{_fmt(box.half)}" '
+            f'pos="{_fmt(box.pose[:3, 3])}" quat="{_fmt(_quat(box.pose[:3, :3]))}" '
+            f"{flags} {colour}/>"
+        )
+    for sphere in scene.spheres:
+        out.append(
+            f'    <geom name="obstacle{len(out)}" type="sphere" size="{sphere.radius!r}" '
+            f'pos="{_fmt(sphere.center)}" {flags} {colour}/>'
+        )
+    for cap in scene.capsules:
+        if float(np.linalg.norm(cap.p1 - cap.p0)) > 1e-9:
+            shape = f'type="capsule" fromto="{_fmt(np.concatenate([cap.p0, cap.p1]))}"'
+        else:  # a capsule of zero length is a sphere (MuJoCo refuses a zero-length fromto)
+            shape = f'type="sphere" pos="{_fmt(cap.p0)}"'
+        if cap.radius <= 0.0:
+            raise InvalidInputError(
+                f"obstacle{len(out)}: MuJoCo needs a capsule radius > 0 [m], got 0"
+            )
+        out.append(
+            f'    <geom name="obstacle{len(out)}" {shape} size="{cap.radius!r}" {flags} {colour}/>'
+        )
+    return out
+
+
+def build_mjcf(
+    robot: Chain, physics: PhysicsOptions | None = None, scene: Scene | None = None
+) -> str:
     """The MJCF text of ``robot``'s model (module docstring): nested bodies, one joint each,
     capsule links, URDF inertias or capsule estimates (:func:`body_inertias`), the hand site
-    ``hand`` at the tool, contacts off."""
+    ``hand`` at the tool; the ``scene``'s obstacles as world geoms ``obstacle<k>``; contacts
+    off unless ``physics.contacts`` (then arm–obstacle contacts only)."""
     opts = physics or PhysicsOptions()
+    if scene is not None and not isinstance(scene, Scene):
+        raise InvalidInputError(f"scene: expected a Scene, got {type(scene).__name__}")
     frames = _body_frames(robot)
     inertias = body_inertias(robot, opts)
     n = robot.n
@@ -228,9 +278,14 @@ def build_mjcf(robot: Chain, physics: PhysicsOptions | None = None) -> str:
     lines = [
         f"<mujoco model={quoteattr(robot.name)}>",
         '  <compiler angle="radian" inertiafromgeom="auto" autolimits="true"/>',
-        f'  <option gravity="{_fmt(opts.gravity_m_s2)}"><flag contact="disable"/></option>',
+        f'  <option gravity="{_fmt(opts.gravity_m_s2)}">'
+        + ("" if opts.contacts else '<flag contact="disable"/>')
+        + "</option>",
         "  <worldbody>",
     ]
+    if scene is not None:
+        lines += _scene_geoms(scene, opts.contacts)
+    link_flags = 'contype="1" conaffinity="0"'
     indent = "    "
     for i, (joint, frame) in enumerate(zip(robot.joints, frames, strict=True)):
         lines.append(
@@ -260,11 +315,12 @@ def build_mjcf(robot: Chain, physics: PhysicsOptions | None = None) -> str:
         if length > 1e-3:
             lines.append(
                 f'{indent}  <geom type="capsule" fromto="0 0 0 {_fmt(end)}" '
-                f'size="{opts.link_radius_m!r}" mass="{mass!r}"/>'
+                f'size="{opts.link_radius_m!r}" mass="{mass!r}" {link_flags}/>'
             )
         else:
             lines.append(
-                f'{indent}  <geom type="sphere" size="{opts.link_radius_m!r}" mass="{mass!r}"/>'
+                f'{indent}  <geom type="sphere" size="{opts.link_radius_m!r}" mass="{mass!r}" '
+                f"{link_flags}/>"
             )
         if i == n - 1:
             lines.append(
@@ -323,15 +379,18 @@ class MujocoArm(HostInterface):
         theta0: Any,
         options: ArmOptions | None = None,
         physics: PhysicsOptions | None = None,
+        scene: Scene | None = None,
     ) -> None:
         super().__init__(robot, theta0, options)
         mujoco = _mujoco()
         self.physics = physics or PhysicsOptions()
+        self.scene = scene
         if not np.all(np.isfinite(self._speed)):
             raise ModelError(f"{robot.name!r}: MujocoArm needs a speed limit on every joint")
         self.torque_limits = torque_limits(robot, self.physics)
+        mjcf = build_mjcf(robot, self.physics, scene)  # bad input raises here, not as ModelError
         try:
-            self.model = mujoco.MjModel.from_xml_string(build_mjcf(robot, self.physics))
+            self.model = mujoco.MjModel.from_xml_string(mjcf)
         except ValueError as exc:
             raise ModelError(f"{robot.name!r}: MuJoCo did not compile the model: {exc}") from exc
         self.model.opt.timestep = self._servo_period
@@ -343,6 +402,12 @@ class MujocoArm(HostInterface):
         self._legacy_full_m = hasattr(self.data, "qM")
         self.torques = np.zeros(robot.n)
         self.torque_saturations = 0
+
+    def scene_contacts(self) -> int:
+        """How many contacts between the arm's links and the scene's obstacles MuJoCo found at
+        the current state (0 without a scene; with ``contacts`` off, always 0: use
+        :func:`selfmotion.collision.RobotBody` distances to check clearance then)."""
+        return int(self.data.ncon)
 
     def hand_pose(self) -> FloatArray:
         """The hand's pose in the base frame from MuJoCo's own kinematics (the ``hand`` site)."""
