@@ -263,7 +263,7 @@ def test_random_states_exercise_every_path_and_mode() -> None:
             paths.add(ws.path)
             modes.add(ws.mode)
     assert {fast.PATH_QR, fast.PATH_SVD} <= paths
-    assert any(p & fast.PATH_LIMITS for p in paths)
+    assert fast.PATH_REFERENCE in paths
     assert {"velocity", "position", "stop"} <= modes
     assert {"moving", "singular", "joint_limit", "reached", "idle"} <= statuses
 
@@ -322,15 +322,16 @@ def test_damped_band_step_uses_the_svd_and_equals_the_reference() -> None:
 
 
 def test_binding_joint_limit_is_resolved_by_the_reference_code() -> None:
-    """A step that would carry joint 4 past its limit goes through the reference's
-    re-solve (PATH_LIMITS) and equals the reference: the joint is reported and stopped."""
+    """A step that would carry joint 4 past its limit goes to the reference's pose-first step
+    (PATH_REFERENCE: its bounded solve) and equals the reference: the joint is reported and
+    stopped."""
     robot = ROBOTS["panda"]
     theta = np.array([0.0, 0.2, 0.0, -0.0698 - 1e-4, 0.0, 1.5, 0.0])
     toward = theta.copy()
     toward[3] = -0.5
     pose = robot.fk(theta) @ np.linalg.inv(robot.fk(toward)) @ robot.fk(theta)
     expected, _, ws = step_both("panda", theta, sm.ArmGoal(pose=pose, p=[0.0]))
-    assert ws.path & fast.PATH_LIMITS
+    assert ws.path == fast.PATH_REFERENCE and expected[2].null_task != ""
     assert 3 in expected[2].limited_joints
     assert ws.limited_joints == expected[2].limited_joints
 

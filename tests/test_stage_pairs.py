@@ -26,7 +26,22 @@ from selfmotion.control.descent import MAX_HALVINGS, descent_fraction, merit
 from selfmotion.control.finish import idle_step, joint_command, step_status
 from selfmotion.control.law import control_law, resolved_rate_matrix
 from selfmotion.control.limits import JointBounds, resolve_with_limits
-from selfmotion.control.progress import goal_error, goal_key, pose_errors, track_progress
+from selfmotion.control.priority import (
+    FAR_POSE,
+    LIMIT_ZONE,
+    STALL_SHARE,
+    entering_limit_zone,
+    needs_priority,
+)
+from selfmotion.control.progress import (
+    goal_error,
+    goal_key,
+    pose_error,
+    pose_errors,
+    progress_error,
+    track_progress,
+    yield_status,
+)
 from selfmotion.fast._numba import load_kernels
 from selfmotion.fast.convert import MODE_NAMES, STATUS_NAMES, CompiledStep, state_to_buffer
 from selfmotion.lie import exp_se3
@@ -286,30 +301,76 @@ def test_goal_error_equals_the_reference(options_name: str) -> None:
 
 def test_track_progress_equals_the_stall_rule() -> None:
     """_track_progress keeps the best error and the steps without progress as track_progress
-    does, for the same goal (a key bit for bit equal), a new goal and no record, with errors
-    on both sides of the 1 % improvement rule."""
+    does on progress_error (the pose merit's root while the pose is not reached, else the
+    goal error), for the same goal and phase (a key bit for bit equal), a new goal, a new
+    phase and no record, with errors on both sides of the 1 % improvement rule."""
     robot = ROBOTS["rrc_k1207"]
-    cs = compiled(robot, OPTIONS["default"])
+    options = OPTIONS["default"]
+    cs = compiled(robot, options)
     k = K
     rng = np.random.default_rng(8)
     goals = [(robot.fk(robot.random_configurations(1, rng)[0]), rng.normal(size=1)) for _ in "ab"]
     buffer = np.zeros(cs.layout.buffer_size)
     state, goal, _ = cs.parts(buffer)
     key, best, stale = b"", math.inf, 0
+    phases = set()
     for _ in range(300):
         T_goal, p_goal = goals[int(rng.random() < 0.1)]
         goal[cs.slot(k.G_T)] = T_goal.ravel()
         goal[cs.slot(k.G_P)] = p_goal
-        err = float(10.0 ** rng.uniform(-1, 1))
+        trans, rot = (float(v) for v in 1e-4 * 10.0 ** rng.uniform(-1, 1, 2))
+        pose_err = pose_error(trans, rot, options)
+        err = max(pose_err, float(10.0 ** rng.uniform(-1, 1)))
         if math.isfinite(best) and rng.random() < 0.5:
             err = best * float(rng.uniform(0.985, 0.995))  # about the 1 % rule's edge
-        new_key = goal_key(T_goal, p_goal)
-        best, stale = track_progress(new_key, err, key, best, stale)
+            trans, rot = err * 1e-4 / math.sqrt(2.0), err * 1e-4 / math.sqrt(2.0)
+            pose_err = pose_error(trans, rot, options)
+        new_key = goal_key(T_goal, p_goal, pose_err > 1.0)
+        phases.add(pose_err > 1.0)
+        best, stale = track_progress(
+            new_key, progress_error(err, trans, rot, options), key, best, stale
+        )
         key = new_key
-        K._track_progress(cs.model, state, goal, err)
-        assert state[cs.index(k.S_BEST)] == best
+        K._track_progress(cs.model, state, goal, err, pose_err, trans, rot)
+        assert state[cs.index(k.S_BEST)] == pytest.approx(best, rel=1e-12)
         assert state[cs.index(k.S_STALE)] == stale
         assert state[cs.slot(k.S_KEY)].tobytes() == key
+    assert phases == {True, False}
+
+
+def test_needs_priority_equals_the_reference() -> None:
+    """_needs_priority hands the step to the reference's pose-first stage exactly where
+    needs_priority holds: a joint at a limit, far from the pose a joint driven into its limit
+    zone, a cut line search, or a stall share without progress (FAR_POSE, LIMIT_ZONE and
+    STALL_SHARE as the kernel's literals)."""
+    assert (FAR_POSE, LIMIT_ZONE, STALL_SHARE) == (100.0, 0.1, 3)
+    robot = ROBOTS["panda"]
+    options = OPTIONS["default"]
+    cs = compiled(robot, options)
+    bounds = JointBounds.of(robot, 0.0)
+    k = K
+    rng = np.random.default_rng(21)
+    buffer = np.zeros(cs.layout.buffer_size)
+    state, _, out = cs.parts(buffer)
+    seen = set()
+    for _ in range(400):
+        theta = robot.random_configurations(1, rng)[0]
+        rate = rng.normal(size=robot.n)
+        mask = (rng.random(robot.n) < 0.05).astype(float)
+        fraction = float(rng.choice([1.0, 0.5]))
+        stale = int(rng.integers(0, 80))
+        trans = float(10.0 ** rng.uniform(-5, -1))
+        state[cs.index(k.S_STALE)] = stale
+        out[cs.slot(k.O_LIMITED)] = mask
+        out[cs.slot(k.O_THETA_DOT)] = rate
+        out[cs.index(k.O_TRANS_ERR)] = trans
+        out[cs.index(k.O_ROT_ERR)] = 0.0
+        limited = tuple(int(i) for i in np.flatnonzero(mask))
+        entering = entering_limit_zone(theta, rate, bounds.lower, bounds.upper)
+        want = needs_priority(fraction, stale, options.stall_steps, limited, trans / 1e-4, entering)
+        assert bool(K._needs_priority(cs.model, state, theta, out, fraction)) == want
+        seen.add(want)
+    assert seen == {True, False}
 
 
 # ------------------------------------------------------------------------------ finish
@@ -329,7 +390,7 @@ def test_status_rule_equals_step_status() -> None:
     seen = set()
     for _ in range(300):
         err = float(rng.choice([0.5, 1.0, 1.5, 30.0]))
-        stale = int(rng.integers(0, 5))
+        stale = int(rng.choice([0, 1, options.stall_steps]))
         mask = (rng.random(robot.n) < 0.1).astype(float)
         damped = int(rng.integers(0, 2))
         state[cs.index(k.S_STALE)] = stale
@@ -337,22 +398,30 @@ def test_status_rule_equals_step_status() -> None:
         out[cs.slot(k.O_LIMITED)] = mask
         out[cs.index(k.O_DAMPED)] = damped
         limited = tuple(int(i) for i in np.flatnonzero(mask))
-        status, _ = step_status(err, stale, limited, damped, tracker, options)
+        trans = float(rng.choice([0.5e-4, 3e-4]))
+        out[cs.index(k.O_TRANS_ERR)] = trans
+        out[cs.index(k.O_ROT_ERR)] = 0.0
+        status, detail = step_status(err, stale, limited, damped, tracker, options)
+        status, _ = yield_status(
+            status, detail, pose_error(trans, 0.0, options), np.array([err * 1e-4]), ""
+        )
         assert STATUS_NAMES[K._status(cs.model, state, out)] == status
         seen.add(status)
-    assert seen == {"reached", "moving", "joint_limit", "singular", "unreachable"}
+    assert seen == {"reached", "moving", "joint_limit", "singular", "unreachable", "p_yielded"}
 
 
 def test_merit_equals_the_reference() -> None:
-    """_merit gives Φ = |Q|² + |p^G − p|², the p term only when p is controlled."""
+    """_merit gives Φ = (|Δd|/tol_d)² + (|Δφ|/tol_φ)² + |p^G − p|²/tol_p², the p term only
+    when asked for and p is controlled."""
     rng = np.random.default_rng(10)
     for options in OPTIONS.values():
         model = compiled(ROBOTS["rrc_k1207"], options).model
         for _ in range(50):
-            Q = rng.normal(size=6)
+            trans, rot = (float(v) for v in np.abs(rng.normal(size=2)))
             dp = rng.normal(size=1)
-            got = K._merit(model, Q, 6, dp, 1)
-            assert_close(got, merit(Q, dp, options.self_motion_gain), "Φ")
+            for with_p in (True, False):
+                got = K._merit(model, trans, rot, dp, 1, with_p)
+                assert_close(got, merit(trans, rot, dp, options, with_p), "Φ")
 
 
 @pytest.mark.parametrize("options_name", ["default", "whitney"])
@@ -382,10 +451,9 @@ def test_descent_fraction_equals_the_line_search(options_name: str) -> None:
         out[cs.slot(k.O_DP)] = dp
         out[cs.slot(k.O_THETA_DOT)] = rate
         out[cs.index(k.O_HORIZON)] = horizon
+        out[cs.slot(k.O_T)] = tracker.T.ravel()
         got = K._descent_fraction(cs.model, st, gl, theta.copy(), out)
-        ref = descent_fraction(
-            theta, rate * horizon, T_goal, goal.p, tracker, Q, dp, options.self_motion_gain
-        )
+        ref = descent_fraction(theta, rate * horizon, T_goal, goal.p, tracker, Q, dp, options)
         assert got == ref
         fractions.add(ref)
     assert 1.0 in fractions and min(fractions) < 0.5

@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 
 from .._validate import FloatArray, as_finite_array
-from ..errors import InvalidInputError, ModelError, OptionsError
+from ..control.objectives import JointRangeObjective as JointRangeObjective
+from ..errors import InvalidInputError, OptionsError
 from ..kinematics import Chain
 from ..nullspace import null_space
 from .derivatives import task_jacobian_derivative
@@ -50,51 +51,6 @@ from .linalg import (
     extended_jacobian_condition,
     solve_extended,
 )
-
-
-@dataclass(frozen=True, eq=False)
-class JointRangeObjective:
-    """g(θ) = −½ Σ_i ((θ_i − c_i) / r_i)²: largest (0) with every joint at mid-range.
-
-    centre: (n,) c_i [rad or m];  half_range: (n,) r_i > 0 [rad or m].
-    """
-
-    centre: FloatArray
-    half_range: FloatArray
-
-    def __post_init__(self) -> None:
-        c = as_finite_array(self.centre, "centre", (None,))
-        r = as_finite_array(self.half_range, "half_range", (c.shape[0],))
-        if not np.all(r > 0.0):
-            raise InvalidInputError(f"half_range: every r_i must be > 0, got {r}")
-        object.__setattr__(self, "centre", c)
-        object.__setattr__(self, "half_range", r)
-
-    @classmethod
-    def from_limits(cls, robot: Chain) -> JointRangeObjective:
-        """c_i, r_i from the chain's position limits.  An unlimited side is taken 2π from the
-        other (−π..π when both are unlimited), so a continuous joint counts ±π as its range."""
-        lower, upper = robot.position_limits.T
-        lo = np.where(
-            np.isfinite(lower), lower, np.where(np.isfinite(upper), upper - 2 * np.pi, -np.pi)
-        )
-        hi = np.where(np.isfinite(upper), upper, lo + 2 * np.pi)
-        if not np.all(hi > lo):
-            raise ModelError(f"position limits give an empty range: {np.stack([lo, hi], 1)}")
-        return cls(centre=0.5 * (lo + hi), half_range=0.5 * (hi - lo))
-
-    def value(self, theta: FloatArray) -> float:
-        """g(θ) [−]."""
-        z = (theta - self.centre) / self.half_range
-        return float(-0.5 * z @ z)
-
-    def gradient(self, theta: FloatArray) -> FloatArray:
-        """∂g/∂θ = −(θ − c) / r² (n,)."""
-        return -(theta - self.centre) / self.half_range**2
-
-    def hessian_diagonal(self) -> FloatArray:
-        """The (constant, diagonal) Hessian ∂²g/∂θ² = diag(−1 / r²)."""
-        return -1.0 / self.half_range**2
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,9 @@ reached        2     every tolerance met
 joint_limit    3     a position limit binds on some joints
 singular       4     J has lost rank or is damped
 unreachable    5     no progress for ``stall_steps`` steps: the command is a stop
+p_yielded      6     the pose is reached, p^G is not: p is as close as the limits
+                     (or a singular J) allow; ``StepInfo.p_yield`` says why and
+                     ``StepInfo.p_deviation`` how far (:mod:`~.control.priority`)
 =============  ====  ==========================================================
 
 =========  ====  ========================================
@@ -32,7 +35,9 @@ from typing import Literal, get_args
 
 from ..errors import InvalidInputError
 
-StatusName = Literal["idle", "moving", "reached", "joint_limit", "singular", "unreachable"]
+StatusName = Literal[
+    "idle", "moving", "reached", "joint_limit", "singular", "unreachable", "p_yielded"
+]
 ModeName = Literal["stop", "velocity", "position"]
 
 
@@ -45,6 +50,7 @@ class StatusCode(IntEnum):
     JOINT_LIMIT = 3
     SINGULAR = 4
     UNREACHABLE = 5
+    P_YIELDED = 6
 
     @property
     def label(self) -> StatusName:

@@ -89,17 +89,36 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_finite_array, is_number
+from .._validate import FloatArray, as_finite_array, is_number
 from ..coordinates import SelfMotionTracker
 from ..errors import InvalidGoalError, InvalidInputError, OptionsError
 from ..kinematics import Chain
 from .codes import StatusName
 from .descent import descent_fraction
 from .finish import idle_step, joint_command, step_status
-from .law import control_law, damped_detail
+from .law import Law, control_law, damped_detail
 from .limits import JointBounds, resolve_with_limits
 from .options import ControllerOptions
-from .progress import goal_error, goal_key, pose_errors, track_progress
+from .priority import (
+    PriorityStep,
+    entering_limit_zone,
+    may_escape,
+    needs_priority,
+    pose_first_rates,
+    pose_weight,
+    rate_box,
+)
+from .progress import (
+    goal_error,
+    goal_key,
+    p_deviation,
+    pose_error,
+    pose_errors,
+    progress_error,
+    same_goal,
+    track_progress,
+    yield_status,
+)
 from .records import ArmGoal, JointCommand
 from .state import ControllerState, StepInfo, check_state, tracker_facts
 
@@ -206,18 +225,43 @@ class Controller:
         # ---- progress: pose and p errors, the stall rule (independent of θ̇)
         trans_err, rot_err = pose_errors(T_goal, tracker.T, Q, robot.task)
         err = goal_error(trans_err, rot_err, dp, opts)
-        key = goal_key(T_goal, goal.p)
+        pose_err = pose_error(trans_err, rot_err, opts)
+        key = goal_key(T_goal, goal.p, pose_err > 1.0)
         best, stale = track_progress(
-            key, err, state.goal_key, state.best_error, state.steps_without_progress
+            key,
+            progress_error(err, trans_err, rot_err, opts),
+            state.goal_key,
+            state.best_error,
+            state.steps_without_progress,
         )
         # ---- status: reached, unreachable, joint_limit, singular or moving
         status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
+        status, detail = yield_status(status, detail, pose_err, dp, "")
         # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
         fraction = 1.0
+        prio = None
+        pose_first = state.pose_first and same_goal(key, state.goal_key)
+        escape_steps = state.escape_steps if pose_first else 0
         if status not in ("reached", "unreachable") and not law.tracking:
-            fraction = descent_fraction(
-                th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts.self_motion_gain
-            )
+            if not pose_first and status != "p_yielded":
+                fraction = descent_fraction(
+                    th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts
+                )
+            entering = entering_limit_zone(th, theta_dot, bounds.lower, bounds.upper)
+            if pose_first or needs_priority(
+                fraction, stale, opts.stall_steps, limited, pose_err, entering, law.damped
+            ):
+                pose_first = True
+                # ---- priority: the paper's step stalls; the pose first, p yields (priority.py)
+                escape = may_escape(stale, opts.stall_steps, escape_steps)
+                prio, limited = self._pose_first(th, tracker, law, pose_err, dt, escape)
+                escape_steps += prio.null_task not in ("p", "")
+                theta_dot = prio.theta_dot
+                status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
+                status, detail = yield_status(status, detail, pose_err, dp, prio.p_yield)
+                fraction = descent_fraction(
+                    th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts, with_p=False
+                )
             theta_dot = fraction * theta_dot
         # ---- command: stop, position θ + θ̇ h or velocity θ̇
         command, mode, theta_dot, fraction = joint_command(
@@ -230,6 +274,8 @@ class Controller:
             goal_key=key,
             best_error=best,
             steps_without_progress=stale,
+            pose_first=pose_first,
+            escape_steps=escape_steps,
         )
         info = StepInfo(
             **tracker_facts(tracker),
@@ -246,8 +292,54 @@ class Controller:
             detail=detail,
             limited_joints=limited,
             step_fraction=fraction,
+            null_task=prio.null_task if prio is not None else "",
+            p_yield=prio.p_yield if prio is not None else "",
+            p_deviation=p_deviation(status, dp, prio),
         )
         return command, new_state, info
+
+    def _pose_first(
+        self,
+        theta: FloatArray,
+        tracker: SelfMotionTracker,
+        law: Law,
+        pose_err: float,
+        dt: float,
+        escape: bool,
+    ) -> tuple[PriorityStep, tuple[int, ...]]:
+        """The priority stage's rate (:func:`~.priority.pose_first_rates`) and the joints held
+        at a position limit by its box."""
+        opts = self.options
+        bounds = self.bounds
+        h = law.horizon
+        lo, hi = rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h)
+        B = tracker.F[:, : tracker.k0].T
+        prio = pose_first_rates(
+            self.robot,
+            theta,
+            tracker.J,
+            tracker.null,
+            B,
+            law.task_rate / law.scale,
+            B @ law.null_motion / law.scale,
+            lo,
+            hi,
+            opts.singular_threshold,
+            opts.self_motion_gain > 0.0,
+            pose_err,
+            min(1.0, max(dt, opts.command_hold_s) / h),
+            escape,
+            pose_weight(
+                self.robot.task.kind,
+                tracker.T,
+                opts.position_tolerance,
+                opts.orientation_tolerance,
+            ),
+        )
+        reach = theta + prio.theta_dot * h
+        at_limit = (reach >= bounds.upper - 1e-9) | (reach <= bounds.lower + 1e-9)
+        limited = tuple(i for i in prio.bound_joints if at_limit[i])
+        return prio, limited
 
 
 __all__ = ["Controller", "ControllerOptions", "ControllerState", "Status", "StepInfo"]

@@ -1,26 +1,55 @@
 """Stage *descent* of a step: the line search that keeps each step lowering the goal error.
 
-With Φ = |Q|² + |p^G − p|² (the p term only when p is controlled), E Q + F q̇ is a descent
-direction of Φ to first order where dQ ≈ −J dθ and C ≈ B (J E ⪰ 0, B F = I).  Where the
-linearisation fails (a fold of the workspace boundary, a joint limit) the step θ + θ̇ h is
-halved until Φ does not rise, at most :data:`MAX_HALVINGS` times, else dropped.  The fast
-kernel's section ``# ---- descent`` (``_merit``, ``_descent_fraction``) computes the same.
+**Merit.**  Each error in units of its tolerance (dimensionless, so metres and radians weigh
+alike and a user's tolerances say what matters):
+
+    Φ = (|Δd| / tol_d)² + (|Δφ| / tol_φ)² + (|p^G − p| / tol_p)²
+
+with |Δd| [m] and |Δφ| [rad] the pose errors of :func:`~.progress.pose_errors` (the hand's
+translation and the rotation angle |w| of Q, Eqs. 61–64) and the p term only when p is
+controlled (``self_motion_gain`` > 0).  Φ ≤ 3 wherever the goal error of
+:func:`~.progress.goal_error` is ≤ 1.  The pose-first step of :mod:`~.control.priority` judges
+its steps by the pose terms alone (p may yield).
+
+**Line search.**  E Q + F q̇ is a descent direction of Φ to first order where dQ ≈ −J dθ and
+C ≈ B (J E ⪰ 0, B F = I).  Where the linearisation fails (a fold of the workspace boundary, a
+joint limit) the step θ + θ̇ h is halved until Φ does not rise, at most :data:`MAX_HALVINGS`
+times, else dropped.  "Does not rise" is relative: Φ₁ ≤ Φ₀ (1 + :data:`DESCENT_RTOL`), so a
+step that leaves Φ where it is (a p held at a limit, a pose already as close as rounding
+allows) is not cut by the last bits of forward kinematics.  The fast kernel's section
+``# ---- descent`` (``_merit``, ``_descent_fraction``) computes the same.
 """
 
 from __future__ import annotations
 
 from .._validate import FloatArray
 from ..coordinates import SelfMotionTracker
+from .options import ControllerOptions
+from .progress import pose_errors
 
 #: Halvings of a step that would not lower the goal error Φ before the step is dropped.
 MAX_HALVINGS = 10
 
+#: Relative tolerance of "Φ does not rise": far above the rounding of Φ (~1e-15 relative),
+#: far below any progress the stall rule counts (1 % per step).
+DESCENT_RTOL = 1e-9
 
-def merit(Q: FloatArray, dp: FloatArray, self_motion_gain: float) -> float:
-    """Φ = |Q|² + |p^G − p|² [rad² or m²] (the p term only when self_motion_gain > 0)."""
-    phi = float(Q @ Q)
-    if self_motion_gain > 0.0:
-        phi += float(dp @ dp)
+
+def merit(
+    translation_error: float,
+    orientation_error: float,
+    p_error: FloatArray,
+    options: ControllerOptions,
+    with_p: bool = True,
+) -> float:
+    """Φ [-] (module docstring): the squared errors in units of their tolerances; the p term
+    only when ``with_p`` and p is controlled (self_motion_gain > 0)."""
+    opts = options
+    phi = (translation_error / opts.position_tolerance) ** 2 + (
+        orientation_error / opts.orientation_tolerance
+    ) ** 2
+    if with_p and opts.self_motion_gain > 0.0:
+        phi += float(p_error @ p_error) / (opts.p_tolerance * opts.p_tolerance)
     return phi
 
 
@@ -32,27 +61,29 @@ def descent_fraction(
     tracker: SelfMotionTracker,
     Q: FloatArray,
     dp: FloatArray,
-    self_motion_gain: float,
+    options: ControllerOptions,
+    with_p: bool = True,
 ) -> float:
-    """The largest 2⁻ʲ (j ≤ :data:`MAX_HALVINGS`) for which θ + 2⁻ʲ ``step`` does not raise
-    Φ above its value at θ (``Q``, ``dp``); else 0.
+    """The largest 2⁻ʲ (j ≤ :data:`MAX_HALVINGS`) for which θ + 2⁻ʲ ``step`` keeps
+    Φ ≤ Φ₀ (1 + :data:`DESCENT_RTOL`), Φ₀ its value at θ (``Q``, ``dp``); else 0.
 
     p(θ') = p + C (θ' − θ) exactly (Eq. 28 between anchors); T(θ') by forward kinematics
-    (Eq. 54) on the tracker's robot.
+    (Eq. 54) on the tracker's robot.  ``with_p`` False judges the pose alone (pose first).
     """
     robot = tracker.robot
     task = robot.task
-    phi0 = merit(Q, dp, self_motion_gain)
+    phi0 = merit(*pose_errors(T_goal, tracker.T, Q, task), dp, options, with_p)
+    bound = phi0 * (1.0 + DESCENT_RTOL)
     fraction = 1.0
     for _ in range(MAX_HALVINGS + 1):
         trial = theta + fraction * step
         T1 = robot.partial_products(trial)[-1] @ robot.tool
         Q1 = task.error(T_goal, T1)
         dp1 = p_goal - (tracker.p + tracker.C @ (trial - theta))
-        if merit(Q1, dp1, self_motion_gain) <= phi0:
+        if merit(*pose_errors(T_goal, T1, Q1, task), dp1, options, with_p) <= bound:
             return fraction
         fraction *= 0.5
     return 0.0
 
 
-__all__ = ["MAX_HALVINGS", "descent_fraction", "merit"]
+__all__ = ["DESCENT_RTOL", "MAX_HALVINGS", "descent_fraction", "merit"]

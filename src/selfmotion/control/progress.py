@@ -10,11 +10,13 @@ the commanded θ̇.  The fast kernel's section ``# ---- progress`` computes the 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
 from .._validate import FloatArray
 from ..kinematics import TaskSpace
+from .codes import StatusName
 from .options import ControllerOptions
 
 #: The stall rule's improvement factor: the error must fall below this times the best error.
@@ -55,9 +57,63 @@ def goal_error(
     )
 
 
-def goal_key(T_goal: FloatArray, p_goal: FloatArray) -> bytes:
-    """The goal's identity for the stall rule: T^G and p^G bit for bit."""
-    return T_goal.tobytes() + p_goal.tobytes()
+def pose_error(
+    translation_error: float, orientation_error: float, options: ControllerOptions
+) -> float:
+    """max(|Δd| / position_tolerance, |Δφ| / orientation_tolerance) [-]: the pose part of
+    :func:`goal_error` (≤ 1: the hand is at its goal pose)."""
+    return max(
+        translation_error / options.position_tolerance,
+        orientation_error / options.orientation_tolerance,
+    )
+
+
+def yield_status(
+    status: StatusName, detail: str, pose_err: float, p_error: FloatArray, p_yield: str
+) -> tuple[StatusName, str]:
+    """Pose first: ``p_yielded`` where the hand is at its pose (``pose_err`` ≤ 1) but p is
+    not, and p either yields in this step (``p_yield`` says why, :mod:`~.priority`) or made no
+    progress for ``stall_steps`` steps (the status rule's ``unreachable``); else the status as
+    it was.  The detail gives the p deviation max|p^G − p| [rad] and the reason."""
+    if status == "reached" or pose_err > 1.0 or not (p_yield or status == "unreachable"):
+        return status, detail
+    dev = float(np.max(np.abs(p_error))) if p_error.size else 0.0
+    why = p_yield or detail
+    return "p_yielded", f"pose reached, p deviates by {dev:.3g} rad: {why}"
+
+
+def p_deviation(status: StatusName, p_error: FloatArray, prio: Any) -> float:
+    """max|p^G − p| [rad] where p yields (status ``p_yielded`` or a priority step whose p
+    yields), else 0."""
+    yields = status == "p_yielded" or (prio is not None and bool(prio.p_yield))
+    if not yields or not p_error.size:
+        return 0.0
+    return float(np.max(np.abs(p_error)))
+
+
+def goal_key(T_goal: FloatArray, p_goal: FloatArray, pose_phase: bool = False) -> bytes:
+    """The goal's identity for the stall rule: T^G and p^G bit for bit, and the phase (pose
+    first: while the pose is not reached progress is counted on the pose error alone, so the
+    record starts afresh when the phase changes)."""
+    return T_goal.tobytes() + p_goal.tobytes() + np.float64(1.0 if pose_phase else 0.0).tobytes()
+
+
+def same_goal(key: bytes, last_key: bytes) -> bool:
+    """The two keys of :func:`goal_key` name the same goal (whatever their phase)."""
+    return len(key) == len(last_key) and key[:-8] == last_key[:-8]
+
+
+def progress_error(
+    error: float, translation_error: float, orientation_error: float, options: ControllerOptions
+) -> float:
+    """The error the stall rule follows [-]: while the pose is not reached (pose first; p may
+    yield on the way) the root of the pose merit √((|Δd|/tol_d)² + (|Δφ|/tol_φ)²) — the
+    quantity the descent check lowers (:func:`~.descent.merit`) — else the goal error."""
+    if pose_error(translation_error, orientation_error, options) <= 1.0:
+        return error
+    a = translation_error / options.position_tolerance
+    b = orientation_error / options.orientation_tolerance
+    return math.sqrt(a * a + b * b)
 
 
 def track_progress(
@@ -75,4 +131,15 @@ def track_progress(
     return best, stale + 1
 
 
-__all__ = ["PROGRESS_FACTOR", "goal_error", "goal_key", "pose_errors", "track_progress"]
+__all__ = [
+    "PROGRESS_FACTOR",
+    "goal_error",
+    "goal_key",
+    "p_deviation",
+    "pose_error",
+    "pose_errors",
+    "progress_error",
+    "same_goal",
+    "track_progress",
+    "yield_status",
+]

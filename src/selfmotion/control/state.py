@@ -24,7 +24,11 @@ class ControllerState:
     ``options`` are the options of the controller that made the state (with ``tracker.robot``
     they identify it: a step refuses a state of another robot or other options);
     ``goal_key``, ``best_error`` and ``steps_without_progress`` are the progress record of the
-    stall rule (:func:`selfmotion.control.progress.track_progress`).
+    stall rule (:func:`selfmotion.control.progress.track_progress`); ``pose_first`` true once
+    the paper's step stalled toward this goal: the pose-first step
+    (:mod:`selfmotion.control.priority`) then runs until the goal changes (no chatter between
+    the two at the edge of a limit); ``escape_steps`` how many of its steps toward this goal
+    p yielded the null space to an objective (:func:`~.priority.may_escape` bounds them).
     """
 
     tracker: SelfMotionTracker
@@ -33,6 +37,8 @@ class ControllerState:
     goal_key: bytes = b""
     best_error: float = math.inf
     steps_without_progress: int = 0
+    pose_first: bool = False
+    escape_steps: int = 0
 
     @property
     def p(self) -> FloatArray:
@@ -61,6 +67,10 @@ class StepInfo:
     ``anchor_depth`` how many anchors lie below the active one (0: p is the start's
     C₀(θ − θ₀)), ``branch_kept`` false once p could not be kept a single-valued coordinate
     (then ``branch_detail`` says why; :mod:`selfmotion.coordinates`, "The anchor chain").
+    Pose first (:mod:`selfmotion.control.priority`): ``null_task`` what the null space did in
+    a pose-first step ("p", "joint_range", "manipulability"; "" for the paper's step),
+    ``p_yield`` why p yields ("" when it does not), ``p_deviation`` max|p^G − p| [rad] where it
+    yields (0 otherwise).
     """
 
     x: FloatArray
@@ -88,6 +98,9 @@ class StepInfo:
     anchor_depth: int = 0
     branch_kept: bool = True
     branch_detail: str = ""
+    null_task: str = ""
+    p_yield: str = ""
+    p_deviation: float = 0.0
 
 
 def tracker_facts(tracker: SelfMotionTracker) -> dict[str, Any]:

@@ -77,6 +77,10 @@ LIMITS_BIND = 10
 OUTSIDE = 11
 #: θ has the wrong size or a non-finite value.
 BAD_THETA = 12
+#: The paper's step stalls or a limit is in the way (``control.priority.needs_priority``):
+#: the state is advanced, but Python runs the reference step (its pose-first QP) from the
+#: state as it was before this step.
+PRIORITY = 14
 #: dt is not a finite period > 0.
 BAD_DT = 13
 
@@ -90,6 +94,7 @@ STATUS_REACHED = 2
 STATUS_JOINT_LIMIT = 3
 STATUS_SINGULAR = 4
 STATUS_UNREACHABLE = 5
+STATUS_P_YIELDED = 6
 TASK_SPATIAL, TASK_PLANAR, TASK_POINT = 0, 1, 2
 
 # ---------------------------------------------------------------------------- model header
@@ -174,7 +179,7 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
     state_size = carve(
         [(S_THETA, n), (S_B0, k0 * n), (S_C, k0 * n), (S_THETA_ANCHOR, n), (S_P_ANCHOR, k0),
          (S_P, k0), (S_Q, k0), (S_ANCHORS, 1), (S_STEPS, 1), (S_BEST, 1), (S_STALE, 1),
-         (S_HAS_KEY, 1), (S_KEY, 16 + k0)],
+         (S_HAS_KEY, 1), (S_KEY, 17 + k0)],
         0,
     )
     goal_size = carve([(G_ACTIVE, 1), (G_T, 16), (G_P, k0)], 0)
@@ -808,36 +813,42 @@ def _damped_solve(
 
 # ============================================================================ the step
 @njit(**_JIT)
-def _key_matches(state: FloatArray, goal: FloatArray, k0: int, sk: int, gt: int, gp: int) -> bool:
-    """The goal equals the last step's goal bit for bit (T^G.tobytes() + p^G.tobytes())."""
-    for i in range(16 + k0):
+def _key_matches(
+    state: FloatArray, goal: FloatArray, k0: int, sk: int, gt: int, gp: int, phase: float
+) -> bool:
+    """The goal and phase equal the last step's bit for bit (``control.progress.goal_key``:
+    T^G.tobytes() + p^G.tobytes() + the phase)."""
+    for i in range(17 + k0):
         a = state[sk + i]
-        b = goal[gt + i] if i < 16 else goal[gp + i - 16]
+        b = goal[gt + i] if i < 16 else (goal[gp + i - 16] if i < 16 + k0 else phase)
         if a != b or math.copysign(1.0, a) != math.copysign(1.0, b):
             return False
     return True
 
 
 @njit(**_JIT)
-def _merit(model: FloatArray, Q: FloatArray, m: int, dp: FloatArray, k0: int) -> float:
-    """Φ = |Q|² + |p^G − p|² (the p term only when p is controlled; ``control.descent.merit``)."""
-    phi = 0.0
-    for i in range(m):
-        phi += Q[i] * Q[i]
-    if model[H_SMG] > 0.0:
+def _merit(
+    model: FloatArray, trans_err: float, rot_err: float, dp: FloatArray, k0: int, with_p: bool
+) -> float:
+    """Φ = (|Δd|/tol_d)² + (|Δφ|/tol_φ)² + |p^G − p|²/tol_p², the p term only when ``with_p``
+    and p is controlled (``control.descent.merit``)."""
+    a = trans_err / model[H_POS_TOL]
+    b = rot_err / model[H_ROT_TOL]
+    phi = a * a + b * b
+    if with_p and model[H_SMG] > 0.0:
         acc = 0.0
         for i in range(k0):
             acc += dp[i] * dp[i]
-        phi += acc
-    return phi
+        phi += acc / (model[H_P_TOL] * model[H_P_TOL])
+    return float(phi)
 
 
 @njit(**_JIT)
 def _descent_fraction(
     model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
 ) -> float:
-    """The largest 2⁻ʲ (j ≤ MAX_HALVINGS) for which θ + 2⁻ʲ θ̇ h does not raise Φ, else 0
-    (``control.descent.descent_fraction``); p(θ') = p + C (θ' − θ) exactly (Eq. 28)."""
+    """The largest 2⁻ʲ (j ≤ MAX_HALVINGS) for which θ + 2⁻ʲ θ̇ h keeps Φ ≤ Φ₀ (1 + rtol),
+    else 0 (``control.descent.descent_fraction``); p(θ') = p + C (θ' − θ) exactly (Eq. 28)."""
     n = int(model[H_N])
     m = int(model[H_M])
     k0 = int(model[H_K0])
@@ -846,6 +857,7 @@ def _descent_fraction(
     horizon = out[int(model[O_HORIZON])]
     Q = out[int(model[O_Q]) : int(model[O_Q]) + m]
     dp = out[int(model[O_DP]) : int(model[O_DP]) + k0]
+    T = out[int(model[O_T]) : int(model[O_T]) + 16]
     T_goal = goal[int(model[G_T]) : int(model[G_T]) + 16]
     p_goal = goal[int(model[G_P]) : int(model[G_P]) + k0]
     p = state[int(model[S_P]) : int(model[S_P]) + k0]
@@ -855,7 +867,9 @@ def _descent_fraction(
     R9 = out[o_w + n + 16 : o_w + n + 32]
     Q1 = out[o_w + n + 32 : o_w + n + 32 + m]
     dp1 = out[o_w + n + 32 + m : o_w + n + 32 + m + k0]
-    phi0 = _merit(model, Q, m, dp, k0)
+    trans0, rot0 = _pose_errors(model, T_goal, T, Q)
+    # control.descent.DESCENT_RTOL (tests/test_stage_pairs.py)
+    bound = _merit(model, trans0, rot0, dp, k0, True) * (1.0 + 1e-9)
     fraction = 1.0
     for _ in range(int(model[H_HALVINGS]) + 1):
         for i in range(n):
@@ -867,7 +881,8 @@ def _descent_fraction(
             for i in range(n):
                 acc += state[sc + a * n + i] * (trial[i] - theta[i])
             dp1[a] = p_goal[a] - (p[a] + acc)
-        if _merit(model, Q1, m, dp1, k0) <= phi0:
+        trans1, rot1 = _pose_errors(model, T_goal, T1, Q1)
+        if _merit(model, trans1, rot1, dp1, k0, True) <= bound:
             return fraction
         fraction *= 0.5
     return 0.0
@@ -888,7 +903,12 @@ def _status(model: FloatArray, state: FloatArray, out: FloatArray) -> int:
     if err <= 1.0:
         return STATUS_REACHED
     if stale >= model[H_STALL]:
-        return STATUS_UNREACHABLE
+        # Pose first (control.progress.yield_status): the pose reached, p stalled.
+        pose_err = max(
+            out[int(model[O_TRANS_ERR])] / model[H_POS_TOL],
+            out[int(model[O_ROT_ERR])] / model[H_ROT_TOL],
+        )
+        return STATUS_P_YIELDED if pose_err <= 1.0 else STATUS_UNREACHABLE
     if limited:
         return STATUS_JOINT_LIMIT
     if out[int(model[O_DAMPED])] != 0.0:
@@ -929,6 +949,40 @@ def _command(
 
 
 @njit(**_JIT)
+def _needs_priority(
+    model: FloatArray, state: FloatArray, theta: FloatArray, out: FloatArray, fraction: float
+) -> bool:
+    """``control.priority.needs_priority`` on the kernel's step: a joint stopped at a limit,
+    far from the pose (> FAR_POSE = 100 tolerances) a joint driven further into its limit
+    zone (LIMIT_ZONE = 0.1 of its half-range), the line search cut the step, or no progress
+    for stall_steps // STALL_SHARE (3) steps (tests/test_stage_pairs.py holds the constants
+    to the reference's)."""
+    n = int(model[H_N])
+    o_lim = int(model[O_LIMITED])
+    for i in range(n):
+        if out[o_lim + i] != 0.0:
+            return True
+    pose_err = max(
+        out[int(model[O_TRANS_ERR])] / model[H_POS_TOL],
+        out[int(model[O_ROT_ERR])] / model[H_ROT_TOL],
+    )
+    if pose_err > 100.0:
+        o_td = int(model[O_THETA_DOT])
+        lo = int(model[H_LOWER])
+        up = int(model[H_UPPER])
+        for i in range(n):
+            a = model[lo + i]
+            b = model[up + i]
+            if not (math.isfinite(a) and math.isfinite(b)):
+                continue
+            z = (theta[i] - 0.5 * (a + b)) / (0.5 * (b - a))
+            if abs(z) > 1.0 - 0.1 and out[o_td + i] * z > 0.0:
+                return True
+    share = max(1.0, float(int(model[H_STALL]) // 3))
+    return fraction < 1.0 or state[int(model[S_STALE])] >= share
+
+
+@njit(**_JIT)
 def _finish(
     model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
 ) -> int:
@@ -939,7 +993,12 @@ def _finish(
     # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
     fraction = 1.0
     if status != STATUS_REACHED and status != STATUS_UNREACHABLE:
+        if status == STATUS_P_YIELDED:
+            return PRIORITY
         fraction = _descent_fraction(model, state, goal, theta, out)
+        # ---- priority: where the paper's step stalls, Python runs the reference's pose-first step
+        if _needs_priority(model, state, theta, out, fraction):
+            return PRIORITY
     # ---- command: stop, position θ + θ̇ h or velocity θ̇
     _command(model, theta, out, status, fraction)
     return status
@@ -1006,14 +1065,28 @@ def _goal_error(
 
 
 @njit(**_JIT)
-def _track_progress(model: FloatArray, state: FloatArray, goal: FloatArray, err: float) -> None:
-    """The stall rule (``control.progress.track_progress``): the best error and the steps
-    without a 1 % improvement toward the same goal, and the goal's key, into ``state``."""
+def _track_progress(
+    model: FloatArray,
+    state: FloatArray,
+    goal: FloatArray,
+    err: float,
+    pose_err: float,
+    out_trans: float,
+    out_rot: float,
+) -> None:
+    """The stall rule (``control.progress.track_progress`` on ``progress_error``, the key of
+    ``goal_key`` with its phase): the best error and the steps without a 1 % improvement
+    toward the same goal in the same phase, and the key, into ``state``."""
     k0 = int(model[H_K0])
     gt = int(model[G_T])
     gp = int(model[G_P])
     sk = int(model[S_KEY])
-    if state[int(model[S_HAS_KEY])] != 0.0 and _key_matches(state, goal, k0, sk, gt, gp):
+    phase = 1.0 if pose_err > 1.0 else 0.0
+    if phase != 0.0:
+        a = out_trans / model[H_POS_TOL]
+        b = out_rot / model[H_ROT_TOL]
+        err = math.sqrt(a * a + b * b)
+    if state[int(model[S_HAS_KEY])] != 0.0 and _key_matches(state, goal, k0, sk, gt, gp, phase):
         best = state[int(model[S_BEST])]
         stale = state[int(model[S_STALE])]
     else:
@@ -1031,6 +1104,7 @@ def _track_progress(model: FloatArray, state: FloatArray, goal: FloatArray, err:
         state[sk + i] = goal[gt + i]
     for a in range(k0):
         state[sk + 16 + a] = goal[gp + a]
+    state[sk + 16 + k0] = phase
 
 
 @njit(**_JIT)
@@ -1279,7 +1353,8 @@ def _step(
     out[int(model[O_TRANS_ERR])] = trans_err
     out[int(model[O_ROT_ERR])] = rot_err
     out[int(model[O_ERR])] = err
-    _track_progress(model, state, goal, err)
+    pose_err = max(trans_err / model[H_POS_TOL], rot_err / model[H_ROT_TOL])
+    _track_progress(model, state, goal, err, pose_err, trans_err, rot_err)
     if binds:
         # The limits stage is finished in Python (resolve_with_limits), then finish_kernel.
         return LIMITS_BIND

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .._validate import FloatArray
 from ..control import ArmGoal, ControllerState, StepInfo
 from ..control.codes import ModeName, StatusName
 from ..control.finish import step_status
+from ..control.progress import p_deviation, yield_status
 from ..coordinates import AnchorChain
 from ..errors import InvalidGoalError
 from .convert import MODE_NAMES, STATUS_NAMES, CompiledStep, buffer_to_state
@@ -44,6 +47,14 @@ class StepArrays:
         self.chain = AnchorChain()
         #: The goal carries a nonzero feed-forward: the reference's tracking law steps.
         self.goal_moving = False
+        #: The pose-first step runs toward this goal (``ControllerState.pose_first``, with its
+        #: ``escape_steps``): the reference steps.
+        self.pose_first = False
+        self.escape_steps = 0
+        #: The state before the last kernel step (a PRIORITY step restarts from it).
+        self.saved_state = np.zeros(lay.state_size)
+        #: Steps the reference ran (PATH_REFERENCE), for benchmarks/bench_step.py.
+        self.reference_steps = 0
         out, st, sl = self.out, self.state, compiled.slot
         self.command = out[sl(k.O_VALUES)]
         self.theta_dot = out[sl(k.O_THETA_DOT)]
@@ -207,7 +218,10 @@ class StepArrays:
     # ------------------------------------------------------------------ conversions
     def to_state(self) -> ControllerState:
         """The reference ``ControllerState`` of this workspace (for ``Controller.step``)."""
-        return buffer_to_state(self.compiled, self.state, self.chain)
+        state = buffer_to_state(self.compiled, self.state, self.chain)
+        if self.pose_first:
+            return replace(state, pose_first=True, escape_steps=self.escape_steps)
+        return state
 
     def step_info(self) -> StepInfo:
         """The last step's diagnostics as a ``StepInfo`` (slow: for logging, not the loop)."""
@@ -227,6 +241,8 @@ class StepArrays:
                 tracker,
                 self.compiled.options,
             )
+            if status == "p_yielded":
+                _, detail = yield_status("unreachable", detail, 0.0, self.p_error, "")
         return StepInfo(
             x=self.x.copy(),
             p=self.p.copy(),
@@ -247,6 +263,7 @@ class StepArrays:
             scale=self.scale,
             mode=self.mode,
             status=status,
+            p_deviation=p_deviation(status, self.p_error, None),
             detail=detail,
             limited_joints=self.limited_joints,
             step_fraction=self.step_fraction,

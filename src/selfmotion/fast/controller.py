@@ -50,6 +50,7 @@ skips it), ``pinv`` = J⁺ and ``V`` the QR's unit null basis, which equals the 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -143,7 +144,11 @@ class FastController:
         if type(dt) not in (float, np.float64) or not (0.0 < dt < math.inf):
             return ref.step(state, goal, theta, dt)
         check_state(state, self.robot, self.options)
-        if state.tracker.chain.passed or (isinstance(goal, ArmGoal) and goal.moving):
+        if (
+            state.tracker.chain.passed
+            or state.pose_first
+            or (isinstance(goal, ArmGoal) and goal.moving)
+        ):
             # Anchors below the active one (the reference unwinds them, coordinates.py) or a
             # goal with feed-forward (the reference's tracking law): the reference steps.
             return ref.step(state, goal, theta, dt)
@@ -175,11 +180,13 @@ class FastController:
         buffer[at[k.O_FULL]] = 1.0
         dt_k = float(dt)
         code = self._kernel(cs.model, buffer, th, self._hold if dt_k < self._hold else dt_k)
-        if code == k.OUTSIDE or code == k.BAD_THETA or code == k.BAD_DT:
+        if code == k.OUTSIDE or code == k.BAD_THETA or code == k.BAD_DT or code == k.PRIORITY:
             return ref.step(state, goal, theta, dt)
         limited: tuple[int, ...] = ()
         if code == k.LIMITS_BIND:
-            limited = self._resolve_limits(buffer, th)
+            limited, code = self._resolve_limits(buffer, th)
+            if code == k.PRIORITY:
+                return ref.step(state, goal, theta, dt)
         result = buffer_to_objects(cs, state, goal, th, buffer, limited)
         self._cache = (result[1], buffer[: lay.state_size].copy())
         return result
@@ -197,6 +204,8 @@ class FastController:
         ws = StepArrays(self.compiled)
         state_to_buffer(self.compiled, state, ws.state)
         ws.chain = state.tracker.chain
+        ws.pose_first = state.pose_first
+        ws.escape_steps = state.escape_steps
         return ws
 
     def step_arrays(self, arrays: StepArrays, theta: FloatArray, dt: float) -> int:
@@ -205,9 +214,11 @@ class FastController:
         Returns the status code (:data:`STATUS_NAMES`); the command is ``arrays.command`` in
         ``arrays.mode``.  Same results as ``Controller.step`` on ``arrays.to_state()``.
         """
-        if arrays.chain.passed or arrays.goal_moving:
+        if arrays.chain.passed or arrays.goal_moving or arrays.pose_first:
             return self._complete(arrays, self.compiled.kernels.OUTSIDE, theta, dt)
         hold = self._hold
+        # The state before the step: a PRIORITY step is the reference's from there.
+        np.copyto(arrays.saved_state, arrays.state)
         try:
             code: int = self._kernel(
                 self._model, arrays.buffer, theta, hold if 0.0 < dt < hold else dt
@@ -243,21 +254,32 @@ class FastController:
             self._coerce(theta, dt)
             raise InvalidInputError(f"theta: expected a finite ({self.robot.n},) vector")
         if code == k.LIMITS_BIND:
-            self._resolve_limits(arrays.buffer, theta)
-            self._note_damping(arrays)
-            return arrays.status_code
-        # OUTSIDE: the reference step on the equivalent reference state.
-        state = buffer_to_state(self.compiled, arrays.state, arrays.chain)
+            _, code = self._resolve_limits(arrays.buffer, theta)
+            if code != k.PRIORITY:
+                self._note_damping(arrays)
+                return arrays.status_code
+        if code == k.PRIORITY:
+            np.copyto(arrays.state, arrays.saved_state)
+        # OUTSIDE or PRIORITY: the reference step on the equivalent reference state.
+        state = replace(
+            buffer_to_state(self.compiled, arrays.state, arrays.chain),
+            pose_first=arrays.pose_first,
+            escape_steps=arrays.escape_steps,
+        )
         command, new_state, info = self.reference.step(state, arrays.goal_object, theta, dt)
         state_to_buffer(self.compiled, new_state, arrays.state)
         arrays.chain = new_state.tracker.chain
+        arrays.pose_first = new_state.pose_first
+        arrays.escape_steps = new_state.escape_steps
+        arrays.reference_steps += 1
         reference_to_out(self.compiled, command, new_state, info, arrays.out)
         arrays.reference_detail = info.detail
         return STATUS_NAMES.index(info.status)
 
-    def _resolve_limits(self, buffer: FloatArray, th: FloatArray) -> tuple[int, ...]:
+    def _resolve_limits(self, buffer: FloatArray, th: FloatArray) -> tuple[tuple[int, ...], int]:
         """The limits stage's re-solve (the reference's ``resolve_with_limits``) on the
-        kernel's θ̇, then the kernel's finish (status, descent, command)."""
+        kernel's θ̇, then the kernel's finish (status, descent, command): the locked joints
+        and the finish's code (PRIORITY: the reference runs the step)."""
         cs = self.compiled
         k = cs.kernels
         out = cs.parts(buffer)[2]
@@ -283,8 +305,8 @@ class FastController:
         mask = out[sl(k.O_LIMITED)]
         mask[:] = 0.0
         mask[list(limited)] = 1.0
-        self._finish(cs.model, buffer, th)
-        return limited
+        code = int(self._finish(cs.model, buffer, th))
+        return limited, code
 
 
 def _exercise_step() -> None:

@@ -20,6 +20,7 @@ from ..control import ArmGoal, ControllerOptions, ControllerState, JointCommand,
 from ..control.codes import ModeCode, StatusCode
 from ..control.finish import idle_step, step_status
 from ..control.law import damped_detail
+from ..control.progress import p_deviation, pose_error, yield_status
 from ..coordinates import AnchorChain, SelfMotionTracker, align_null_basis
 from ..kinematics import Chain
 from ..nullspace import NullSpace, null_space_unchecked
@@ -99,7 +100,7 @@ def state_to_buffer(cs: CompiledStep, state: ControllerState, buffer: FloatArray
     buffer[sl(k.S_STEPS)] = state.steps
     buffer[sl(k.S_BEST)] = state.best_error
     buffer[sl(k.S_STALE)] = state.steps_without_progress
-    key_size = 8 * (16 + k0)
+    key_size = 8 * (17 + k0)
     if len(state.goal_key) == key_size:
         buffer[sl(k.S_HAS_KEY)] = 1.0
         buffer[sl(k.S_KEY)] = np.frombuffer(state.goal_key, dtype=np.float64)
@@ -253,6 +254,8 @@ def buffer_to_objects(
     if damped:
         tracker = tracker.with_branch_lost(damped_detail(sv, cs.options.singular_threshold))
     status, detail = step_status(err, stale, limited, damped, tracker, cs.options)
+    pose_err = pose_error(scalar(k.O_TRANS_ERR), scalar(k.O_ROT_ERR), cs.options)
+    status, detail = yield_status(status, detail, pose_err, b[at[k.O_DP]], "")
     new_state = ControllerState(
         tracker=tracker,
         options=state.options,
@@ -282,6 +285,7 @@ def buffer_to_objects(
         scale=scalar(k.O_SCALE),
         mode=mode,
         status=status,
+        p_deviation=p_deviation(status, b[at[k.O_DP]], None),
         detail=detail,
         limited_joints=limited,
         step_fraction=scalar(k.O_FRACTION),
