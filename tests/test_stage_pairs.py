@@ -301,9 +301,9 @@ def test_goal_error_equals_the_reference(options_name: str) -> None:
 
 def test_track_progress_equals_the_stall_rule() -> None:
     """_track_progress keeps the best error and the steps without progress as track_progress
-    does on progress_error (the pose merit's root while the pose is not reached, else the
-    goal error), for the same goal and phase (a key bit for bit equal), a new goal, a new
-    phase and no record, with errors on both sides of the 1 % improvement rule."""
+    does on progress_error outside the pose-first mode (the goal error, phase 0: the kernel
+    never runs in that mode), for the same goal (a key bit for bit equal), a new goal and no
+    record, with errors on both sides of the 1 % improvement rule."""
     robot = ROBOTS["rrc_k1207"]
     options = OPTIONS["default"]
     cs = compiled(robot, options)
@@ -325,13 +325,13 @@ def test_track_progress_equals_the_stall_rule() -> None:
             err = best * float(rng.uniform(0.985, 0.995))  # about the 1 % rule's edge
             trans, rot = err * 1e-4 / math.sqrt(2.0), err * 1e-4 / math.sqrt(2.0)
             pose_err = pose_error(trans, rot, options)
-        new_key = goal_key(T_goal, p_goal, pose_err > 1.0)
+        new_key = goal_key(T_goal, p_goal)
         phases.add(pose_err > 1.0)
         best, stale = track_progress(
-            new_key, progress_error(err, trans, rot, options), key, best, stale
+            new_key, progress_error(err, trans, rot, options, False), key, best, stale
         )
         key = new_key
-        K._track_progress(cs.model, state, goal, err, pose_err, trans, rot)
+        K._track_progress(cs.model, state, goal, err)
         assert state[cs.index(k.S_BEST)] == pytest.approx(best, rel=1e-12)
         assert state[cs.index(k.S_STALE)] == stale
         assert state[cs.slot(k.S_KEY)].tobytes() == key

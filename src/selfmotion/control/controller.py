@@ -226,10 +226,11 @@ class Controller:
         trans_err, rot_err = pose_errors(T_goal, tracker.T, Q, robot.task)
         err = goal_error(trans_err, rot_err, dp, opts)
         pose_err = pose_error(trans_err, rot_err, opts)
-        key = goal_key(T_goal, goal.p, pose_err > 1.0)
+        was_pose_first = state.pose_first and same_goal(goal_key(T_goal, goal.p), state.goal_key)
+        key = goal_key(T_goal, goal.p, was_pose_first and pose_err > 1.0)
         best, stale = track_progress(
             key,
-            progress_error(err, trans_err, rot_err, opts),
+            progress_error(err, trans_err, rot_err, opts, was_pose_first),
             state.goal_key,
             state.best_error,
             state.steps_without_progress,
@@ -240,7 +241,7 @@ class Controller:
         # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
         fraction = 1.0
         prio = None
-        pose_first = state.pose_first and same_goal(key, state.goal_key)
+        pose_first = was_pose_first
         escape_steps = state.escape_steps if pose_first else 0
         if status not in ("reached", "unreachable") and not law.tracking:
             if not pose_first and status != "p_yielded":

@@ -4,7 +4,8 @@ The paper's step solves x and p together, Δθ = E Q + F q̇ with K = [J; B] squ
 that system is infeasible or ill-conditioned on the way — a joint limit in the way, a p^G the
 limits forbid at that pose, a singular J — the step's line search cuts it to nothing and the arm
 stalls.  Real controllers rank their tasks instead; so does this stage, which the controller
-runs in place of the paper's step when the paper's step stalls (:func:`needs_priority`).
+runs in place of the paper's step when the paper's step stalls or a limit is in the way
+(:func:`needs_priority`), and from then on toward that goal (``ControllerState.pose_first``).
 
 **Box.**  Every rate stays within the speed limits and keeps the joints within their position
 limits over the look-ahead h [s]:
@@ -16,29 +17,38 @@ e.g. the rates an acceleration limit allows — the hook for ``robot.acceleratio
 
 **Level 1, the pose.**  With v = gain · Q / s the task rate (s the paper's speed scale),
 
-    θ̇₁ = argmin_{lo ≤ θ̇ ≤ hi}  ‖J θ̇ − v‖² + Σ_i λ_i² (v_iᵀ θ̇)² + μ ‖θ̇‖²
+    θ̇₁ = argmin_{lo ≤ θ̇ ≤ hi}  ‖W (J θ̇ − v)‖² + Σ_i λ_i² (v_iᵀ θ̇)² + μ ‖θ̇‖²
 
-— damped least squares on the row space of J as in the paper's E near singularities
+— W (:func:`pose_weight`) measures the rate as the descent check's merit does (the hand
+point's velocity and the rotation rate in units of their tolerances), so a level-1 step
+descends that merit; damped least squares on the row space of J as in the paper's E near singularities
 (λ_i² = σ₀² − σ_i² below σ₀ = ``singular_threshold`` · σ_max, so each damped direction gets the
 gain σ_i / σ₀² of :func:`~.law.resolved_rate_matrix`), μ = :data:`REGULARISATION` · σ_max² only
 to make the minimiser unique.  The objective depends on θ̇ only through its row-space part, so
 the set of level-1 minimisers is {θ̇₁ + N z} ∩ box, N (n × k) the null basis of J.
 
-**Level 2, the null space.**  z = argmin ‖B N z − (ṗ − B θ̇₁)‖² + μ‖z‖² subject to
-lo ≤ θ̇₁ + N z ≤ hi, with ṗ = self_motion_gain · (p^G − p) / s (Eq. 65): p as close to its rate
-as the limits allow, never at the cost of the pose.  Where p is free (``self_motion_gain`` = 0)
-or yields, the target is an objective's ascent rate θ̇_o instead, z = argmin ‖N z − θ̇_o‖²:
+**Level 2, the null space.**  θ̇ = argmin ‖B θ̇ − ṗ‖² subject to lo ≤ θ̇ ≤ hi and
+V_rᵀ θ̇ = V_rᵀ θ̇₁ (the level-1 minimisers), with ṗ = self_motion_gain · (p^G − p) / s (Eq. 65):
+p as close to its rate as the limits allow, never at the cost of the pose.  Where p is free
+(``self_motion_gain`` = 0) or yields, the target is an objective's ascent rate θ̇_o instead,
+θ̇ = argmin ‖θ̇ − θ̇₁ − θ̇_o‖² on the same set.  p yields only where the pose is stuck — no
+progress for a :data:`STALL_SHARE`-th of ``stall_steps``, for at most one such share per goal
+(:func:`may_escape`) — so an arm that still gets closer keeps its p:
 
-* **p yields to the limits** when the pose is not reached and level 1 has joints at their
-  bounds with the task rate short by more than :data:`SHORTFALL` of |v|: θ̇_o climbs the
-  joint-range objective g of :class:`~.objectives.JointRangeObjective` (Baillieul's), which moves
-  the blocking joints back into their range and frees the pose task;
-* **p yields to a singular J** when the pose is not reached and J is damped
-  (σ_min < σ₀): θ̇_o climbs the manipulability h = ½ log det(J Jᵀ)
-  (:func:`~.objectives.manipulability_gradient`), raising ε so the damped pose directions
-  come back — the arm does not stop while a reachable pose is not reached;
-* **p free**: θ̇_o climbs g (and h where J is damped).
+* **to the limits** when the pose is far (error > :data:`FAR_POSE` tolerances) and level 1 has
+  joints at their bounds with the task rate short by more than :data:`SHORTFALL`, or joints
+  within :data:`LIMIT_ZONE` of a limit: θ̇_o climbs the joint-range objective g of
+  :class:`~.objectives.JointRangeObjective` (Baillieul's), which moves the blocking joints
+  back into their range and frees the pose task;
+* **to a singular J** when the pose is not reached, J is damped (σ_min < σ₀) and p's own null
+  motion lowers the manipulability h = ½ log det(J Jᵀ) (a constant p^G along a path through a
+  singularity; not a goal beyond the workspace boundary, where climbing h would only fold the
+  arm away from its closest point): θ̇_o climbs h (:func:`~.objectives.manipulability_gradient`)
+  and g, raising ε so the damped pose directions come back;
+* **p free**: θ̇_o climbs g (h where J is damped).
 
+Objectives move the hand at second order, so their rates fade out linearly below
+:data:`FAR_POSE` (else they would hold the hand off its pose by about that drift / gain).
 The rates θ̇_o are :data:`NULL_GAIN` · ∇g [rad/s] and a step of :data:`ESCAPE_SPEED` · min θ̇_max
 along ∇h.  Where level 2 keeps the p task but the box cuts its rate by more than
 :data:`SHORTFALL`, p yields to the limits as well (the joints are reported).  Both levels are
@@ -290,9 +300,8 @@ def pose_first_rates(
     θ̇_o: a position command covers the look-ahead h = 1/gain at once, so there the controller
     passes (the velocity look-ahead) / h and an objective moves the joints no further per
     command than in velocity mode.  ``weight`` (m, m) W measures level 1's task residual as
-    ‖W (J θ̇ − v)‖ (:func:`pose_weight`: the descent check's metric); ``escape`` false keeps p in the null space where J is damped (the
-    last share of a stall window, :func:`may_escape`: an unreachable goal's arm settles where
-    it came closest)."""
+    ‖W (J θ̇ − v)‖ (:func:`pose_weight`: the descent check's metric); ``escape`` false keeps
+    p in the null space (:func:`may_escape`)."""
     n = theta.size
     s = ns.singular_values
     r = ns.rank

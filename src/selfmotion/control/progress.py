@@ -92,9 +92,10 @@ def p_deviation(status: StatusName, p_error: FloatArray, prio: Any) -> float:
 
 
 def goal_key(T_goal: FloatArray, p_goal: FloatArray, pose_phase: bool = False) -> bytes:
-    """The goal's identity for the stall rule: T^G and p^G bit for bit, and the phase (pose
-    first: while the pose is not reached progress is counted on the pose error alone, so the
-    record starts afresh when the phase changes)."""
+    """The goal's identity for the stall rule: T^G and p^G bit for bit, and the phase (true in
+    the pose-first mode while the pose is not reached: progress is then counted on the pose
+    error alone, :func:`progress_error`, so the record starts afresh when the phase
+    changes)."""
     return T_goal.tobytes() + p_goal.tobytes() + np.float64(1.0 if pose_phase else 0.0).tobytes()
 
 
@@ -104,12 +105,17 @@ def same_goal(key: bytes, last_key: bytes) -> bool:
 
 
 def progress_error(
-    error: float, translation_error: float, orientation_error: float, options: ControllerOptions
+    error: float,
+    translation_error: float,
+    orientation_error: float,
+    options: ControllerOptions,
+    pose_first: bool,
 ) -> float:
-    """The error the stall rule follows [-]: while the pose is not reached (pose first; p may
-    yield on the way) the root of the pose merit √((|Δd|/tol_d)² + (|Δφ|/tol_φ)²) — the
-    quantity the descent check lowers (:func:`~.descent.merit`) — else the goal error."""
-    if pose_error(translation_error, orientation_error, options) <= 1.0:
+    """The error the stall rule follows [-]: the goal error, except in the pose-first mode
+    (:mod:`~.priority`) while the pose is not reached — p yields there — where it is the root
+    of the pose merit √((|Δd|/tol_d)² + (|Δφ|/tol_φ)²), the quantity that mode's descent check
+    lowers (:func:`~.descent.merit`)."""
+    if not pose_first or pose_error(translation_error, orientation_error, options) <= 1.0:
         return error
     a = translation_error / options.position_tolerance
     b = orientation_error / options.orientation_tolerance

@@ -1065,28 +1065,16 @@ def _goal_error(
 
 
 @njit(**_JIT)
-def _track_progress(
-    model: FloatArray,
-    state: FloatArray,
-    goal: FloatArray,
-    err: float,
-    pose_err: float,
-    out_trans: float,
-    out_rot: float,
-) -> None:
-    """The stall rule (``control.progress.track_progress`` on ``progress_error``, the key of
-    ``goal_key`` with its phase): the best error and the steps without a 1 % improvement
-    toward the same goal in the same phase, and the key, into ``state``."""
+def _track_progress(model: FloatArray, state: FloatArray, goal: FloatArray, err: float) -> None:
+    """The stall rule (``control.progress.track_progress`` with the key of ``goal_key``): the
+    best error and the steps without a 1 % improvement toward the same goal, and the goal's
+    key, into ``state``.  The kernel runs only outside the pose-first mode, so the key's phase
+    is 0 and the error the goal error (``progress_error``)."""
     k0 = int(model[H_K0])
     gt = int(model[G_T])
     gp = int(model[G_P])
     sk = int(model[S_KEY])
-    phase = 1.0 if pose_err > 1.0 else 0.0
-    if phase != 0.0:
-        a = out_trans / model[H_POS_TOL]
-        b = out_rot / model[H_ROT_TOL]
-        err = math.sqrt(a * a + b * b)
-    if state[int(model[S_HAS_KEY])] != 0.0 and _key_matches(state, goal, k0, sk, gt, gp, phase):
+    if state[int(model[S_HAS_KEY])] != 0.0 and _key_matches(state, goal, k0, sk, gt, gp, 0.0):
         best = state[int(model[S_BEST])]
         stale = state[int(model[S_STALE])]
     else:
@@ -1104,7 +1092,7 @@ def _track_progress(
         state[sk + i] = goal[gt + i]
     for a in range(k0):
         state[sk + 16 + a] = goal[gp + a]
-    state[sk + 16 + k0] = phase
+    state[sk + 16 + k0] = 0.0
 
 
 @njit(**_JIT)
@@ -1353,8 +1341,7 @@ def _step(
     out[int(model[O_TRANS_ERR])] = trans_err
     out[int(model[O_ROT_ERR])] = rot_err
     out[int(model[O_ERR])] = err
-    pose_err = max(trans_err / model[H_POS_TOL], rot_err / model[H_ROT_TOL])
-    _track_progress(model, state, goal, err, pose_err, trans_err, rot_err)
+    _track_progress(model, state, goal, err)
     if binds:
         # The limits stage is finished in Python (resolve_with_limits), then finish_kernel.
         return LIMITS_BIND
