@@ -20,6 +20,7 @@ another algorithm (a QP), timed for scale.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import statistics
@@ -131,6 +132,41 @@ def random_states(ctrl: fast.FastController, count: int = 2000) -> dict[str, tup
             name = names[path]
         timings.setdefault(name, []).append(elapsed)
     return {name: (len(ts) / count, statistics.median(ts) * 1e6) for name, ts in timings.items()}
+
+
+def pose_first_share(
+    ctrl: fast.FastController, goals: int = 5, steps: int = 600
+) -> tuple[float, float, float, float]:
+    """Random reachable goals (FK of a configuration in the limits, p^G in [−1, 1]) from
+    mid-range on an ideal arm (θ += θ̇ dt): (share of the steps the reference ran, share it
+    ran in the pose-first mode, median µs of a kernel step and of a reference step)."""
+    robot = ctrl.robot
+    rng = np.random.default_rng(3)
+    lim = robot.position_limits
+    mid = np.where(np.isfinite(lim).all(axis=1), lim.mean(axis=1), 0.0)
+    paths, modes, times = [], [], []
+    for _ in range(goals):
+        goal_theta = robot.random_configurations(1, rng)[0]
+        goal = sm.ArmGoal(pose=robot.fk(goal_theta), p=rng.uniform(-1, 1, size=1))
+        ws = ctrl.start_arrays(mid)
+        ws.set_goal(goal)
+        theta = mid.copy()
+        for _ in range(steps):
+            start = time.perf_counter()
+            ctrl.step_arrays(ws, theta, DT)
+            times.append(time.perf_counter() - start)
+            paths.append(ws.path)
+            modes.append(ws.pose_first)
+            theta = ws.command.copy() if ws.mode == "position" else theta + ws.command * DT
+    ref = [p == fast.PATH_REFERENCE for p in paths]
+    us_ref = [t for t, r in zip(times, ref, strict=True) if r]
+    us_fast = [t for t, r in zip(times, ref, strict=True) if not r]
+    return (
+        sum(ref) / len(ref),
+        sum(modes) / len(modes),
+        statistics.median(us_fast) * 1e6 if us_fast else math.nan,
+        statistics.median(us_ref) * 1e6 if us_ref else math.nan,
+    )
 
 
 def bench_reference(
@@ -378,6 +414,13 @@ def main() -> None:
     us = (time.perf_counter() - t0) / 200 * 1e6
     share = sum(p == fast.PATH_REFERENCE for p in paths) / len(paths)
     print(f"  steps on the reference (its tracking law): {100 * share:5.1f} %, {us:8.2f} µs each")
+
+    print("\npose first (issue 11): random reachable goals from mid-range, 60 Hz ideal arm:")
+    share, prio_share, us_fast, us_ref = pose_first_share(ctrl)
+    print(
+        f"  steps on the reference: {100 * share:5.1f} % (the pose-first QP: "
+        f"{100 * prio_share:5.1f} %); median µs: kernel {us_fast:8.2f}, reference {us_ref:8.2f}"
+    )
 
     print("\nwhere the fast step's time goes (µs per step):")
     call = dispatch_ns(ctrl) / 1000

@@ -160,7 +160,7 @@ def test_random_reachable_pose_goals_reach_the_pose_or_say_why(arm: str) -> None
         theta0 = _mid_range(robot)
         goal_theta = robot.random_configurations(1, rng)[0]
         goal = sm.ArmGoal(pose=robot.fk(goal_theta), p=rng.uniform(-1, 1, size=1))
-        state, theta, info = _run(ctrl, ctrl.start(theta0), goal, theta0, 3000)
+        _, theta, info = _run(ctrl, ctrl.start(theta0), goal, theta0, 3000)
         pose_ok = info.translation_error < 1e-4 and info.orientation_error < 1e-4
         reached += pose_ok
         p_reached += info.status == "reached"

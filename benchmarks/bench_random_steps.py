@@ -1,0 +1,51 @@
+"""Random single steps per arm (issue 11 §3): commands beyond a speed or position limit and
+NaN, counted over many random states near the limits and singularities toward random goals.
+
+    PYTHONPATH=src python benchmarks/bench_random_steps.py --steps 1000000          # fast path
+    PYTHONPATH=src python benchmarks/bench_random_steps.py --steps 10000 --reference
+
+Prints, per arm, the counts (all must be 0), the steps per second and the share of steps the
+fast path handed to the reference (its pose-first QP).  The situations and the checks are
+those of tests/test_random_steps.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+import selfmotion as sm
+from test_random_steps import ARMS, run_random_steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=1_000_000, help="steps per arm")
+    parser.add_argument("--reference", action="store_true", help="the reference Controller")
+    parser.add_argument("--arms", nargs="*", default=list(ARMS))
+    args = parser.parse_args()
+    for arm in args.arms:
+        robot = getattr(sm.models, arm)()
+        if args.reference:
+            controller: object = sm.Controller(robot)
+        else:
+            from selfmotion.fast import FastController
+
+            controller = FastController(robot)
+        start = time.perf_counter()
+        broken = run_random_steps(controller, robot, max(1, args.steps // 2), 2026)
+        elapsed = time.perf_counter() - start
+        steps = broken.pop("steps")
+        print(
+            f"{arm:10s} {'reference' if args.reference else 'fast':9s} {steps:8d} steps: "
+            f"NaN {broken['NaN']}, beyond speed {broken['speed']}, beyond position "
+            f"{broken['position']}  ({steps / elapsed:8.0f} steps/s)"
+        )
+
+
+if __name__ == "__main__":
+    main()
