@@ -23,8 +23,8 @@ e.g. the rates an acceleration limit allows — the hook for ``robot.acceleratio
 point's velocity and the rotation rate in units of their tolerances), so a level-1 step
 descends that merit; damped least squares on the row space of J as in the paper's E near
 singularities (λ_i² = σ₀² − σ_i² below σ₀ = ``singular_threshold`` · σ_max, so each damped
-direction gets the gain σ_i / σ₀² of :func:`~.law.resolved_rate_matrix`), μ = :data:`REGULARISATION` · σ_max² only
-to make the minimiser unique.  The objective depends on θ̇ only through its row-space part, so
+direction gets the gain σ_i / σ₀² of :func:`~.law.resolved_rate_matrix`), μ =
+:data:`REGULARISATION` · σ_max² only to make the minimiser unique.  The objective depends on θ̇ only through its row-space part, so
 the set of level-1 minimisers is {θ̇₁ + N z} ∩ box, N (n × k) the null basis of J.
 
 **Level 2, the null space.**  θ̇ = argmin ‖B θ̇ − ṗ‖² subject to lo ≤ θ̇ ≤ hi and
