@@ -25,7 +25,8 @@ descends that merit; damped least squares on the row space of J as in the paper'
 singularities (λ_i² = σ₀² − σ_i² below σ₀ = ``singular_threshold`` · σ_max, so each damped
 direction gets the gain σ_i / σ₀² of :func:`~.law.resolved_rate_matrix`), μ =
 :data:`REGULARISATION` · σ_max² only to make the minimiser unique.  The objective depends on
-θ̇ only through its row-space part, so the set of level-1 minimisers is {θ̇₁ + N z} ∩ box, N (n × k) the null basis of J.
+θ̇ only through its row-space part, so the set of level-1 minimisers is {θ̇₁ + N z} ∩ box,
+N (n × k) the null basis of J.
 
 **Level 2, the null space.**  θ̇ = argmin ‖B θ̇ − ṗ‖² subject to lo ≤ θ̇ ≤ hi and
 V_rᵀ θ̇ = V_rᵀ θ̇₁ (the level-1 minimisers), with ṗ = self_motion_gain · (p^G − p) / s (Eq. 65):
