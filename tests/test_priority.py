@@ -181,8 +181,9 @@ def test_random_reachable_pose_goals_reach_the_pose_or_say_why(arm: str) -> None
 @pytest.mark.parametrize("arm", ARMS)
 @pytest.mark.parametrize("path", ["circle", "line"])
 def test_circles_and_lines_at_constant_p_do_not_stall(arm: str, path: str) -> None:
-    """8 cm circles (24 goals) and 20 cm lines (10 goals), goals every 0.5 s, p^G = 0 held,
-    from well-conditioned starts: every goal pose reached to 1 mm before the next, the last
+    """8 cm circles (24 goals) and 20 cm lines toward the shoulder (10 goals), goals every
+    0.5 s, p^G = 0 held, from well-conditioned starts (3 of each per arm; more in
+    benchmarks/bench_priority.py): every goal pose reached to 1 mm before the next, the last
     to 1e-4 m / 1e-4 rad, and never "unreachable"."""
     robot = _robot(arm)
     ctrl = sm.Controller(robot)
@@ -192,6 +193,9 @@ def test_circles_and_lines_at_constant_p_do_not_stall(arm: str, path: str) -> No
         theta = _well_conditioned(robot, rng)
         T0 = robot.fk(theta)
         u = rng.normal(size=3)
+        if path == "line":
+            # Toward the shoulder (0.3 m above the base), 20 cm stay inside the workspace.
+            u = 0.5 * u / np.linalg.norm(u) - (T0[:3, 3] - [0.0, 0.0, 0.3])
         u /= np.linalg.norm(u)
         if path == "circle":
             w = np.cross(u, rng.normal(size=3))
@@ -215,3 +219,29 @@ def test_circles_and_lines_at_constant_p_do_not_stall(arm: str, path: str) -> No
                 worst = max(worst, info.translation_error)
     print(f"{arm} {path}: worst intermediate error {worst:.2e} m")
     assert worst < 1e-3
+
+
+# ------------------------------------------------------------------------------ branch jumps
+def test_a_joint_jump_no_command_explains_is_reported_on_both_paths() -> None:
+    """θ moving by more than speed limit × the longest look-ahead between two steps (a
+    collision, a servo fault) is reported: branch_kept false with the joints named in
+    branch_detail, on the reference and on FastController alike; ordinary steps are not."""
+    robot = _robot("panda")
+    theta = np.array([-1.2, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    goal = sm.ArmGoal(pose=robot.fk(theta), p=[0.0])
+    controllers = [sm.Controller(robot)]
+    try:
+        from selfmotion.fast import FastController
+
+        controllers.append(FastController(robot))
+    except ImportError:  # pragma: no cover - numba is in CI
+        pass
+    for ctrl in controllers:
+        state = ctrl.start(theta)
+        _, state, info = ctrl.step(state, goal, theta + 1e-3, 1 / 60)
+        assert info.branch_kept
+        jumped = theta.copy()
+        jumped[0] += 2.5  # > 2.175 rad/s × 1 s
+        _, state, info = ctrl.step(state, goal, jumped, 1 / 60)
+        print(type(ctrl).__name__, info.branch_kept, info.branch_detail)
+        assert not info.branch_kept and "joints [1]" in info.branch_detail

@@ -111,6 +111,7 @@ from .priority import (
 from .progress import (
     goal_error,
     goal_key,
+    joint_jump,
     p_deviation,
     pose_error,
     pose_errors,
@@ -185,6 +186,9 @@ class Controller:
             raise InvalidInputError(f"theta: expected shape ({robot.n},), got {th.shape}")
         # ---- tracker: T, J, null space, B aligned to C, q, p, re-anchoring (Eqs. 26–30, 37)
         tracker = state.tracker.update(th)
+        jump = joint_jump(state.tracker.theta, th, bounds.speed, dt, opts)
+        if jump and tracker.chain.branch_kept:
+            tracker = tracker.with_branch_lost(jump)
         # ---- idle: no goal
         if goal is None:
             return idle_step(state, tracker)

@@ -91,6 +91,31 @@ def p_deviation(status: StatusName, p_error: FloatArray, prio: Any) -> float:
     return float(np.max(np.abs(p_error)))
 
 
+def joint_jump(
+    theta_prev: FloatArray,
+    theta: FloatArray,
+    speed: FloatArray,
+    dt: float,
+    options: ControllerOptions,
+) -> str:
+    """Why θ's change since the last step is not explained by any command ("" when it is):
+    no command moves joint i by more than θ̇_max,i · h over a step, h = max(dt,
+    ``command_hold_s``, 1/gain) the longest look-ahead a command covers (a position command
+    reaches θ + θ̇/gain).  A larger change — a collision, a servo fault, a measurement glitch —
+    can leave the self-motion manifold's branch (``branch_kept`` false from then on,
+    :mod:`selfmotion.coordinates`)."""
+    h = max(dt, options.command_hold_s, 1.0 / options.gain)
+    moved = np.abs(theta - theta_prev)
+    over = np.flatnonzero(moved > speed * h * (1.0 + 1e-9) + 1e-12)
+    if not over.size:
+        return ""
+    return (
+        f"joints {[int(i) + 1 for i in over]} moved by up to {float(np.max(moved[over])):.3g} "
+        f"rad in one step, more than any command allows (speed limit × {h:.3g} s): the arm "
+        "may have jumped to another branch"
+    )
+
+
 def goal_key(T_goal: FloatArray, p_goal: FloatArray, pose_phase: bool = False) -> bytes:
     """The goal's identity for the stall rule: T^G and p^G bit for bit, and the phase (true in
     the pose-first mode while the pose is not reached: progress is then counted on the pose
@@ -141,6 +166,7 @@ __all__ = [
     "PROGRESS_FACTOR",
     "goal_error",
     "goal_key",
+    "joint_jump",
     "p_deviation",
     "pose_error",
     "pose_errors",

@@ -66,6 +66,7 @@ from ..control import (
 )
 from ..control.law import damped_detail
 from ..control.limits import resolve_with_limits
+from ..control.progress import joint_jump
 from ..control.state import check_state
 from ..errors import InvalidInputError
 from ..kinematics import Chain
@@ -149,12 +150,16 @@ class FastController:
             or state.pose_first
             or (isinstance(goal, ArmGoal) and goal.moving)
         ):
-            # Anchors below the active one (the reference unwinds them, coordinates.py) or a
-            # goal with feed-forward (the reference's tracking law): the reference steps.
+            # Anchors below the active one (the reference unwinds them, coordinates.py), the
+            # pose-first mode (priority.py) or a goal with feed-forward (the reference's
+            # tracking law): the reference steps.
             return ref.step(state, goal, theta, dt)
         # The reference's joint check (the same errors, the same accepted values).
         th = np.ascontiguousarray(self.robot.check_joints(theta))
-        if th.ndim != 1:
+        if th.ndim != 1 or (
+            state.tracker.chain.branch_kept
+            and joint_jump(state.theta, th, ref.bounds.speed, dt, ref.options)
+        ):
             return ref.step(state, goal, theta, dt)
         cs = self.compiled
         at = cs.at
@@ -214,7 +219,12 @@ class FastController:
         Returns the status code (:data:`STATUS_NAMES`); the command is ``arrays.command`` in
         ``arrays.mode``.  Same results as ``Controller.step`` on ``arrays.to_state()``.
         """
-        if arrays.chain.passed or arrays.goal_moving or arrays.pose_first:
+        if (
+            arrays.chain.passed
+            or arrays.goal_moving
+            or arrays.pose_first
+            or self._jumped(arrays, theta, dt)
+        ):
             return self._complete(arrays, self.compiled.kernels.OUTSIDE, theta, dt)
         hold = self._hold
         # The state before the step: a PRIORITY step is the reference's from there.
@@ -231,6 +241,24 @@ class FastController:
             self._note_damping(arrays)
             return code
         return self._complete(arrays, code, theta, dt)
+
+    def _jumped(self, arrays: StepArrays, theta: Any, dt: Any) -> bool:
+        """θ moved more since the last step than any command allows (``progress.joint_jump``):
+        the reference step reports the branch lost."""
+        if not arrays.chain.branch_kept:
+            return False
+        try:
+            prev = arrays.state[self.compiled.slot(self.compiled.kernels.S_THETA)]
+            moved = np.abs(np.asarray(theta, dtype=float) - prev)
+            return bool(np.any(moved > self._jump_bound(float(dt))))
+        except (TypeError, ValueError):
+            return False
+
+    def _jump_bound(self, dt: float) -> FloatArray:
+        opts = self.options
+        h = max(dt, opts.command_hold_s, 1.0 / opts.gain)
+        bound: FloatArray = self.reference.bounds.speed * h * (1.0 + 1e-9) + 1e-12
+        return bound
 
     def _note_damping(self, arrays: StepArrays) -> None:
         """A damped kernel step costs the branch guarantee, as in ``Controller.step``."""
