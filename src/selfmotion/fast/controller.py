@@ -249,7 +249,7 @@ class FastController:
             return False
         try:
             prev = arrays.state[self.compiled.slot(self.compiled.kernels.S_THETA)]
-            moved = np.abs(np.asarray(theta, dtype=float) - prev)
+            moved = np.abs(np.asarray(theta, dtype=np.float64) - prev)
             return bool(np.any(moved > self._jump_bound(float(dt))))
         except (TypeError, ValueError):
             return False
