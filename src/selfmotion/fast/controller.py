@@ -249,8 +249,9 @@ class FastController:
             return False
         try:
             prev = arrays.state[self.compiled.slot(self.compiled.kernels.S_THETA)]
-            moved = np.abs(np.asarray(theta, dtype=np.float64) - prev)
-            return bool(np.any(moved > self._jump_bound(float(dt))))
+            with np.errstate(invalid="ignore", over="ignore"):
+                moved = np.abs(np.asarray(theta, dtype=np.float64) - prev)
+                return bool(np.any(moved > self._jump_bound(float(dt))))
         except (TypeError, ValueError):
             return False
 
