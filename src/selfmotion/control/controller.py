@@ -35,7 +35,9 @@ jumps back and forth across the fold at full speed.  There E uses the damped gai
 0 at σ_i = 0); exactly dropped directions (σ_i ≤ ``rank_rtol`` · σ_max) are those of the
 truncated J⁺.
 
-**Descent check.**  With Φ = |Q|² + |p^G − p|² (the p term only when ``self_motion_gain`` > 0),
+**Descent check.**  With Φ = (|Δd|/tol_d)² + (|Δφ|/tol_φ)² + |p^G − p|²/tol_p² (the errors in
+units of their tolerances, the p term only when ``self_motion_gain`` > 0;
+:mod:`~selfmotion.control.descent`),
 E Q + F q̇ is a descent direction of Φ to first order where dQ ≈ −J dθ and C ≈ B (J E ⪰ 0,
 B F = I), so on the way to a reachable goal the step θ + θ̇ h (h the look-ahead) lowers Φ.
 Where the linearisation fails (a fold of the workspace boundary, a joint limit) the step is
@@ -53,9 +55,9 @@ interface latches late and holds for a period.  The tracker, the errors and the 
 those of the measured θ.
 
 **Status.**  ``reached`` (all tolerances met), ``moving``, ``joint_limit``, ``singular`` (J has
-lost rank or is damped: the task directions it cannot produce are dropped or slowed) and
-``unreachable`` (no 1 % improvement of the goal error for ``stall_steps`` steps; ``detail``
-says why).  Once a goal is unreachable the command is "stop": the arm rests where it came
+lost rank or is damped: the task directions it cannot produce are dropped or slowed),
+``p_yielded`` (the pose reached, p as close as the limits allow) and ``unreachable`` (no 1 %
+improvement of the goal error for ``stall_steps`` steps; ``detail`` says why).  Once a goal is unreachable the command is "stop": the arm rests where it came
 closest rather than hunt around the closest point (with the host interface's latency it
 would).  With ``self_motion_gain = 0`` (Whitney's J⁺) p is not controlled and its error does
 not enter the status.
@@ -77,8 +79,23 @@ progress    :func:`~.progress.pose_errors`,                 errors, the stall ru
             :func:`~.progress.track_progress`
 status      :func:`~selfmotion.control.finish.step_status`  reached, moving, ..., unreachable
 descent     :func:`~.descent.descent_fraction`              the line search on Φ
+priority    :func:`~.priority.needs_priority`,              where the paper's step stalls or a
+            :func:`~.priority.pose_first_rates`             limit is in the way: the pose
+                                                            first, p yields (a bounded QP),
+                                                            status and descent again
 command     :func:`~.finish.joint_command`                  the joint command
 ==========  ==============================================  ===================================
+
+**Pose first.**  Where the paper's step stalls (its line search cuts it, or no progress for a
+third of ``stall_steps``) or a limit is in the way (a joint stopped at a position limit, or,
+far from the pose, driven into the last tenth of its range), the step becomes pose-first for
+the rest of that goal (:mod:`selfmotion.control.priority`): the pose by a bounded least squares
+within the speed and position limits, p (or, where the pose is stuck, the joint range or the
+manipulability) in its null space; the descent check then judges the pose alone and the stall
+rule follows the pose error until the pose is reached.  ``p_yielded``: the pose is reached, p
+is as close as the limits allow (``StepInfo.p_yield``, ``p_deviation``).  A θ change no
+command explains (more than the speed limit × max(dt, ``command_hold_s``, 1/gain)) is reported
+as a possible branch jump (``branch_kept`` false, :func:`~.progress.joint_jump`).
 """
 
 from __future__ import annotations

@@ -29,6 +29,8 @@ progress    ``progress.track_progress`` (the stall rule)       ``_track_progress
 status      ``finish.step_status``                             ``_status``
 descent     ``descent.merit``                                  ``_merit``
 descent     ``descent.descent_fraction``                       ``_descent_fraction``
+priority    ``priority.needs_priority`` (the hand-over)        ``_needs_priority``; the
+            ``priority.pose_first_rates`` (the QP)             reference runs those steps
 command     ``finish.joint_command``                           ``_command``
 ==========  =================================================  ==============================
 
