@@ -54,13 +54,13 @@ limits): where the arm will be while the host interface executes the command, wh
 interface latches late and holds for a period.  The tracker, the errors and the status stay
 those of the measured θ.
 
-**Status.**  ``reached`` (all tolerances met), ``moving``, ``joint_limit``, ``singular`` (J has
+**Status.** ``reached`` (all tolerances met), ``moving``, ``joint_limit``, ``singular`` (J has
 lost rank or is damped: the task directions it cannot produce are dropped or slowed),
 ``p_yielded`` (the pose reached, p as close as the limits allow) and ``unreachable`` (no 1 %
-improvement of the goal error for ``stall_steps`` steps; ``detail`` says why).  Once a goal is unreachable the command is "stop": the arm rests where it came
-closest rather than hunt around the closest point (with the host interface's latency it
-would).  With ``self_motion_gain = 0`` (Whitney's J⁺) p is not controlled and its error does
-not enter the status.
+improvement of the goal error for ``stall_steps`` steps; ``detail`` says why). Once a goal is
+unreachable the command is "stop": the arm rests where it came closest rather than hunt around
+the closest point (with the host interface's latency it would). With ``self_motion_gain = 0``
+(Whitney's J⁺) p is not controlled and its error does not enter the status.
 
 **Stages.**  :meth:`Controller.step` runs these pure functions in order, each a module of its
 own; the fast kernel (``selfmotion.fast``) has a section of the same name for each, in the
