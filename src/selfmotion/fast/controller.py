@@ -249,6 +249,8 @@ class FastController:
             return False
         try:
             prev = arrays.state[self.compiled.slot(self.compiled.kernels.S_THETA)]
+            if np.iscomplexobj(theta):
+                return False  # the kernel's joint check refuses it
             with np.errstate(invalid="ignore", over="ignore"):
                 moved = np.abs(np.asarray(theta, dtype=np.float64) - prev)
                 return bool(np.any(moved > self._jump_bound(float(dt))))
