@@ -153,11 +153,11 @@ def pose_first_share(
         theta = mid.copy()
         for _ in range(steps):
             start = time.perf_counter()
-            ctrl.step_arrays(ws, theta, DT)
+            ctrl.step_arrays(ws, theta, 1 / 60)
             times.append(time.perf_counter() - start)
             paths.append(ws.path)
             modes.append(ws.pose_first)
-            theta = ws.command.copy() if ws.mode == "position" else theta + ws.command * DT
+            theta = ws.command.copy() if ws.mode == "position" else theta + ws.command / 60
     ref = [p == fast.PATH_REFERENCE for p in paths]
     us_ref = [t for t, r in zip(times, ref, strict=True) if r]
     us_fast = [t for t, r in zip(times, ref, strict=True) if not r]
