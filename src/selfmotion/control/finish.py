@@ -90,7 +90,7 @@ def joint_command(
         step = theta_dot * horizon
         s = 1.0
         if chord is not None:
-            step, s = position_target(theta, step, chord)
+            step, s = position_target(theta, step, chord, bounds.speed * horizon)
         target = np.clip(theta + step, bounds.lower, bounds.upper)
         if s < 1.0:
             theta_dot = (target - theta) / horizon
@@ -166,7 +166,7 @@ def hand_error_sizes(kind: str, r: FloatArray, d: FloatArray) -> tuple[float, fl
 
 
 def position_target(
-    theta: FloatArray, step: FloatArray, chord: PositionChord
+    theta: FloatArray, step: FloatArray, chord: PositionChord, max_step: FloatArray
 ) -> tuple[FloatArray, float]:
     """A position step Δθ' whose straight joint-space chord keeps the hand within the
     tolerances of its linearised path, and the fraction s it kept of ``step`` (Sec. 3: the
@@ -179,7 +179,9 @@ def position_target(
     is about 4 τ and at the chord's middle about τ, and one Newton step on K = [J; C]
     (Eqs. 17, 25; E of Eq. 38) puts the end on the linearised path: Δθ' = s Δθ + E r_s, r_s the
     second-order error at θ + s Δθ (C E ≈ 0, so p(θ + Δθ') = p + s C Δθ to second order), and
-    the chord's middle within about τ / 4 of it.
+    the chord's middle within about τ / 4 of it.  Where that Newton step would take a joint
+    beyond ``max_step`` (n,) [rad] (its speed limit × the look-ahead h), Δθ' is scaled by one
+    factor, direction kept, so a position command never asks for more than the speed limits.
     """
     kind = chord.robot.task.kind
     r, T1 = second_order_error(theta, step, chord)
@@ -198,7 +200,11 @@ def position_target(
     step = s * step
     r, _ = second_order_error(theta, step, chord)
     E, _ = resolved_rate_matrix(chord.null, chord.singular_threshold)
-    return step + E @ r, s
+    step = step + E @ r
+    over = float(np.max(np.abs(step) / max_step))
+    if over > 1.0:
+        step = step / over
+    return step, s
 
 
 def idle_step(

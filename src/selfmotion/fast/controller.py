@@ -348,9 +348,11 @@ class FastController:
             opts.position_tolerance,
             opts.orientation_tolerance,
         )
-        step, s = position_target(th, out[sl(k.O_THETA_DOT)] * horizon, chord)
+        bounds = self.reference.bounds
+        step, s = position_target(
+            th, out[sl(k.O_THETA_DOT)] * horizon, chord, bounds.speed * horizon
+        )
         if s < 1.0:
-            bounds = self.reference.bounds
             target = np.clip(th + step, bounds.lower, bounds.upper)
             out[sl(k.O_VALUES)] = target
             out[sl(k.O_THETA_DOT)] = (target - th) / horizon
