@@ -48,7 +48,9 @@ jumps back and forth across the fold at full speed.  There E uses the damped gai
 0 at σ_i = 0); exactly dropped directions (σ_i ≤ ``rank_rtol`` · σ_max) are those of the
 truncated J⁺.
 
-**Descent check.**  With Φ = |Q|² + |p^G − p|² (the p term only when ``self_motion_gain`` > 0),
+**Descent check.**  With Φ = (|Δd|/tol_d)² + (|Δφ|/tol_φ)² + |p^G − p|²/tol_p² (the errors in
+units of their tolerances, the p term only when ``self_motion_gain`` > 0;
+:mod:`~selfmotion.control.descent`),
 E Q + F q̇ is a descent direction of Φ to first order where dQ ≈ −J dθ and C ≈ B (J E ⪰ 0,
 B F = I), so on the way to a reachable goal the step θ + θ̇ h (h the look-ahead) lowers Φ.
 Where the linearisation fails (a fold of the workspace boundary, a joint limit) the step is
@@ -69,13 +71,13 @@ a position command is a target, taken from the measured θ (one taken from θ̂ 
 on, and the lead grows with the speed it causes).  The tracker, the errors and the status
 stay those of the measured θ.
 
-**Status.**  ``reached`` (all tolerances met), ``moving``, ``joint_limit``, ``singular`` (J has
-lost rank or is damped: the task directions it cannot produce are dropped or slowed) and
-``unreachable`` (no 1 % improvement of the goal error for ``stall_steps`` steps; ``detail``
-says why).  Once a goal is unreachable the command is "stop": the arm rests where it came
-closest rather than hunt around the closest point (with the host interface's latency it
-would).  With ``self_motion_gain = 0`` (Whitney's J⁺) p is not controlled and its error does
-not enter the status.
+**Status.** ``reached`` (all tolerances met), ``moving``, ``joint_limit``, ``singular`` (J has
+lost rank or is damped: the task directions it cannot produce are dropped or slowed),
+``p_yielded`` (the pose reached, p as close as the limits allow) and ``unreachable`` (no 1 %
+improvement of the goal error for ``stall_steps`` steps; ``detail`` says why). Once a goal is
+unreachable the command is "stop": the arm rests where it came closest rather than hunt around
+the closest point (with the host interface's latency it would). With ``self_motion_gain = 0``
+(Whitney's J⁺) p is not controlled and its error does not enter the status.
 
 **Stages.**  :meth:`Controller.step` runs these pure functions in order, each a module of its
 own; the fast kernel (``selfmotion.fast``) has a section of the same name for each, in the
@@ -94,10 +96,25 @@ progress    :func:`~.progress.pose_errors`,                 errors, the stall ru
             :func:`~.progress.track_progress`
 status      :func:`~selfmotion.control.finish.step_status`  reached, moving, ..., unreachable
 descent     :func:`~.descent.descent_fraction`              the line search on Φ
+priority    :func:`~.priority.needs_priority`,              where the paper's step stalls or a
+            :func:`~.priority.pose_first_rates`             limit is in the way: the pose
+                                                            first, p yields (a bounded QP),
+                                                            status and descent again
 accel.      :func:`~.limits.limit_acceleration`             |θ̇ − θ̇_prev| ≤ a dt (velocity mode)
 command     :func:`~.finish.joint_command`                  the joint command (position steps
                                                             bounded by their chord)
 ==========  ==============================================  ===================================
+
+**Pose first.**  Where the paper's step stalls (its line search cuts it, or no progress for a
+third of ``stall_steps``) or a limit is in the way (a joint stopped at a position limit, or,
+far from the pose, driven into the last tenth of its range), the step becomes pose-first for
+the rest of that goal (:mod:`selfmotion.control.priority`): the pose by a bounded least squares
+within the speed and position limits, p (or, where the pose is stuck, the joint range or the
+manipulability) in its null space; the descent check then judges the pose alone and the stall
+rule follows the pose error until the pose is reached.  ``p_yielded``: the pose is reached, p
+is as close as the limits allow (``StepInfo.p_yield``, ``p_deviation``).  A θ change no
+command explains (more than the speed limit × max(dt, ``command_hold_s``, 1/gain)) is reported
+as a possible branch jump (``branch_kept`` false, :func:`~.progress.joint_jump`).
 """
 
 from __future__ import annotations
@@ -108,17 +125,37 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import as_finite_array, is_number
+from .._validate import FloatArray, as_finite_array, is_number
 from ..coordinates import SelfMotionTracker
 from ..errors import InvalidGoalError, InvalidInputError, OptionsError
 from ..kinematics import Chain
 from .codes import StatusName
 from .descent import descent_fraction
 from .finish import PositionChord, idle_step, joint_command, step_status
-from .law import control_law, damped_detail
+from .law import Law, control_law, damped_detail
 from .limits import JointBounds, limit_acceleration, measured_rate, resolve_with_limits
 from .options import ControllerOptions
-from .progress import goal_error, goal_key, pose_errors, track_progress
+from .priority import (
+    PriorityStep,
+    entering_limit_zone,
+    may_escape,
+    needs_priority,
+    pose_first_rates,
+    pose_weight,
+    rate_box,
+)
+from .progress import (
+    goal_error,
+    goal_key,
+    joint_jump,
+    p_deviation,
+    pose_error,
+    pose_errors,
+    progress_error,
+    same_goal,
+    track_progress,
+    yield_status,
+)
 from .records import ArmGoal, JointCommand
 from .state import ControllerState, StepInfo, check_state, tracker_facts
 
@@ -185,6 +222,9 @@ class Controller:
             raise InvalidInputError(f"theta: expected shape ({robot.n},), got {th.shape}")
         # ---- tracker: T, J, null space, B aligned to C, q, p, re-anchoring (Eqs. 26–30, 37)
         tracker = state.tracker.update(th)
+        jump = joint_jump(state.tracker.theta, th, bounds.speed, dt, opts)
+        if jump and tracker.chain.branch_kept:
+            tracker = tracker.with_branch_lost(jump)
         # ---- idle: no goal
         if goal is None:
             return idle_step(state, tracker, dt)
@@ -233,31 +273,50 @@ class Controller:
         # ---- progress: pose and p errors, the stall rule (independent of θ̇)
         trans_err, rot_err = pose_errors(T_goal, tracker.T, Q, robot.task)
         err = goal_error(trans_err, rot_err, dp, opts)
-        key = goal_key(T_goal, goal.p)
+        pose_err = pose_error(trans_err, rot_err, opts)
+        was_pose_first = state.pose_first and same_goal(goal_key(T_goal, goal.p), state.goal_key)
+        key = goal_key(T_goal, goal.p, was_pose_first and pose_err > 1.0)
         best, stale = track_progress(
-            key, err, state.goal_key, state.best_error, state.steps_without_progress
+            key,
+            progress_error(err, trans_err, rot_err, opts, was_pose_first),
+            state.goal_key,
+            state.best_error,
+            state.steps_without_progress,
         )
         # ---- status: reached, unreachable, joint_limit, singular or moving
         status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
+        status, detail = yield_status(status, detail, pose_err, dp, "")
         # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
         fraction = 1.0
+        prio = None
+        pose_first = was_pose_first
+        escape_steps = state.escape_steps if pose_first else 0
         if status not in ("reached", "unreachable") and not law.tracking:
-            fraction = descent_fraction(
-                base,
-                theta_dot * horizon,
-                T_goal,
-                goal.p,
-                at_base,
-                Q_base,
-                dp_base,
-                opts.self_motion_gain,
-            )
+            if not pose_first and status != "p_yielded":
+                fraction = descent_fraction(
+                    base, theta_dot * horizon, T_goal, goal.p, at_base, Q_base, dp_base, opts
+                )
+            entering = entering_limit_zone(th, theta_dot, bounds.lower, bounds.upper)
+            if pose_first or needs_priority(
+                fraction, stale, opts.stall_steps, limited, pose_err, entering, law.damped
+            ):
+                pose_first = True
+                # ---- priority: the paper's step stalls; the pose first, p yields (priority.py)
+                escape = may_escape(stale, opts.stall_steps, escape_steps)
+                prio, limited = self._pose_first(th, tracker, law, pose_err, dt, escape, state.rate)
+                escape_steps += prio.null_task not in ("p", "")
+                theta_dot = prio.theta_dot
+                status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
+                status, detail = yield_status(status, detail, pose_err, dp, prio.p_yield)
+                fraction = descent_fraction(
+                    th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts, with_p=False
+                )
             theta_dot = fraction * theta_dot
         # ---- acceleration: a velocity command changes by at most a dt per joint
         accel = 1.0
         if law.mode == "velocity" and status != "unreachable":
             null_part = None
-            if not limited:
+            if not limited and prio is None:
                 # The share time-scaled: all but the task correction gain E Q (the self-motion,
                 # and a moving setpoint's feed-forward).
                 speed_scale = max(1.0, float(np.max(np.abs(law.first) / bounds.speed)))
@@ -285,6 +344,8 @@ class Controller:
                 if mode == "velocity"
                 else measured_rate(th, state.tracker.theta, dt, bounds.speed)
             ),
+            pose_first=pose_first,
+            escape_steps=escape_steps,
         )
         info = StepInfo(
             **tracker_facts(tracker),
@@ -303,8 +364,60 @@ class Controller:
             step_fraction=fraction,
             chord_fraction=chord_fraction,
             acceleration_scale=accel,
+            null_task=prio.null_task if prio is not None else "",
+            p_yield=prio.p_yield if prio is not None else "",
+            p_deviation=p_deviation(status, dp, prio),
         )
         return command, new_state, info
+
+    def _pose_first(
+        self,
+        theta: FloatArray,
+        tracker: SelfMotionTracker,
+        law: Law,
+        pose_err: float,
+        dt: float,
+        escape: bool,
+        last_rate: FloatArray,
+    ) -> tuple[PriorityStep, tuple[int, ...]]:
+        """The priority stage's rate (:func:`~.priority.pose_first_rates`) and the joints held
+        at a position limit by its box; a velocity step's box also keeps
+        |θ̇ − θ̇_prev| ≤ a dt (the acceleration stage's bound, ``last_rate`` θ̇_prev [rad/s])."""
+        opts = self.options
+        bounds = self.bounds
+        h = law.horizon
+        box = None
+        if law.mode == "velocity":
+            budget = bounds.acceleration * dt
+            box = (last_rate - budget, last_rate + budget)
+        lo, hi = rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h, box)
+        B = tracker.F[:, : tracker.k0].T
+        prio = pose_first_rates(
+            self.robot,
+            theta,
+            tracker.J,
+            tracker.null,
+            B,
+            law.task_rate / law.scale,
+            B @ law.null_motion / law.scale,
+            lo,
+            hi,
+            opts.singular_threshold,
+            opts.self_motion_gain > 0.0,
+            pose_err,
+            min(1.0, max(dt, opts.command_hold_s) / h),
+            escape,
+            pose_weight(
+                self.robot.task.kind,
+                tracker.T,
+                opts.position_tolerance,
+                opts.orientation_tolerance,
+            ),
+        )
+        reach = theta + prio.theta_dot * h
+        at_limit = (reach >= bounds.upper - 1e-9) | (reach <= bounds.lower + 1e-9)
+        limited = tuple(i for i in prio.bound_joints if at_limit[i])
+        return prio, limited
 
 
 __all__ = ["Controller", "ControllerOptions", "ControllerState", "Status", "StepInfo"]

@@ -68,6 +68,7 @@ from ..control.codes import ModeCode
 from ..control.finish import PositionChord, position_target
 from ..control.law import damped_detail
 from ..control.limits import resolve_with_limits
+from ..control.progress import joint_jump
 from ..control.state import check_state
 from ..errors import InvalidInputError
 from ..kinematics import Chain
@@ -150,16 +151,22 @@ class FastController:
         if type(dt) not in (float, np.float64) or not (0.0 < dt < math.inf):
             return ref.step(state, goal, theta, dt)
         check_state(state, self.robot, self.options)
-        if state.tracker.chain.passed or (
-            isinstance(goal, ArmGoal) and (goal.moving or self._predicts)
+        if (
+            state.tracker.chain.passed
+            or state.pose_first
+            or (isinstance(goal, ArmGoal) and (goal.moving or self._predicts))
         ):
-            # Anchors below the active one (the reference unwinds them, coordinates.py), a
-            # goal with feed-forward (the reference's tracking law) or a law evaluated at the
-            # predicted θ̂ (prediction_s > 0): the reference steps.
+            # Anchors below the active one (the reference unwinds them, coordinates.py), the
+            # pose-first mode (priority.py), a goal with feed-forward (the reference's
+            # tracking law) or a law evaluated at the predicted θ̂ (prediction_s > 0): the
+            # reference steps.
             return ref.step(state, goal, theta, dt)
         # The reference's joint check (the same errors, the same accepted values).
         th = np.ascontiguousarray(self.robot.check_joints(theta))
-        if th.ndim != 1:
+        if th.ndim != 1 or (
+            state.tracker.chain.branch_kept
+            and joint_jump(state.theta, th, ref.bounds.speed, dt, ref.options)
+        ):
             return ref.step(state, goal, theta, dt)
         cs = self.compiled
         at = cs.at
@@ -186,11 +193,13 @@ class FastController:
         buffer[at[k.O_DT]] = dt
         dt_k = float(dt)
         code = self._kernel(cs.model, buffer, th, self._hold if dt_k < self._hold else dt_k)
-        if code == k.OUTSIDE or code == k.BAD_THETA or code == k.BAD_DT:
+        if code == k.OUTSIDE or code == k.BAD_THETA or code == k.BAD_DT or code == k.PRIORITY:
             return ref.step(state, goal, theta, dt)
         limited: tuple[int, ...] = ()
         if code == k.LIMITS_BIND:
-            limited = self._resolve_limits(buffer, th)
+            limited, code = self._resolve_limits(buffer, th)
+            if code == k.PRIORITY:
+                return ref.step(state, goal, theta, dt)
         chord = self._chord(buffer, th)
         result = buffer_to_objects(cs, state, goal, th, buffer, limited, float(dt))
         if chord < 1.0:
@@ -211,6 +220,8 @@ class FastController:
         ws = StepArrays(self.compiled)
         state_to_buffer(self.compiled, state, ws.state)
         ws.chain = state.tracker.chain
+        ws.pose_first = state.pose_first
+        ws.escape_steps = state.escape_steps
         return ws
 
     def step_arrays(self, arrays: StepArrays, theta: FloatArray, dt: float) -> int:
@@ -219,9 +230,17 @@ class FastController:
         Returns the status code (:data:`STATUS_NAMES`); the command is ``arrays.command`` in
         ``arrays.mode``.  Same results as ``Controller.step`` on ``arrays.to_state()``.
         """
-        if arrays.chain.passed or arrays.goal_moving or (self._predicts and arrays.goal_active):
+        if (
+            arrays.chain.passed
+            or arrays.goal_moving
+            or arrays.pose_first
+            or (self._predicts and arrays.goal_active)
+            or self._jumped(arrays, theta, dt)
+        ):
             return self._complete(arrays, self.compiled.kernels.OUTSIDE, theta, dt)
         hold = self._hold
+        # The state before the step: a PRIORITY step is the reference's from there.
+        np.copyto(arrays.saved_state, arrays.state)
         arrays.out[self._i_dt] = dt
         try:
             code: int = self._kernel(
@@ -236,6 +255,27 @@ class FastController:
             arrays.chord_fraction = self._chord(arrays.buffer, theta)
             return code
         return self._complete(arrays, code, theta, dt)
+
+    def _jumped(self, arrays: StepArrays, theta: Any, dt: Any) -> bool:
+        """θ moved more since the last step than any command allows (``progress.joint_jump``):
+        the reference step reports the branch lost."""
+        if not arrays.chain.branch_kept:
+            return False
+        try:
+            prev = arrays.state[self.compiled.slot(self.compiled.kernels.S_THETA)]
+            if np.iscomplexobj(theta):
+                return False  # the kernel's joint check refuses it
+            with np.errstate(invalid="ignore", over="ignore"):
+                moved = np.abs(np.asarray(theta, dtype=np.float64) - prev)
+                return bool(np.any(moved > self._jump_bound(float(dt))))
+        except (TypeError, ValueError):
+            return False
+
+    def _jump_bound(self, dt: float) -> FloatArray:
+        opts = self.options
+        h = max(dt, opts.command_hold_s, 1.0 / opts.gain)
+        bound: FloatArray = self.reference.bounds.speed * h * (1.0 + 1e-9) + 1e-12
+        return bound
 
     def _note_damping(self, arrays: StepArrays) -> None:
         """A damped kernel step costs the branch guarantee, as in ``Controller.step``."""
@@ -259,15 +299,25 @@ class FastController:
             self._coerce(theta, dt)
             raise InvalidInputError(f"theta: expected a finite ({self.robot.n},) vector")
         if code == k.LIMITS_BIND:
-            self._resolve_limits(arrays.buffer, theta)
-            self._note_damping(arrays)
-            arrays.chord_fraction = self._chord(arrays.buffer, theta)
-            return arrays.status_code
-        # OUTSIDE: the reference step on the equivalent reference state.
-        state = buffer_to_state(self.compiled, arrays.state, arrays.chain)
+            _, code = self._resolve_limits(arrays.buffer, theta)
+            if code != k.PRIORITY:
+                self._note_damping(arrays)
+                arrays.chord_fraction = self._chord(arrays.buffer, theta)
+                return arrays.status_code
+        if code == k.PRIORITY:
+            np.copyto(arrays.state, arrays.saved_state)
+        # OUTSIDE or PRIORITY: the reference step on the equivalent reference state.
+        state = replace(
+            buffer_to_state(self.compiled, arrays.state, arrays.chain),
+            pose_first=arrays.pose_first,
+            escape_steps=arrays.escape_steps,
+        )
         command, new_state, info = self.reference.step(state, arrays.goal_object, theta, dt)
         state_to_buffer(self.compiled, new_state, arrays.state)
         arrays.chain = new_state.tracker.chain
+        arrays.pose_first = new_state.pose_first
+        arrays.escape_steps = new_state.escape_steps
+        arrays.reference_steps += 1
         reference_to_out(self.compiled, command, new_state, info, arrays.out)
         arrays.reference_detail = info.detail
         arrays.chord_fraction = info.chord_fraction
@@ -298,17 +348,20 @@ class FastController:
             opts.position_tolerance,
             opts.orientation_tolerance,
         )
-        step, s = position_target(th, out[sl(k.O_THETA_DOT)] * horizon, chord)
+        bounds = self.reference.bounds
+        step, s = position_target(
+            th, out[sl(k.O_THETA_DOT)] * horizon, chord, bounds.speed * horizon
+        )
         if s < 1.0:
-            bounds = self.reference.bounds
             target = np.clip(th + step, bounds.lower, bounds.upper)
             out[sl(k.O_VALUES)] = target
             out[sl(k.O_THETA_DOT)] = (target - th) / horizon
         return s
 
-    def _resolve_limits(self, buffer: FloatArray, th: FloatArray) -> tuple[int, ...]:
+    def _resolve_limits(self, buffer: FloatArray, th: FloatArray) -> tuple[tuple[int, ...], int]:
         """The limits stage's re-solve (the reference's ``resolve_with_limits``) on the
-        kernel's θ̇, then the kernel's finish (status, descent, command)."""
+        kernel's θ̇, then the kernel's finish (status, descent, command): the locked joints
+        and the finish's code (PRIORITY: the reference runs the step)."""
         cs = self.compiled
         k = cs.kernels
         out = cs.parts(buffer)[2]
@@ -334,8 +387,8 @@ class FastController:
         mask = out[sl(k.O_LIMITED)]
         mask[:] = 0.0
         mask[list(limited)] = 1.0
-        self._finish(cs.model, buffer, th)
-        return limited
+        code = int(self._finish(cs.model, buffer, th))
+        return limited, code
 
 
 def _exercise_step() -> None:
