@@ -307,10 +307,11 @@ def check_random_p_cycles(arm: str, cycles: list[PCycle]) -> None:
 
 @pytest.mark.parametrize("arm", CYCLE_ARMS)
 def test_random_p_cycles_return_the_joints(arm: str) -> None:
-    """40 random starts per arm (inside the limits by 0.1 rad), p 0 → 2 → 0 at the start pose on
-    an ideal kinematic arm at 60 Hz with the fast controller (the reference wherever a
-    re-anchoring or an anchor chain is involved): see :func:`check_random_p_cycles`."""
-    check_random_p_cycles(arm, random_p_cycles(arm, 40))
+    """12 random starts per arm (160 with ``--run-slow``, below; inside the limits by 0.1 rad),
+    p 0 → 2 → 0 at the start pose on an ideal kinematic arm at 60 Hz with the fast controller
+    (the reference wherever a re-anchoring or an anchor chain is involved): see
+    :func:`check_random_p_cycles`."""
+    check_random_p_cycles(arm, random_p_cycles(arm, 12))
 
 
 @pytest.mark.slow

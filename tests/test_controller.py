@@ -629,6 +629,7 @@ def test_random_reachable_goals_are_reached_in_the_kinematic_loop(name: str) -> 
     )
 
 
+@pytest.mark.slow  # the kinematic-loop version above runs by default
 @pytest.mark.parametrize("name", list(ROBOTS))
 def test_random_reachable_goals_are_reached_in_the_lockstep_runner(name: str) -> None:
     """The first 20 of the random goals through the full lock-step runner (controller 60 Hz,
