@@ -95,10 +95,10 @@ import numpy as np
 from . import models
 from ._validate import FloatArray, check_number
 from .arm import ArmOptions
-from .control import ArmGoal, ControllerOptions
+from .control import ControllerOptions
 from .coordinates import TrackerOptions
 from .errors import ExperimentError, SelfMotionError
-from .experiment_segments import parse_segments
+from .experiment_segments import entry_goal, parse_segments
 from .experiment_values import known_keys as _known_keys
 from .experiment_values import number as _number
 from .experiment_values import table as _table
@@ -469,22 +469,7 @@ def parse_experiment(text: str, source: str = "<string>") -> ExperimentSpec:
         if len(given) != 1:
             raise ExperimentError(f"{where}: give exactly one of x, dx or pose, got {given}")
         p = _vector(g.get("p", np.zeros(max(robot.n - robot.m, 0))), f"{where}.p")
-        try:
-            if "pose" in g:
-                goal = ArmGoal(pose=_vector(g["pose"], f"{where}.pose"), p=p)
-            else:
-                x = _vector(g[given[0]], f"{where}.{given[0]}")
-                if x.shape != (robot.m,):
-                    raise ExperimentError(
-                        f"{where}.{given[0]}: expected {robot.m} values, got {x.shape}"
-                    )
-                goal = ArmGoal(x=x0 + x if given[0] == "dx" else x, p=p)
-            goal.check_for(robot)
-        except SelfMotionError as exc:
-            if isinstance(exc, ExperimentError):
-                raise
-            raise ExperimentError(f"{where}: {exc}") from exc
-        events.append(GoalEvent(t, goal))
+        events.append(GoalEvent(t, entry_goal(g, robot, x0, p, where)))
     segments: tuple[SegmentEvent, ...] = ()
     if "segments" in doc:
         segments = parse_segments(doc["segments"], robot, theta0, x0, events, duration, source)

@@ -81,9 +81,12 @@ ARC_TOLERANCE_RAD = 1e-6
 MIN_ARC_RADIUS_M = 1e-4
 
 
-def _end(
+def entry_goal(
     entry: Mapping[str, Any], robot: Chain, x0: FloatArray, p: FloatArray, where: str
 ) -> ArmGoal:
+    """The goal pose of a ``[[goals]]`` entry or a segment's end: exactly one of ``x`` (the
+    task coordinates), ``dx`` (added to x0, the start's) or ``pose`` (4×4), with ``p``;
+    checked for ``robot`` (any SelfMotionError becomes an ExperimentError naming ``where``)."""
     given = [k for k in ("x", "dx", "pose") if k in entry]
     if len(given) != 1:
         raise ExperimentError(f"{where}: give exactly one of x, dx or pose, got {given}")
@@ -232,7 +235,7 @@ def _build(
             raise ExperimentError(f"{where}: a hold keeps the hand's pose: {given} not allowed")
         T1 = T0
     else:
-        T1 = _end(entry, robot, x0, p1, where).target_pose(robot)
+        T1 = entry_goal(entry, robot, x0, p1, where).target_pose(robot)
     if path != "arc" and np.array_equal(T1, T0) and np.array_equal(p1, p0):
         raise ExperimentError(f"{where}: the segment moves neither the hand nor p")
     try:
