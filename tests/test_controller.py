@@ -596,7 +596,7 @@ def test_locked_joint_stops_exactly_at_its_limit_and_the_rest_keep_the_task() ->
 
 
 # ---------------------------------------------------------------- 100 random reachable goals
-@pytest.mark.parametrize("name", list(ROBOTS))
+@pytest.mark.parametrize("name", ["panda", pytest.param("rrc_k1207", marks=pytest.mark.slow)])
 def test_random_reachable_goals_are_reached_in_the_kinematic_loop(name: str) -> None:
     """100 random reachable goals (pose of a configuration within 0.5 rad of θ₀, p^G uniform in
     [−1, 1]): within 5 s simulated, the pose error (scipy oracle) is < 1e-4 m and < 1e-4 rad and
@@ -663,7 +663,7 @@ def goal_time_climb(goal_times: np.ndarray) -> float:
     return float(np.max(goal_times - np.minimum.accumulate(goal_times)) / goal_times[0])
 
 
-@pytest.mark.parametrize("name", list(ROBOTS))
+@pytest.mark.parametrize("name", [pytest.param("panda", marks=pytest.mark.slow), "rrc_k1207"])
 def test_goal_time_falls_steadily_on_the_way_to_a_reachable_goal(name: str) -> None:
     """Along each approach to a random reachable goal (from the goal's first step until it is
     reached) the goal time max_i |Δθ_i| / θ̇max_i — the paper's Fig. 10 quantity, the least time

@@ -554,6 +554,7 @@ def test_switching_the_compiled_path_off_keeps_numba_unimported() -> None:
     assert _python(without).stdout.strip() == "unavailable"
 
 
+@pytest.mark.slow
 def test_a_cold_cache_compile_is_announced_and_a_cached_load_is_quiet(tmp_path: Path) -> None:
     """The first fk on an empty numba cache warns with a CompilingWarning before compiling; the
     next process loads the kernel from the cache without a warning."""

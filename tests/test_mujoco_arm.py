@@ -251,6 +251,7 @@ def test_a_stale_command_stops_the_physics_arm_by_itself() -> None:
     assert np.max(np.abs(arm.read().theta_dot)) < 1e-6
 
 
+@pytest.mark.slow
 def test_the_multi_process_system_runs_on_the_physics_arm(tmp_path: object) -> None:
     """arm_backend = "mujoco" puts MujocoArm behind the runtime's arm module: a two-goal run
     of the five processes completes (exit 0) and its last recorded sample reaches the goal

@@ -207,7 +207,7 @@ def _centre_term(X: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize(
     ("motion_weight", "term", "coarse", "fine"),
     [
-        (1.0, None, 0.1, 0.025),
+        pytest.param(1.0, None, 0.1, 0.025, marks=pytest.mark.slow),
         pytest.param(0.1, _centre_term, 0.05, 0.025, marks=pytest.mark.slow),
     ],
     ids=["motion", "motion+obstacle"],

@@ -144,6 +144,7 @@ def _detected_in_time(outcome: RunOutcome, stall: Stall, rate_hz: float) -> None
     assert late <= bound, (late, bound)
 
 
+@pytest.mark.slow
 def test_a_stalled_relay_fails_the_run_and_the_arm_stops_within_its_command_validity(
     tmp_path: Path,
 ) -> None:
@@ -241,7 +242,11 @@ def test_the_arm_stops_by_itself_when_the_relay_stalls_and_nothing_else_acts(
     assert np.abs(joints.vector("theta_dot")[after]).max() > 0.05  # moving again
 
 
-@pytest.mark.parametrize("module", ["arm", "controller", "sequencer", "recorder"])
+@pytest.mark.parametrize(
+    "module",
+    [pytest.param(m, marks=pytest.mark.slow) for m in ("arm", "sequencer", "recorder")]
+    + ["controller"],
+)
 def test_a_stalled_module_is_named_within_three_of_its_periods_and_the_arm_stops(
     tmp_path: Path, module: str
 ) -> None:
@@ -317,6 +322,7 @@ def test_a_stalled_recorder_logs_its_hole_as_a_gap(tmp_path: Path) -> None:
     assert extras["rows_missing"] == len(missing) and extras["gaps"] == len(gaps)
 
 
+@pytest.mark.slow
 def test_a_recorder_stopped_before_the_end_leaves_a_trailing_gap(tmp_path: Path) -> None:
     """Recorder frozen 1 s with default options: the run fails naming it and is stopped after
     the grace period while the recorder is still frozen, so the rows from the stall to the

@@ -203,6 +203,7 @@ def test_multiprocess_run_reaches_its_goals_and_records_the_lockstep_layout(tmp_
     assert summary["modules"]["sequencer"]["loop"]["missed"] == seq.missed
 
 
+@pytest.mark.slow
 def test_fast_controller_runs_the_system_at_1_khz_to_the_reference_results(tmp_path: Path) -> None:
     """With RuntimeOptions(fast_controller=True) the controller process runs the numba step
     (compiled or loaded from the cache before the ready signal) at 1 kHz: the run exits 0 and
@@ -323,7 +324,7 @@ if __name__ == "__main__":
 
 @pytest.mark.parametrize(
     ("signum", "to_group"),
-    [(signal.SIGINT, True), (signal.SIGTERM, False)],
+    [(signal.SIGINT, True), pytest.param(signal.SIGTERM, False, marks=pytest.mark.slow)],
     ids=["ctrl-c-to-process-group", "sigterm-to-launcher"],
 )
 def test_signal_stops_every_module_cleanly_and_unlinks_shared_memory(

@@ -391,6 +391,7 @@ def test_goal_events_are_still_importable_from_lockstep() -> None:
     assert sm.lockstep.GoalEvent is GoalEvent
 
 
+@pytest.mark.slow
 def test_the_line_file_runs_through_the_multi_process_system_to_its_end_pose(
     tmp_path: Path,
 ) -> None:

@@ -948,6 +948,7 @@ def test_cli_urdf_is_one_source_and_base_tip_go_with_it(argv: list[str]) -> None
 
 @needs_viser
 @needs_urdf_meshes
+@pytest.mark.slow
 def test_cli_urdf_with_a_missing_mesh_warns_and_serves(tmp_path: Path) -> None:
     """--urdf with a mesh file that is not there: one "selfmotion view: warning:" line on
     stderr naming the file, and the page is served all the same (capsules)."""
