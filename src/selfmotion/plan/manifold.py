@@ -14,7 +14,17 @@ branch of a waypoint at once (one batched solve).  Nodes come by continuation: a
 first waypoint from each seed, then from each node of waypoint i to waypoint i + 1 at the same
 p (started at the linear prediction 2θ_i − θ_{i−1}), and along p again (from a grid
 neighbour, ±1 in one coordinate of p) where the reachable p region widens.  Each seed's
-traced set is a *branch*; seeds that land on the same solutions share one.
+traced set is a *branch*; seeds that land on the same solutions share one, and a node found
+by two branches is kept in the lower one only (so a change of branch along a path is real).
+
+Branches end where K is singular: at a fold of p on the manifold (C tangent to it: p stops
+being a coordinate, the two sheets meeting there are two branches) or where J is singular
+(self-motion manifolds touch), and where they leave the position limits.  Where a branch
+ends along the path (or the layer loses a large share of its nodes), new branches are
+seeded at that waypoint (:class:`Reseeding`): IK (p free, :func:`ik_solve`) from random
+starts within the limits and from the lost nodes of the previous waypoint (their
+neighbours), each pulled onto the grid and filled along p; they are traced back along the
+path until they end or meet an existing branch, and on along it with the others.
 
 The grid is a product of k axes (a line for k = 1, a rectangle for k = 2), stored flat:
 ``p_grid`` (P, k) and its integer coordinates ``grid_index`` (P, k).
@@ -47,13 +57,15 @@ NEWTON_MIN_RATIO = 1e-10
 class Layers:
     """Nodes on a p grid: ``theta`` (W, P, B, n) with NaN where no node exists (waypoint w,
     grid point j, branch b), ``p_grid`` (P, k) the grid's values [rad], ``grid_index`` (P, k)
-    its integer coordinates, ``C`` (k, n), ``theta_ref`` (n,)."""
+    its integer coordinates, ``C`` (k, n), ``theta_ref`` (n,), and the waypoints where new
+    branches were seeded (``reseeded``)."""
 
     theta: FloatArray
     p_grid: FloatArray
     grid_index: np.ndarray
     C: FloatArray
     theta_ref: FloatArray
+    reseeded: tuple[int, ...] = ()
 
     @property
     def valid(self) -> np.ndarray:
@@ -214,10 +226,237 @@ def fill_along_p(
         )
 
 
+def ik_solve(robot: Chain, T: FloatArray, starts: FloatArray) -> FloatArray:
+    """The distinct IK solutions (M, n) of pose T within the limits reached from ``starts``
+    (S, n), in the order of the starts: damped Gauss–Newton on the task error e (module
+    docstring), minimum-norm steps Δθ = J⁺ e of at most NEWTON_MAX_STEP, all starts batched;
+    p is free (a start slides along its self-motion manifold to the nearest solution)."""
+    th = np.array(starts, dtype=np.float64)
+    lower, upper = robot.position_limits[:, 0], robot.position_limits[:, 1]
+    converged = np.zeros(th.shape[0], dtype=bool)
+    for _ in range(60):
+        Tc, J6 = robot._fk_and_jacobian(th)
+        Q = task_residual(robot, T, Tc)
+        converged = np.max(np.abs(Q), axis=1) < 1e-12
+        if converged.all():
+            break
+        J = robot.task.jacobian(J6, Tc)
+        step = np.einsum("sij,sj->si", np.linalg.pinv(J, rcond=1e-9), Q)
+        big = np.max(np.abs(step), axis=1)
+        step *= np.minimum(1.0, NEWTON_MAX_STEP / np.maximum(big, 1e-300))[:, None]
+        th = th + np.where(converged[:, None], 0.0, step)
+    found: list[FloatArray] = []
+    inside = np.all((th >= lower) & (th <= upper), axis=1)
+    for t in th[converged & inside]:
+        if all(float(np.max(np.abs(t - f))) > 1e-6 for f in found):
+            found.append(t)
+    return np.array(found).reshape(-1, robot.n)
+
+
+def ik_seeds(robot: Chain, T: FloatArray, count: int, rng: np.random.Generator) -> FloatArray:
+    """Up to ``count`` distinct IK solutions of pose T within the limits, from 4·count random
+    starts uniform in the position limits (:func:`ik_solve`)."""
+    return ik_solve(robot, T, robot.random_configurations(count * 4, rng, margin=0.0))[:count]
+
+
+@dataclass(frozen=True)
+class Reseeding:
+    """New branches along the path (module docstring): at a waypoint where more than ``loss``
+    [-] of the previous layer's nodes find no continuation (or a branch that held them ends),
+    IK from ``count`` [-] × 4 random starts (RNG ``seed``) and from up to ``count`` of the lost
+    nodes seeds new branches, traced back along the path and on."""
+
+    count: int = 12
+    loss: float = 0.25
+    seed: int = 0
+
+
+def duplicates(nodes: FloatArray, existing: FloatArray, tol: float) -> np.ndarray:
+    """(P, B) True where ``nodes`` (P, B, n) has a node equal (|Δθ|_∞ < tol) to a node of
+    ``existing`` (P, B', n) at the same grid point."""
+    if existing.shape[1] == 0 or nodes.shape[1] == 0:
+        return np.zeros(nodes.shape[:2], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        d = np.max(np.abs(nodes[:, :, None, :] - existing[:, None, :, :]), axis=-1)
+        return np.asarray(np.any(d < tol, axis=2))
+
+
+def drop_duplicates(nodes: FloatArray, tol: float) -> None:
+    """Remove (set NaN, in place) every node of ``nodes`` (P, B, n) equal (|Δθ|_∞ < tol) to a
+    node of a lower branch at the same grid point: a node belongs to one branch only, so a
+    change of branch along a path is a real one."""
+    B = nodes.shape[1]
+    if B < 2:
+        return
+    with np.errstate(invalid="ignore"):
+        d = np.max(np.abs(nodes[:, :, None, :] - nodes[:, None, :, :]), axis=-1)
+    lower = np.tril(np.ones((B, B), dtype=bool), -1)  # [b, b'] with b' < b
+    nodes[np.any((d < tol) & lower[None], axis=2)] = np.nan
+
+
 def _overlap(a: FloatArray, b: FloatArray, tol: float) -> bool:
     """True if two sets (P, n) of nodes share a node (same grid point, same θ within tol)."""
     both = ~np.isnan(a[:, 0]) & ~np.isnan(b[:, 0])
     return bool(both.any() and np.min(np.max(np.abs(a[both] - b[both]), axis=1)) < tol)
+
+
+@dataclass(frozen=True, eq=False)
+class _Grid:
+    """The p grid of a trace: values (P, k), neighbours (P, 2k), spacing per coordinate (k,)."""
+
+    values: FloatArray
+    neighbours: np.ndarray
+    spacing: FloatArray
+
+
+def seed_branches(
+    robot: Chain,
+    pose: FloatArray,
+    seeds: FloatArray,
+    grid: _Grid,
+    C: FloatArray,
+    theta_ref: FloatArray,
+    existing: FloatArray,
+    tol: float,
+) -> FloatArray:
+    """New branches (P, S', n) of one waypoint from ``seeds`` (S, n) that solve (or nearly
+    solve) its pose: each is pulled onto its nearest grid point by Newton and continued along
+    p (:func:`fill_along_p`); a seed landing on a node of ``existing`` (P, B, n) or of an
+    earlier seed's branch is dropped, and the nodes a branch shares with ``existing`` are
+    removed (branches with no node left are dropped)."""
+    P, n = grid.values.shape[0], robot.n
+    if seeds.shape[0] == 0:
+        return np.full((P, 0, n), np.nan)
+    p_seed = (seeds - theta_ref) @ C.T
+    scaled = (p_seed[:, None, :] - grid.values[None]) / grid.spacing
+    j0 = np.argmin(np.sum(scaled**2, axis=2), axis=1)
+    starts = newton_on_manifold(robot, pose, C, theta_ref, grid.values[j0], seeds)
+    first = np.full((P, starts.shape[0], n), np.nan)
+    first[j0, np.arange(starts.shape[0])] = starts
+    first[duplicates(first, existing, tol)] = np.nan
+    if np.isnan(first[..., 0]).all():
+        return np.full((P, 0, n), np.nan)
+    fill_along_p(robot, pose, C, theta_ref, grid.values, grid.neighbours, first)
+    keep: list[int] = []
+    for s in range(starts.shape[0]):
+        if np.isnan(first[j0[s], s, 0]):
+            continue
+        if any(_overlap(first[:, t], first[:, s], tol) for t in keep):
+            continue  # the seed fell on a branch already traced
+        keep.append(s)
+    out = first[:, keep]
+    out[duplicates(out, existing, tol)] = np.nan
+    return out[:, ~np.isnan(out[..., 0]).all(axis=0)]
+
+
+def fold_turns(
+    robot: Chain,
+    pose: FloatArray,
+    grid: _Grid,
+    C: FloatArray,
+    theta_ref: FloatArray,
+    nodes: FloatArray,
+    tol: float,
+) -> FloatArray:
+    """Solutions (M, n) on the far side of the folds where branches of one waypoint end along p.
+
+    A branch of ``nodes`` (P, B, n) whose node θ_f at grid point j has a node θ_b at one grid
+    neighbour and none at the opposite one ends there (a fold of p, a singular J, a limit).
+    Past a fold the manifold turns back: the other sheet holds a second solution at p_j.
+    Newton at p_j from θ_f + h t̂, t̂ the direction θ_f − θ_b projected on the null space of J
+    at θ_f (the self-motion tangent), h = |θ_f − θ_b| and 2 |θ_f − θ_b|, finds it; results
+    equal to θ_f or to a node of ``nodes`` are dropped."""
+    n = nodes.shape[2]
+    have = ~np.isnan(nodes[..., 0])
+    nb = grid.neighbours
+    rows_j: list[np.ndarray] = []
+    rows_b: list[np.ndarray] = []
+    rows_back: list[np.ndarray] = []
+    for d in range(nb.shape[1] // 2):
+        for ahead, behind in ((nb[:, 2 * d + 1], nb[:, 2 * d]), (nb[:, 2 * d], nb[:, 2 * d + 1])):
+            inside = (ahead >= 0) & (behind >= 0)
+            j = np.flatnonzero(inside)
+            end = have[j] & ~have[ahead[j]] & have[behind[j]]
+            jj, bb = np.nonzero(end)
+            rows_j.append(j[jj])
+            rows_b.append(bb)
+            rows_back.append(behind[j[jj]])
+    j = np.concatenate(rows_j)
+    if j.size == 0:
+        return np.zeros((0, n))
+    b = np.concatenate(rows_b)
+    back = np.concatenate(rows_back)
+    theta_f = nodes[j, b]
+    step = theta_f - nodes[back, b]
+    T, J6 = robot._fk_and_jacobian(theta_f)
+    _, _, Vt = np.linalg.svd(robot.task.jacobian(J6, T))
+    N = Vt[:, robot.m :, :]  # (M, k, n): rows span the null space of J
+    t = np.einsum("mki,mk->mi", N, np.einsum("mki,mi->mk", N, step))
+    size = np.linalg.norm(step, axis=1)
+    t /= np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
+    starts = np.concatenate([theta_f + h * size[:, None] * t for h in (1.0, 2.0)])
+    found = newton_on_manifold(
+        robot, pose, C, theta_ref, np.tile(grid.values[j], (2, 1)), starts, tolerance=NODE_TOLERANCE
+    )
+    jj = np.tile(j, 2)
+    with np.errstate(invalid="ignore"):
+        new = np.max(np.abs(found - np.tile(theta_f, (2, 1))), axis=1) > 1e3 * tol
+        dup = np.any(np.max(np.abs(found[:, None, :] - nodes[jj]), axis=-1) < tol, axis=1)
+    return np.asarray(found[new & ~dup])
+
+
+def _continue(
+    robot: Chain,
+    pose: FloatArray,
+    grid: _Grid,
+    C: FloatArray,
+    theta_ref: FloatArray,
+    last: FloatArray,
+    before: FloatArray | None,
+) -> FloatArray:
+    """The nodes (P, B, n) of a waypoint continued at the same p from the neighbouring
+    waypoint's ``last`` (P, B, n) (started at the linear prediction 2θ_last − θ_before where
+    both exist), then along p."""
+    P, B, n = last.shape
+    start = last
+    if before is not None:
+        predicted = 2.0 * last - before
+        start = np.where(np.isnan(predicted[..., :1]), last, predicted)
+    flat = newton_on_manifold(
+        robot,
+        pose,
+        C,
+        theta_ref,
+        np.repeat(grid.values, B, axis=0),
+        start.reshape(-1, n),
+        tolerance=NODE_TOLERANCE,
+    )
+    nodes = flat.reshape(P, B, n)
+    fill_along_p(robot, pose, C, theta_ref, grid.values, grid.neighbours, nodes)
+    return nodes
+
+
+def _trace_back(
+    robot: Chain,
+    poses: FloatArray,
+    block: FloatArray,
+    w: int,
+    theta: FloatArray,
+    grid: _Grid,
+    C: FloatArray,
+    theta_ref: FloatArray,
+    tol: float,
+) -> None:
+    """Continue new branches ``block`` (W, P, S, n), seeded at waypoint w, back along the path
+    (in place) until they end or join the existing branches ``theta`` (W, P, B, n): nodes equal
+    to existing ones are removed, so a new branch stops where it meets an old one."""
+    for v in range(w - 1, -1, -1):
+        before = block[v + 2] if v + 2 <= w else None
+        nodes = _continue(robot, poses[v], grid, C, theta_ref, block[v + 1], before)
+        nodes[duplicates(nodes, theta[v], tol)] = np.nan
+        block[v] = nodes
+        if np.isnan(nodes[..., 0]).all():
+            return
 
 
 def trace_layers(
@@ -229,6 +468,7 @@ def trace_layers(
     theta_ref: FloatArray,
     grid_index: np.ndarray | None = None,
     duplicate_tol: float = 1e-6,
+    reseed: Reseeding | None = None,
 ) -> Layers:
     """Nodes for every waypoint and grid point, one branch per distinct seed (module
     docstring).
@@ -236,61 +476,88 @@ def trace_layers(
     ``seeds`` (S, n) solve (or nearly solve) the first pose; each is pulled onto the nearest
     grid point, then continued along the grid and along the path.  ``p_grid`` is (P, k), or
     (P,) for k = 1; ``grid_index`` (P, k) its integer coordinates (default: the row number,
-    k = 1 only).
+    k = 1 only).  With ``reseed``, new branches are seeded where branches end (module
+    docstring); the number of waypoints re-seeded is ``Layers.reseeded``.
     """
-    grid = np.asarray(p_grid, dtype=np.float64)
-    if grid.ndim == 1:
-        grid = grid[:, None]
+    values = np.asarray(p_grid, dtype=np.float64)
+    if values.ndim == 1:
+        values = values[:, None]
     if grid_index is None:
-        grid_index = np.arange(grid.shape[0])[:, None]
-    W, P, n = poses.shape[0], grid.shape[0], robot.n
-    neighbours = grid_neighbours(grid_index)
-    # Seeds onto their nearest grid points (scaled by the grid's spacing per coordinate).
+        grid_index = np.arange(values.shape[0])[:, None]
+    W, P, n = poses.shape[0], values.shape[0], robot.n
+    # Seeds go onto their nearest grid points, scaled by the grid's spacing per coordinate.
     spacing = np.array(
-        [np.min(np.diff(np.unique(grid[:, d]))) if P > 1 else 1.0 for d in range(grid.shape[1])]
+        [np.min(np.diff(np.unique(values[:, d]))) if P > 1 else 1.0 for d in range(values.shape[1])]
     )
-    p_seed = (seeds - theta_ref) @ C.T
-    j0 = np.argmin(np.sum(((p_seed[:, None, :] - grid[None]) / spacing) ** 2, axis=2), axis=1)
-    starts = newton_on_manifold(robot, poses[0], C, theta_ref, grid[j0], seeds)
-    first = np.full((P, starts.shape[0], n), np.nan)
-    first[j0, np.arange(starts.shape[0])] = starts
-    fill_along_p(robot, poses[0], C, theta_ref, grid, neighbours, first)
-    keep: list[int] = []
-    for s in range(starts.shape[0]):
-        if np.isnan(starts[s, 0]):
-            continue
-        if any(_overlap(first[:, t], first[:, s], duplicate_tol) for t in keep):
-            continue  # the seed fell on a branch already traced
-        keep.append(s)
-    theta = np.full((W, P, len(keep), n), np.nan)
-    theta[0] = first[:, keep]
+    grid = _Grid(values, grid_neighbours(grid_index), spacing)
+    tol = duplicate_tol
+    first = seed_branches(robot, poses[0], seeds, grid, C, theta_ref, np.zeros((P, 0, n)), tol)
+    theta = np.full((W, P, first.shape[1], n), np.nan)
+    theta[0] = first
+    rng = None if reseed is None else np.random.default_rng(reseed.seed)
+    reseeded: list[int] = []
     for w in range(1, W):
-        start = theta[w - 1]
-        if w >= 2:  # linear prediction along the path where both previous nodes exist
-            predicted = 2.0 * theta[w - 1] - theta[w - 2]
-            start = np.where(np.isnan(predicted[..., :1]), start, predicted)
-        flat = newton_on_manifold(
-            robot,
-            poses[w],
-            C,
-            theta_ref,
-            np.repeat(grid, len(keep), axis=0),
-            start.reshape(-1, n),
-            tolerance=NODE_TOLERANCE,
+        theta[w] = _continue(
+            robot, poses[w], grid, C, theta_ref, theta[w - 1], theta[w - 2] if w >= 2 else None
         )
-        theta[w] = flat.reshape(P, len(keep), n)
-        fill_along_p(robot, poses[w], C, theta_ref, grid, neighbours, theta[w])
-    return Layers(theta, grid.copy(), np.array(grid_index), C.copy(), theta_ref.copy())
+        had = ~np.isnan(theta[w - 1][..., 0])
+        lost = had & np.isnan(theta[w][..., 0])
+        drop_duplicates(theta[w], tol)
+        if reseed is None or rng is None:
+            continue
+        found = np.zeros((0, n))
+        if reseed.turn_folds:
+            found = fold_turns(robot, poses[w], grid, C, theta_ref, theta[w], tol)
+        if _needs_seeds(had, lost, reseed.loss):
+            # Seeds at w: the lost nodes of w − 1 (the branch's neighbours), random starts.
+            j, b = np.nonzero(lost)
+            pick = np.unique(np.linspace(0, j.size - 1, min(j.size, reseed.count)).astype(int))
+            starts = np.vstack(
+                [
+                    theta[w - 1][j[pick], b[pick]],
+                    robot.random_configurations(4 * reseed.count, rng, margin=0.0),
+                ]
+            )
+            found = np.vstack([found, ik_solve(robot, poses[w], starts)])
+            reseeded.append(w)
+        if found.shape[0] == 0:
+            continue
+        new = seed_branches(robot, poses[w], found, grid, C, theta_ref, theta[w], tol)
+        if new.shape[1] == 0:
+            continue
+        block = np.full((W, P, new.shape[1], n), np.nan)
+        block[w] = new
+        _trace_back(robot, poses, block, w, theta, grid, C, theta_ref, tol)
+        theta = np.concatenate([theta, block], axis=2)
+    return Layers(
+        theta, values.copy(), np.array(grid_index), C.copy(), theta_ref.copy(), tuple(reseeded)
+    )
+
+
+def _needs_seeds(had: np.ndarray, lost: np.ndarray, loss: float) -> bool:
+    """True if more than ``loss`` of the last waypoint's nodes found no continuation now, or a
+    branch holding more than ``loss`` of them ended (``had``, ``lost`` (P, B))."""
+    total = max(int(had.sum()), 1)
+    ended = had.any(axis=0) & (lost.sum(axis=0) == had.sum(axis=0))
+    big = had.sum(axis=0) > loss * total
+    return bool(np.any(ended & big) or lost.sum() > loss * total)
 
 
 __all__ = [
     "NEWTON_TOLERANCE",
     "NODE_TOLERANCE",
     "Layers",
+    "Reseeding",
+    "drop_duplicates",
+    "duplicates",
     "fill_along_p",
+    "fold_turns",
     "grid_neighbours",
+    "ik_seeds",
+    "ik_solve",
     "newton_on_manifold",
     "product_grid",
+    "seed_branches",
     "task_residual",
     "trace_layers",
 ]

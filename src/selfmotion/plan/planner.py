@@ -43,7 +43,7 @@ from ..kinematics import Chain
 from ..lie import check_pose
 from .costs import CollisionBody, clearance, node_terms
 from .edges import edges_free
-from .manifold import Layers, product_grid, task_residual, trace_layers
+from .manifold import Layers, Reseeding, ik_seeds, product_grid, trace_layers
 from .refine import refine_path
 from .search import SearchResult, cheapest_path
 from .timed import TimedPlan
@@ -66,7 +66,12 @@ class PlanOptions:
     or edge sample may have; edge_max_move: [m] largest capsule point motion between two edge
     samples (besides the capsule's radius); refine: run the continuous refinement;
     refine_iterations: [-] its most Gauss–Newton steps; collision_rounds: [-] most DP reruns
-    while removing colliding edges.
+    while removing colliding edges; reseed: seed new branches along the path where a branch
+    ends or more than reseed_loss [-] of a layer's nodes find no continuation
+    (:class:`~selfmotion.plan.manifold.Reseeding`, ``seeds`` IK solutions from random starts
+    and from the lost nodes); turn_folds: also seed, at every waypoint, the far side of each
+    fold of p where a branch ends (:func:`~selfmotion.plan.manifold.fold_turns`; needs
+    reseed).
     """
 
     p_step: float = 0.1
@@ -87,6 +92,9 @@ class PlanOptions:
     refine: bool = True
     refine_iterations: int = 100
     collision_rounds: int = 200
+    reseed: bool = True
+    reseed_loss: float = 0.25
+    turn_folds: bool = False
 
     def __post_init__(self) -> None:
         check_number(self.p_step, "p_step", low=0.0, low_open=True)
@@ -107,8 +115,10 @@ class PlanOptions:
         check_number(self.safety_margin, "safety_margin", low=0.0)
         check_integer(self.refine_iterations, "refine_iterations", low=0, high=10_000)
         check_integer(self.collision_rounds, "collision_rounds", low=1, high=100_000)
-        if not isinstance(self.refine, bool):
-            raise InvalidInputError(f"refine: expected a bool, got {self.refine!r}")
+        for name in ("refine", "reseed", "turn_folds"):
+            if not isinstance(getattr(self, name), bool):
+                raise InvalidInputError(f"{name}: expected a bool, got {getattr(self, name)!r}")
+        check_number(self.reseed_loss, "reseed_loss", low=0.0, high=1.0)
         if (self.p_max - self.p_min) / self.p_step > 100_000:
             raise InvalidInputError("p grid: more than 100000 values; raise p_step")
 
@@ -148,33 +158,6 @@ def _poses(poses: ArrayLike) -> FloatArray:
     for i in range(arr.shape[0]):
         check_pose(arr[i], f"poses[{i}]")
     return arr
-
-
-def ik_seeds(robot: Chain, T: FloatArray, count: int, rng: np.random.Generator) -> FloatArray:
-    """Up to ``count`` distinct IK solutions of pose T within the limits, from 4·count random
-    starts (damped Gauss–Newton on the task error, minimum-norm steps, all starts batched)."""
-    th = robot.random_configurations(count * 4, rng, margin=0.0)
-    lower, upper = robot.position_limits[:, 0], robot.position_limits[:, 1]
-    converged = np.zeros(th.shape[0], dtype=bool)
-    for _ in range(60):
-        Tc, J6 = robot._fk_and_jacobian(th)
-        Q = task_residual(robot, T, Tc)
-        converged = np.max(np.abs(Q), axis=1) < 1e-12
-        if converged.all():
-            break
-        J = robot.task.jacobian(J6, Tc)
-        step = np.einsum("sij,sj->si", np.linalg.pinv(J, rcond=1e-9), Q)
-        big = np.max(np.abs(step), axis=1)
-        step *= np.minimum(1.0, 0.3 / np.maximum(big, 1e-300))[:, None]
-        th = th + np.where(converged[:, None], 0.0, step)
-    found: list[FloatArray] = []
-    inside = np.all((th >= lower) & (th <= upper), axis=1)
-    for t in th[converged & inside]:
-        if all(float(np.max(np.abs(t - f))) > 1e-6 for f in found):
-            found.append(t)
-        if len(found) >= count:
-            break
-    return np.array(found).reshape(-1, robot.n)
 
 
 def _terms(
@@ -301,7 +284,12 @@ def plan_path(
     timings["seeds"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     p_grid, grid_index = _grid(opts, k0, theta_start is not None)
-    layers = trace_layers(robot, P, seeds, p_grid, C, theta_ref, grid_index)
+    reseed = (
+        Reseeding(opts.seeds, opts.reseed_loss, opts.seed + 1, opts.turn_folds)
+        if opts.reseed
+        else None
+    )
+    layers = trace_layers(robot, P, seeds, p_grid, C, theta_ref, grid_index, reseed=reseed)
     timings["nodes"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     closed = bool(np.max(np.abs(P[0] - P[-1])) < CLOSED_TOLERANCE)
@@ -314,6 +302,7 @@ def plan_path(
         "nodes": int(layers.valid.sum()),
         "nodes_in_collision": graph.dropped,
         "branches": int(layers.theta.shape[2]),
+        "reseeded_waypoints": len(layers.reseeded),
         "edge_evaluations": 0 if result is None else result.edge_evaluations,
         "edge_collision_checks": edge_checks,
     }
