@@ -264,11 +264,14 @@ class Reseeding:
     """New branches along the path (module docstring): at a waypoint where more than ``loss``
     [-] of the previous layer's nodes find no continuation (or a branch that held them ends),
     IK from ``count`` [-] × 4 random starts (RNG ``seed``) and from up to ``count`` of the lost
-    nodes seeds new branches, traced back along the path and on."""
+    nodes seeds new branches, traced back along the path and on; with ``turn_folds``, the far
+    sides of the folds where branches end along p (:func:`fold_turns`) seed them too, at
+    every waypoint."""
 
     count: int = 12
     loss: float = 0.25
     seed: int = 0
+    turn_folds: bool = False
 
 
 def duplicates(nodes: FloatArray, existing: FloatArray, tol: float) -> np.ndarray:
