@@ -264,3 +264,128 @@ def test_refined_4r_circle_is_within_one_percent_of_a_finer_grid_optimum(
             assert total(moved) >= plan.cost["total"] * (1 - 1e-6)
     print(f"{checked} feasible single-waypoint moves, none cheaper")
     assert checked >= 4
+
+
+# ------------------------------------------------------------------------ reconfigurations
+def _radial_poses(radii: np.ndarray) -> np.ndarray:
+    """4R hand poses with yaw −60° and the wrist (joint 4) at distance r along (1, 1)/√2: the
+    sub-chain 7, 7, 4 reaches it with the elbow up or down, two disjoint self-motion manifolds
+    for r < 10 = 7 + 7 − 4, one for 10 < r < 18 (the halves meet where links 1, 2 are
+    straight)."""
+    yaw = math.radians(-60.0)
+    c, s = math.cos(yaw), math.sin(yaw)
+    out = []
+    for r in radii:
+        T = np.eye(4)
+        T[:2, :2] = [[c, -s], [s, c]]
+        T[:2, 3] = r * np.array([1.0, 1.0]) / math.sqrt(2.0) + 1.5 * np.array([c, s])
+        out.append(T)
+    return np.array(out)
+
+
+def _elbow_up_start(robot: sm.Chain, pose: np.ndarray) -> np.ndarray:
+    from selfmotion.plan import ik_seeds
+
+    seeds = ik_seeds(robot, pose, 200, np.random.default_rng(1))
+    up = seeds[(seeds[:, 1] > 0.3) & (seeds[:, 1] < 3.0)]
+    return np.asarray(up[np.argmin(np.max(np.abs(up), axis=1))])
+
+
+def _elbow_down_cost(X: np.ndarray) -> np.ndarray:
+    """1 with the elbow up (sin θ2 > 0), 0 down, a smooth step 0.1 wide."""
+    return np.asarray(0.5 * (1.0 + np.tanh(np.sin(X[:, 1]) / 0.1)))
+
+
+@pytest.mark.slow
+def test_a_branch_change_at_a_fold_is_flagged_with_joints_continuous() -> None:
+    """The 4R's wrist goes out to r = 11 and back, the elbow up at the start, a node cost
+    favouring elbow down: past r = 10 the elbow-up and elbow-down halves are one manifold,
+    and the cheapest path moves along it to where links 1, 2 are straight, a fold of p where
+    the traced branch ends; with fold turning it goes on along the far sheet.  That change
+    of branch is in ``reconfigurations`` (the waypoint index), the joints move within the
+    7° bound there, at the first |C t| (t the self-motion tangent) is under half its median
+    (near a fold, where it vanishes), and the plan costs less than the one without the far sheet,
+    which never changes branch (it stays elbow up)."""
+    robot = kazerounian_wang_4r()
+    poses = _radial_poses(
+        np.concatenate([np.linspace(9.0, 11.0, 30), np.linspace(11.0, 9.0, 30)[1:]])
+    )
+    start = _elbow_up_start(robot, poses[0])
+    base = dict(p_step=0.05, seeds=8, refine=False)
+    plans = {
+        turn: plan_path(
+            robot,
+            poses,
+            theta_start=start,
+            options=PlanOptions(turn_folds=turn, **base),  # type: ignore[arg-type]
+            node_cost=_elbow_down_cost,
+        )
+        for turn in (False, True)
+    }
+    for turn, plan in plans.items():
+        print(
+            f"turn_folds {turn}: cost {plan.cost['total']:.4f}, reconfigurations "
+            f"{plan.reconfigurations}, branches {plan.branch.tolist()}, counts {plan.counts}"
+        )
+        print(f"  p {np.round(plan.p[:, 0], 2).tolist()}")
+        assert plan.valid
+        changes = tuple(int(w) for w in np.flatnonzero(np.diff(plan.branch)) + 1)
+        assert plan.reconfigurations == changes
+    assert plans[False].reconfigurations == ()
+    plan = plans[True]
+    assert plan.reconfigurations
+    assert plan.cost["total"] < plans[False].cost["total"] - 0.1
+    # |C t| (t the unit self-motion tangent, null vector of J) vanishes at a fold of p.
+    C = sm.SelfMotionTracker.start(robot, start).C
+    tangent = np.array([np.linalg.svd(robot.task_jacobian(th))[2][-1] for th in plan.theta])
+    slope = np.abs(tangent @ C[0])
+    print(f"  |C t| along the path: median {np.median(slope):.3f}")
+    for w in plan.reconfigurations:
+        step = float(np.max(np.abs(plan.theta[w] - plan.theta[w - 1])))
+        print(
+            f"  waypoint {w}: branch {plan.branch[w - 1]} -> {plan.branch[w]}, step {step:.4f} "
+            f"rad, |C t| {slope[w - 1]:.3f} -> {slope[w]:.3f}"
+        )
+        assert plan.branch[w] != plan.branch[w - 1]
+        assert step <= math.radians(7.0) + 1e-12
+    # The first change is where the sheets meet: near a fold of p.
+    w = plan.reconfigurations[0]
+    assert min(slope[w - 1], slope[w]) < 0.5 * np.median(slope)
+
+
+@pytest.mark.slow
+def test_a_discontinuous_branch_change_is_refused() -> None:
+    """At r = 9 the elbow-up and elbow-down manifolds are disjoint: from an elbow-up start,
+    with a node cost favouring elbow down (100 × the step), the plan within the 7° step bound stays elbow up
+    (no reconfiguration); with the bound raised to π the same search jumps to elbow down at
+    the first step, flagged as a reconfiguration at waypoint 1 with a joint step > 7°."""
+    robot = kazerounian_wang_4r()
+    poses = _radial_poses(np.linspace(9.0, 9.1, 5))
+    start = _elbow_up_start(robot, poses[0])
+    bounded = plan_path(
+        robot,
+        poses,
+        theta_start=start,
+        options=PlanOptions(p_step=0.1, seeds=8, refine=False),
+        node_cost=lambda X: 100.0 * _elbow_down_cost(X),
+    )
+    jumping = plan_path(
+        robot,
+        poses,
+        theta_start=start,
+        options=PlanOptions(p_step=0.1, seeds=8, refine=False, revolute_step=math.pi),
+        node_cost=lambda X: 100.0 * _elbow_down_cost(X),
+    )
+    jump = float(np.max(np.abs(jumping.theta[1] - jumping.theta[0])))
+    print(
+        f"7 deg bound: elbow sin {np.round(np.sin(bounded.theta[:, 1]), 2).tolist()}, "
+        f"reconfigurations {bounded.reconfigurations}; pi bound: reconfigurations "
+        f"{jumping.reconfigurations}, first step {jump:.3f} rad"
+    )
+    assert bounded.valid
+    assert np.all(np.sin(bounded.theta[:, 1]) > 0.3)
+    assert bounded.reconfigurations == ()
+    assert bounded.metrics["max_joint_step"] <= math.radians(7.0) + 1e-12
+    assert np.all(np.sin(jumping.theta[1:, 1]) < 0.0)
+    assert jumping.reconfigurations[:1] == (1,)
+    assert jump > math.radians(7.0)
