@@ -18,10 +18,14 @@ from selfmotion.tracking import track, tracking_options
 
 pytest.importorskip("toppra", reason="toppra (extra 'toppra') is not installed")
 
-#: Starts: on the Panda the constant-p circle comes near a singularity (ε 0.11 → 0.018).
+#: Starts: on the Panda the constant-p circle comes near a singularity (ε 0.11 → 0.018); the
+#: Gen3's first is well conditioned all round, from its second (ε 0.11, found by a search over
+#: random starts) the constant-p controller's circle falls to ε 0.011 (the exact constant-p
+#: path to 0.006) while IK solutions with ε > 0.2 exist at every waypoint.
 STARTS = {
     "panda": np.array([0.55, 1.06, 1.21, -1.33, -1.1, 2.76, -1.29]),
     "gen3": np.array([0.1, 0.4, 0.1, 1.9, 0.1, 0.8, 0.2]),
+    "gen3_near_singular": np.array([-0.696, -1.882, 1.89, 1.839, -1.936, -0.384, -1.9]),
 }
 
 
@@ -42,13 +46,21 @@ def _min_epsilon(robot: sm.Chain, theta: np.ndarray) -> float:
     return float(np.min(np.linalg.svd(robot.task.jacobian(J, T), compute_uv=False)[:, -1]))
 
 
-@pytest.mark.parametrize("name", ["panda", pytest.param("gen3", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "panda",
+        pytest.param("gen3", marks=pytest.mark.slow),
+        pytest.param("gen3_near_singular", marks=pytest.mark.slow),
+    ],
+)
 def test_the_circle_at_a_planned_p_is_timed_and_tracked_within_a_millimetre(name: str) -> None:
     """The plan (from the start, weights on ε and the limits) is valid; timed at half the
     speed limits and 2 rad/s² it respects both limits; tracked on SimulatedArm the hand stays
     within 1 mm of the setpoints and ends at the start pose; the plan's smallest ε is at least
-    the constant-p controller's on the same circle."""
-    robot = getattr(sm.models, name)()
+    the constant-p controller's on the same circle, and from the Gen3's near-singular start
+    at least 5 times it."""
+    robot = getattr(sm.models, name.split("_")[0])()
     theta0 = STARTS[name]
     poses = _circle(robot, theta0, 72)
     plan = plan_path(
@@ -96,3 +108,5 @@ def test_the_circle_at_a_planned_p_is_timed_and_tracked_within_a_millimetre(name
     assert error <= 1e-3
     assert end <= 1e-4
     assert eps_plan >= eps_constant
+    if name == "gen3_near_singular":
+        assert eps_plan >= 5.0 * eps_constant
