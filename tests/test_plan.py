@@ -356,8 +356,8 @@ def test_a_branch_change_at_a_fold_is_flagged_with_joints_continuous() -> None:
 @pytest.mark.slow
 def test_a_discontinuous_branch_change_is_refused() -> None:
     """At r = 9 the elbow-up and elbow-down manifolds are disjoint: from an elbow-up start,
-    with a node cost favouring elbow down (100 × the step), the plan within the 7° step bound stays elbow up
-    (no reconfiguration); with the bound raised to π the same search jumps to elbow down at
+    with a node cost favouring elbow down (100 × the step), the plan within the 7° step bound
+    stays elbow up (no reconfiguration); with the bound raised to π the same search jumps to elbow down at
     the first step, flagged as a reconfiguration at waypoint 1 with a joint step > 7°."""
     robot = kazerounian_wang_4r()
     poses = _radial_poses(np.linspace(9.0, 9.1, 5))
@@ -389,3 +389,37 @@ def test_a_discontinuous_branch_change_is_refused() -> None:
     assert np.all(np.sin(jumping.theta[1:, 1]) < 0.0)
     assert jumping.reconfigurations[:1] == (1,)
     assert jump > math.radians(7.0)
+
+
+@pytest.mark.slow
+def test_branches_seeded_along_the_path_find_what_one_seed_misses() -> None:
+    """The 4R circle from a single IK seed: without re-seeding the plan has that one branch;
+    with it, where a layer loses more than 10 % of its nodes new branches are seeded (IK from
+    random starts and from the lost nodes) and traced back and on, and the plan is valid,
+    closed and at least as cheap as the one from 8 seeds at the start (printed)."""
+    robot = kazerounian_wang_4r()
+    poses = circle_poses(72)
+    plans = {
+        rs: plan_path(
+            robot,
+            poses,
+            options=PlanOptions(
+                p_step=0.1, seeds=1, seed=3, refine=False, reseed=rs, reseed_loss=0.1
+            ),
+        )
+        for rs in (False, True)
+    }
+    eight = plan_path(robot, poses, options=PlanOptions(p_step=0.1, seeds=8, refine=False))
+    for rs, plan in plans.items():
+        print(
+            f"one seed, reseed {rs}: cost {plan.cost['total']:.6f}, counts {plan.counts}, "
+            f"reconfigurations {plan.reconfigurations}"
+        )
+    print(f"8 seeds: cost {eight.cost['total']:.6f}, branches {eight.counts['branches']}")
+    assert plans[False].counts["branches"] == 1
+    plan = plans[True]
+    assert plan.valid
+    assert plan.counts["reseeded_waypoints"] >= 1 and plan.counts["branches"] > 1
+    np.testing.assert_allclose(plan.theta[0], plan.theta[-1], atol=1e-6)
+    assert plan.cost["total"] <= eight.cost["total"] + 1e-12
+    assert plan.cost["total"] < plans[False].cost["total"] - 0.05
