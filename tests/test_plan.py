@@ -357,8 +357,9 @@ def test_a_branch_change_at_a_fold_is_flagged_with_joints_continuous() -> None:
 def test_a_discontinuous_branch_change_is_refused() -> None:
     """At r = 9 the elbow-up and elbow-down manifolds are disjoint: from an elbow-up start,
     with a node cost favouring elbow down (100 × the step), the plan within the 7° step bound
-    stays elbow up (no reconfiguration); with the bound raised to π the same search jumps to elbow down at
-    the first step, flagged as a reconfiguration at waypoint 1 with a joint step > 7°."""
+    stays elbow up (no reconfiguration); with the bound raised to π the same search jumps to
+    elbow down at the first step, flagged as a reconfiguration at waypoint 1 with a joint
+    step > 7°."""
     robot = kazerounian_wang_4r()
     poses = _radial_poses(np.linspace(9.0, 9.1, 5))
     start = _elbow_up_start(robot, poses[0])
