@@ -8,8 +8,12 @@ choose p(t) along a whole path so that an objective over the path is best — gl
    p = C (θ − θ_ref) is one coordinate along it (k of them: a line of p values for k = 1, a
    grid for k = 2); for every waypoint, the solutions on the grid, found by Newton on
    K = [J; C] (Eq. 20) and continuation along p and along the path, from several IK seeds
-   (branches: disjoint self-motion manifolds).  With a body, nodes whose smallest distance to
-   the scene or to itself is at most the safety margin are dropped.
+   (branches: disjoint self-motion manifolds, and the sheets of one between folds of p).
+   Where a layer loses its nodes (a branch ends near a singular pose, a fold, a limit), new
+   branches are seeded at that waypoint by IK from random starts and from the lost nodes,
+   and traced back and on along the path (:class:`~.manifold.Reseeding`); a node belongs to
+   one branch only.  With a body, nodes whose smallest distance to the scene or to itself is
+   at most the safety margin are dropped.
 2. **Search** (:mod:`.search`): a banded dynamic program over the layers with edges only where
    every joint step is within its bound, minimising λ Σ ‖Δθ‖² + Σ c(θ) with the node terms of
    :mod:`.costs` (joint-limit margin, ε, clearance).  With a body, the edges of the cheapest
@@ -17,7 +21,7 @@ choose p(t) along a whole path so that an objective over the path is best — gl
    ones are removed and the DP is run again until the path is free (lazy edge evaluation:
    only edges on candidate paths are collision-checked).  Branch changes happen only along
    edges, i.e. where every joint moves within its step bound (continuously); each is reported
-   in ``reconfigurations``.  A closed path (first pose = last) returns to its start node.
+   in ``reconfigurations`` (the waypoint where the new branch starts).  A closed path (first pose = last) returns to its start node.
 3. **Refinement** (:mod:`.refine`): damped Gauss–Newton on the continuous p_w of the same
    objective, with every node projected back onto its pose by Newton on K (the controller's
    own step at fixed p, to 1e-11), accepted only while the steps, limits and edges stay valid.
