@@ -21,7 +21,8 @@ choose p(t) along a whole path so that an objective over the path is best — gl
    ones are removed and the DP is run again until the path is free (lazy edge evaluation:
    only edges on candidate paths are collision-checked).  Branch changes happen only along
    edges, i.e. where every joint moves within its step bound (continuously); each is reported
-   in ``reconfigurations`` (the waypoint where the new branch starts).  A closed path (first pose = last) returns to its start node.
+   in ``reconfigurations`` (the waypoint where the new branch starts).  A closed path
+   (first pose = last) returns to its start node.
 3. **Refinement** (:mod:`.refine`): damped Gauss–Newton on the continuous p_w of the same
    objective, with every node projected back onto its pose by Newton on K (the controller's
    own step at fixed p, to 1e-11), accepted only while the steps, limits and edges stay valid.
