@@ -159,6 +159,9 @@ def test_the_4r_circle_plan_is_valid_closed_and_no_worse_than_any_constant_p_pat
         (lambda: PlanOptions(p_min=1.0, p_max=0.0), "p_max"),
         (lambda: PlanOptions(p_step=1e-9), "grid"),
         (lambda: PlanOptions(refine="yes"), "refine"),  # type: ignore[arg-type]
+        (lambda: PlanOptions(reseed=1), "reseed"),  # type: ignore[arg-type]
+        (lambda: PlanOptions(turn_folds="no"), "turn_folds"),  # type: ignore[arg-type]
+        (lambda: PlanOptions(reseed_loss=1.5), "reseed_loss"),
         (lambda: PlanOptions(safety_margin=-0.1), "safety_margin"),
         (lambda: PlanOptions(clearance_length=0.0), "clearance_length"),
         (lambda: plan_path(kazerounian_wang_4r(), circle_poses(4), body=object()), "body"),
