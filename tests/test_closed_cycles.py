@@ -262,7 +262,7 @@ def test_issue16_cycle_in_p_returns_the_joints_after_a_reanchoring() -> None:
 def paper_law_robot(arm: str) -> sm.Chain:
     """The built-in model without joint acceleration limits: the paper's law (Sec. 2.4) has
     none, and these cycles check the coordinates' anchor chain under it.  With them, see
-    :func:`test_known_issue_an_acceleration_limited_near_singular_cycle_returns`."""
+    :func:`test_an_acceleration_limited_near_singular_cycle_returns`."""
     robot: sm.Chain = getattr(sm.models, arm)()
     return robot.with_limits(acceleration_limits=np.full(robot.n, np.inf))
 
@@ -321,23 +321,24 @@ def test_random_p_cycles_return_the_joints_160(arm: str) -> None:
     check_random_p_cycles(arm, random_p_cycles(arm, 160))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 11 §2 (open): with the K-1207's estimated acceleration limit (1.8 rad/s²) the "
-    "start transient of this near-singular start (σ_min/σ_max 0.021) re-anchors off the final "
-    "pose's self-motion curve; the way back misses the crease (s d stays ≥ 0.029), re-anchors "
-    "again and ends 0.19 rad from θ₀ with the branch reported kept",
-)
-def test_known_issue_an_acceleration_limited_near_singular_cycle_returns() -> None:
+def test_an_acceleration_limited_near_singular_cycle_returns() -> None:
     """Start 149 of the 160 random K-1207 starts, p 0 → 2 → 0 with the model's acceleration
-    limits on (the reference controller): the joints should come back to θ₀ (1e-6 rad), or the
-    cycle should say the branch was not kept.  Strict: this test fails once that is fixed, so
-    the marker is removed with the fix."""
+    limits on (the reference controller; issue 11 §2).  Its start transient (σ_min/σ_max
+    0.021; the acceleration stage cannot follow the self-motion curve) re-anchored with the
+    hand 1 cm off its pose, so the way back missed that anchor's crease (s d fell to 0.029 and
+    rose), re-anchored again and ended 0.19 rad from θ₀ with the branch reported kept.  Now
+    the anchor is unwound where the crease was nearest (coordinates, "A crease missed"): the
+    joints come back to θ₀ (1e-6 rad) with the chain empty and the branch kept."""
     robot = sm.models.rrc_k1207()
     theta0 = robot.random_configurations(160, np.random.default_rng(16), margin=0.1)[149]
     cycle = p_cycle(sm.Controller(robot), theta0)
     print(
-        f"start 149 with acceleration limits: |θ_end − θ₀|_max = {cycle.error:.2e} rad, "
-        f"{cycle.anchors} anchors, depth {cycle.depth_end}, branch_kept {cycle.branch_kept}"
+        f"start 149 with acceleration limits: |θ_end − θ₀|_max = {cycle.error:.2e} rad "
+        f"(0.19 before the fix), {cycle.anchors} anchor(s), {cycle.unwinds} unwind(s), "
+        f"depth {cycle.depth_end}, branch_kept {cycle.branch_kept}, statuses {cycle.statuses}, "
+        f"|Δp|/|Δθ| at the unwind {cycle.unwind_ratio:.2f} (the jump where the crease was missed)"
     )
-    assert cycle.error < CHAIN_RETURN_TOL or not cycle.branch_kept
+    assert cycle.statuses == ("reached", "reached")
+    assert cycle.anchors >= 1 and cycle.unwinds >= 1 and cycle.depth_end == 0
+    assert cycle.branch_kept
+    assert cycle.error < CHAIN_RETURN_TOL

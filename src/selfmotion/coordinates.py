@@ -64,6 +64,21 @@ the unwind waits on anchor a (valid there) until a step on which C_{a−1} align
 turn, and p then moves from p_a(θ) to p_{a−1}(θ) by |d_a(θ)|: it is back on the start's
 map, at the price of that one jump.  Where the way back retraces the way out, no unwind waits.
 
+*A crease missed.*  Where the re-anchoring happened off the self-motion curve the arm comes
+back on — a transient had the hand off its final pose (a near-singular start whose null
+motion the acceleration limits cannot follow) — the way back can pass the anchor's crease
+at a distance: s_a d_a(θ) falls, then rises again without reaching 0 (along the curve its
+rate is the difference of the cosines C_a·B − C_{a−1}·B, so it turns where B aligns with
+C_{a−1} as well as with C_a), and without an unwind the chain re-anchors once more and
+lands at p = 0 on another anchor's map (issue 11 §2: 0.19 rad off θ₀, silently).  So anchor
+a is unwound too where θ is back past its own level, s_a w·C_a(θ − θ*_a) < 0 (p_a below p*_a
+on the side it was pushed from), and B aligns with C_{a−1} at least as well as with C_a
+(their smallest principal cosines): past the point where the crease was nearest.  p then
+moves from p_a(θ) to p_{a−1}(θ) by |d_a(θ)| (0.029 rad in the issue's cycle), the price of
+that one jump, and the arm is back on the start's map.  Where the way back passes through
+the crease it unwinds there first (near θ*_a, B aligns with C_a, not with C_{a−1}), so this
+rule changes nothing on such a way.
+
 *Continuity at an unwind.*  p(θ_j) and p(θ_{j+1}) are values of the one continuous function
 above, so ‖p(θ_{j+1}) − p(θ_j)‖ ≤ ‖θ_{j+1} − θ_j‖, the bound that holds between anchors.  What
 the active map would have read at θ_{j+1}, p_a(θ_{j+1}), differs from the unwound value
@@ -239,15 +254,19 @@ def _unwound(
     B_prev: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray, AnchorChain]:
     """The active anchor at θ after unwinding every crease θ lies behind (module docstring):
-    while s_a d_a(θ) = toward · (p_a(θ) − p_{a−1}(θ)) < 0, anchor a − 1 becomes active —
-    unless B aligned to C_{a−1} would turn back from the previous step's B_prev (C_{a−1} folds
-    at θ): then the unwind waits, on anchor a, for a step where it does not."""
+    while s_a d_a(θ) = toward · (p_a(θ) − p_{a−1}(θ)) < 0, or θ is back past anchor a's own
+    level (toward · C_a (θ − θ*_a) < 0) where C_{a−1} aligns with the null space at least as
+    well as C_a (the crease missed), anchor a − 1 becomes active — unless B aligned to C_{a−1}
+    would turn back from the previous step's B_prev (C_{a−1} folds at θ): then the unwind
+    waits, on anchor a, for a step where it does not."""
     passed = chain.passed
     toward = chain.toward
     while passed:
         below = passed[-1]
-        p_active = p_anchor + C @ (theta - theta_anchor)
-        if float(toward @ (p_active - below.p_at(theta))) >= 0.0:
+        step = C @ (theta - theta_anchor)
+        if float(toward @ (p_anchor + step - below.p_at(theta))) >= 0.0 and not (
+            float(toward @ step) < 0.0 and _missed_crease(V, C, below.C)
+        ):
             break
         if _turned_back(B_prev, align_null_basis(V, below.C)[0][: B_prev.shape[0]]):
             break
@@ -256,6 +275,14 @@ def _unwound(
     if passed is chain.passed:
         return C, theta_anchor, p_anchor, chain
     return C, theta_anchor, p_anchor, replace(chain, passed=passed, toward=toward)
+
+
+def _missed_crease(V: FloatArray, C: FloatArray, C_below: FloatArray) -> bool:
+    """True when the null space V aligns with C_{a−1} at least as well as with C_a (the
+    smallest principal cosines of ½(C Bᵀ + B Cᵀ), module docstring): moving back along it,
+    s_a d_a(θ) no longer falls, so a way back that has not reached the crease by now misses
+    it (module docstring, "A crease missed")."""
+    return bool(align_null_basis(V, C_below)[1][0] >= align_null_basis(V, C)[1][0])
 
 
 def _rotated_anchor(C: FloatArray, B0: FloatArray) -> tuple[FloatArray, FloatArray]:
