@@ -90,6 +90,9 @@ tracker     ``SelfMotionTracker.update``                    T, J, V, B aligned t
 idle        :func:`~selfmotion.control.finish.idle_step`    the step without a goal (stop)
 law         :func:`~selfmotion.control.law.control_law`     Q, p^G − p, E, Δθ, θ̇, goal time,
                                                             scale, mode, look-ahead
+null bound  :func:`~.null_bound.bounded_null_law`           the null rate slowed where the
+                                                            manifold turns faster than the
+                                                            accelerations allow
 limits      :func:`~.limits.resolve_with_limits`            θ̇ within speed and position limits
 progress    :func:`~.progress.pose_errors`,                 errors, the stall rule
             :func:`~.progress.goal_error`,
@@ -134,6 +137,7 @@ from .descent import descent_fraction
 from .finish import PositionChord, idle_step, joint_command, step_status
 from .law import Law, control_law, damped_detail
 from .limits import JointBounds, limit_acceleration, measured_rate, resolve_with_limits
+from .null_bound import bounded_null_law, null_speed_factor
 from .options import ControllerOptions
 from .priority import (
     PriorityStep,
@@ -246,6 +250,18 @@ class Controller:
             # (one from θ̂ would lead the arm on, and the lead grows with the speed it causes).
             at = tracker
             law = control_law(at, T_goal, goal.p, opts, bounds.speed, dt)
+        # ---- null bound: the self-motion no faster than the accelerations can turn it
+        k0 = tracker.k0
+        null_factor = null_speed_factor(
+            state.tracker.B[:k0],
+            state.tracker.theta,
+            tracker.B[:k0],
+            th,
+            opts.self_motion_gain * law.p_error,
+            bounds.acceleration,
+            opts.null_acceleration_share,
+        )
+        law = bounded_null_law(law, null_factor, bounds.speed)
         if law.damped:
             # A damped E: (x, p) no longer fixes θ to the branch (coordinates, anchor chain).
             tracker = tracker.with_branch_lost(
@@ -367,6 +383,7 @@ class Controller:
             null_task=prio.null_task if prio is not None else "",
             p_yield=prio.p_yield if prio is not None else "",
             p_deviation=p_deviation(status, dp, prio),
+            null_speed_factor=null_factor if law.mode == "velocity" and not law.tracking else 1.0,
         )
         return command, new_state, info
 

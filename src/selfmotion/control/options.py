@@ -36,6 +36,9 @@ class ControllerOptions:
         host and a 10 ms servo lag, dt/2 + 36 ms/2 + 10 ms ≈ 0.035 s.  0 (the default, the
         paper's controller) evaluates it at the measured θ.
     tracker: options of the self-motion tracker (re-anchoring threshold, rank tolerance).
+    null_acceleration_share: [-] the share of each joint's acceleration limit that turning
+        with the self-motion manifold may take: the null rate is slowed where following the
+        manifold would need more (:mod:`selfmotion.control.null_bound`); 0 turns it off.
     """
 
     gain: float = 1.0
@@ -50,6 +53,7 @@ class ControllerOptions:
     command_hold_s: float = 0.072
     prediction_s: float = 0.0
     tracker: TrackerOptions = field(default_factory=TrackerOptions)
+    null_acceleration_share: float = 0.5
 
     def __post_init__(self) -> None:
         check_number(self.gain, "gain", low=0.0, low_open=True, high=MAX_GAIN)
@@ -63,6 +67,7 @@ class ControllerOptions:
         )
         check_integer(self.stall_steps, "stall_steps", low=1)
         check_number(self.prediction_s, "prediction_s", low=0.0, high=1.0)
+        check_number(self.null_acceleration_share, "null_acceleration_share", low=0.0, high=1.0)
         if not isinstance(self.tracker, TrackerOptions):
             raise OptionsError(f"tracker must be TrackerOptions, got {type(self.tracker).__name__}")
 

@@ -86,7 +86,9 @@ class StepInfo:
     Pose first (:mod:`selfmotion.control.priority`): ``null_task`` what the null space did in
     a pose-first step ("p", "joint_range", "manipulability"; "" for the paper's step),
     ``p_yield`` why p yields ("" when it does not), ``p_deviation`` max|p^G − p| [rad] where it
-    yields (0 otherwise).
+    yields (0 otherwise).  ``null_speed_factor`` the factor c ≤ 1 on the null rate of a
+    velocity step where the self-motion manifold turns faster than the acceleration limits
+    allow (:mod:`selfmotion.control.null_bound`; 1: not slowed).
     """
 
     x: FloatArray
@@ -119,6 +121,7 @@ class StepInfo:
     null_task: str = ""
     p_yield: str = ""
     p_deviation: float = 0.0
+    null_speed_factor: float = 1.0
 
 
 def tracker_facts(tracker: SelfMotionTracker) -> dict[str, Any]:

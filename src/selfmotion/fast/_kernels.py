@@ -130,7 +130,9 @@ G_ACTIVE, G_T, G_P = 44, 45, 46
 H_ACCEL, S_RATE, O_RATE, O_ACCEL_SCALE, O_DT = 82, 83, 84, 85, 86
 # Where state, goal and out sit in the one buffer a step takes (and its size).
 H_BUF_STATE, H_BUF_GOAL, H_BUF_OUT, H_BUF_SIZE = 87, 88, 89, 90
-HEADER_SIZE = 91
+# The null bound's share of the acceleration limits (model) and its factor c (out).
+H_NULL_SHARE, O_NULL_FACTOR = 91, 92
+HEADER_SIZE = 93
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -142,6 +144,8 @@ PATH_SVD = 1
 PATH_LIMITS = 2
 #: The reference step in Python (J near rank deficient, or input the kernel does not take).
 PATH_REFERENCE = 4
+#: ``control.null_bound.MIN_STEP`` [rad]: below this travel the last step measures no turn of B.
+NULL_MIN_STEP = 1e-9
 
 
 @dataclass(frozen=True)
@@ -196,7 +200,7 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
          (O_SCALE, 1), (O_TRANS_ERR, 1), (O_ROT_ERR, 1), (O_ERR, 1), (O_HORIZON, 1),
          (O_NEAR, 1), (O_MODE, 1), (O_STATUS, 1), (O_FRACTION, 1), (O_DAMPED, 1), (O_PATH, 1),
          (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work), (O_RATE, n), (O_ACCEL_SCALE, 1),
-         (O_DT, 1)],
+         (O_DT, 1), (O_NULL_FACTOR, 1)],
         0,
     )
     # fmt: on
@@ -1196,6 +1200,46 @@ def _track_progress(model: FloatArray, state: FloatArray, goal: FloatArray, err:
 
 
 @njit(**_JIT)
+def _null_speed_factor(
+    model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, B: FloatArray
+) -> float:
+    """c of ``control.null_bound.null_speed_factor``: from the last step's θ and B (state) to
+    θ and B, with u = self_motion_gain (p^G − p) (p already updated in ``state``)."""
+    n = int(model[H_N])
+    k0 = int(model[H_K0])
+    share = model[H_NULL_SHARE]
+    if share <= 0.0 or k0 == 0:
+        return 1.0
+    st = int(model[S_THETA])
+    sb = int(model[S_B0])
+    sp = int(model[S_P])
+    gp = int(model[G_P])
+    acc = int(model[H_ACCEL])
+    ds = 0.0
+    for i in range(n):
+        d = theta[i] - state[st + i]
+        ds += d * d
+    ds = math.sqrt(ds)
+    if not ds > NULL_MIN_STEP:
+        return 1.0
+    speed = 0.0
+    for a in range(k0):
+        u = model[H_SMG] * (goal[gp + a] - state[sp + a])
+        speed += u * u
+    speed = math.sqrt(speed)
+    worst = 0.0
+    for i in range(n):
+        g = 0.0
+        for a in range(k0):
+            u = model[H_SMG] * (goal[gp + a] - state[sp + a])
+            g += (B[a * n + i] - state[sb + a * n + i]) * u
+        worst = max(worst, abs(g) * (speed / ds) / (share * model[acc + i]))
+    if not worst > 1.0:
+        return 1.0
+    return 1.0 / math.sqrt(worst)
+
+
+@njit(**_JIT)
 def _step(
     model: FloatArray,
     state: FloatArray,
@@ -1328,6 +1372,8 @@ def _step(
             acc_p += state[sc + a * n + i] * (theta[i] - state[sta + i])
         state[sq + a] += acc_q  # Eq. (26), trapezoidal
         state[sp + a] = state[spa + a] + acc_p  # Eq. (28), exact
+    # ---- null bound: the turn of B over the last step (before θ_{j−1}, B_{j−1} are replaced)
+    out[int(model[O_NULL_FACTOR])] = _null_speed_factor(model, state, goal, theta, B)
     o_rate = int(model[O_RATE])
     ss0 = int(model[H_SPEED])
     dt_real = out[int(model[O_DT])]
@@ -1394,6 +1440,7 @@ def _step(
         state[int(model[S_BEST])] = np.inf
         state[int(model[S_STALE])] = 0.0
         out[int(model[O_ACCEL_SCALE])] = 1.0
+        out[int(model[O_NULL_FACTOR])] = 1.0
         for i in range(n):
             state[int(model[S_RATE]) + i] = out[o_rate + i]
         return STATUS_IDLE
@@ -1441,6 +1488,18 @@ def _step(
                 acc += B[a * n + i] * (gain * dp[a])
             out[o_nm + i] = acc
             out[o_first + i] = gain * xv[i] + acc
+    if near:
+        out[int(model[O_NULL_FACTOR])] = 1.0
+    elif out[int(model[O_NULL_FACTOR])] < 1.0:
+        # The null rate slowed where the manifold turns faster than the accelerations allow
+        # (bounded_null_law): first and the speed factor follow, the goal time does not.
+        c = out[int(model[O_NULL_FACTOR])]
+        scale = 1.0
+        for i in range(n):
+            nm = out[o_nm + i]
+            out[o_nm + i] = c * nm
+            out[o_first + i] = (out[o_first + i] - nm) + c * nm
+            scale = max(scale, abs(out[o_first + i]) / model[ss + i])
     horizon = 1.0 / gain if near else dt
     out[int(model[O_GOAL_TIME])] = goal_time
     out[int(model[O_SCALE])] = scale

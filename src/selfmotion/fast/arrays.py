@@ -84,6 +84,7 @@ class StepArrays:
         self._i_rot = idx(k.O_ROT_ERR)
         self._i_fraction = idx(k.O_FRACTION)
         self._i_accel = idx(k.O_ACCEL_SCALE)
+        self._i_null_factor = idx(k.O_NULL_FACTOR)
         self._i_path = idx(k.O_PATH)
         self._i_err = idx(k.O_ERR)
         self._i_damped = idx(k.O_DAMPED)
@@ -204,6 +205,11 @@ class StepArrays:
         return float(self.out[self._i_accel])
 
     @property
+    def null_speed_factor(self) -> float:
+        """The null bound's factor on the null rate (the reference's ``null_speed_factor``)."""
+        return float(self.out[self._i_null_factor])
+
+    @property
     def step_fraction(self) -> float:
         """The descent line search's fraction 2⁻ʲ (or 0)."""
         return float(self.out[self._i_fraction])
@@ -282,6 +288,7 @@ class StepArrays:
             step_fraction=self.step_fraction,
             chord_fraction=self.chord_fraction,
             acceleration_scale=self.acceleration_scale,
+            null_speed_factor=self.null_speed_factor,
             anchor_depth=self.chain.depth,
             branch_kept=self.chain.branch_kept,
             branch_detail=self.chain.detail,

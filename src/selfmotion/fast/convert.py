@@ -191,6 +191,7 @@ def reference_to_out(
     out[sl(k.O_ROT_ERR)] = info.orientation_error
     out[sl(k.O_FRACTION)] = info.step_fraction
     out[sl(k.O_ACCEL_SCALE)] = info.acceleration_scale
+    out[sl(k.O_NULL_FACTOR)] = info.null_speed_factor
     out[sl(k.O_MODE)] = MODE_NAMES.index(info.mode)
     out[sl(k.O_STATUS)] = STATUS_NAMES.index(info.status)
     mask = np.zeros(cs.layout.n)
@@ -296,6 +297,7 @@ def buffer_to_objects(
         limited_joints=limited,
         step_fraction=scalar(k.O_FRACTION),
         acceleration_scale=scalar(k.O_ACCEL_SCALE),
+        null_speed_factor=scalar(k.O_NULL_FACTOR),
         anchor_depth=tracker.chain.depth,
         branch_kept=tracker.chain.branch_kept,
         branch_detail=tracker.chain.detail,

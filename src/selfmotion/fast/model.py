@@ -56,6 +56,7 @@ def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[Float
         k.H_FAST_RATIO: FAST_PATH_MIN_RATIO,
         k.H_SMALL_ANGLE: SMALL_ANGLE,
         k.H_NEAR_PI: NEAR_PI,
+        k.H_NULL_SHARE: options.null_acceleration_share,
     }
     for index, value in header.items():
         model[index] = value
