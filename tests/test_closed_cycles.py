@@ -17,7 +17,9 @@ found, a closed path in x need not be closed in θ.
 Past a re-anchoring p is still one function of θ — the anchor chain, unwound on the way back
 (selfmotion.coordinates) — so cycles in p that re-anchor close too (issue 16): the issue's
 K-1207 loop, and random p 0 → 2 → 0 cycles at a fixed pose on four arms, on an ideal kinematic
-arm (θ += θ̇ dt, or θ = the position command) at 60 Hz.
+arm (θ += θ̇ dt, or θ = the position command) at 60 Hz, under the paper's law and with the
+arms' acceleration limits.  Issue 11 §2: an acceleration-limited near-singular cycle and a
+loop in (x, p) from the same start that ended on another branch before the fix return.
 
 Run time: about 70 s on the 2-core machine (the random cycles 55 s of it); ``--run-slow`` adds
 the 160-cycle variants, about 4 min.
@@ -261,22 +263,32 @@ def test_issue16_cycle_in_p_returns_the_joints_after_a_reanchoring() -> None:
 
 def paper_law_robot(arm: str) -> sm.Chain:
     """The built-in model without joint acceleration limits: the paper's law (Sec. 2.4) has
-    none, and these cycles check the coordinates' anchor chain under it.  With them, see
-    :func:`test_an_acceleration_limited_near_singular_cycle_returns`."""
+    none."""
     robot: sm.Chain = getattr(sm.models, arm)()
     return robot.with_limits(acceleration_limits=np.full(robot.n, np.inf))
 
 
-def random_p_cycles(arm: str, count: int) -> list[PCycle]:
-    robot = paper_law_robot(arm)
-    controller = fast_controller(arm)
+#: The models the random cycles run on: the paper's law (no acceleration limits) and the
+#: arms as built in, with their acceleration limits (the acceleration stage and the null bound
+#: at work; see :func:`test_an_acceleration_limited_near_singular_cycle_returns`).
+LIMITS = ("paper_law", "real")
+
+
+def cycle_robot(arm: str, limits: str) -> sm.Chain:
+    robot: sm.Chain = paper_law_robot(arm) if limits == "paper_law" else getattr(sm.models, arm)()
+    return robot
+
+
+def random_p_cycles(arm: str, count: int, limits: str) -> list[PCycle]:
+    robot = cycle_robot(arm, limits)
+    controller = fast_controller(arm, limits)
     starts = robot.random_configurations(count, np.random.default_rng(16), margin=0.1)
     return [p_cycle(controller, theta0) for theta0 in starts]
 
 
 @functools.cache
-def fast_controller(arm: str) -> FastController:
-    return FastController(paper_law_robot(arm))
+def fast_controller(arm: str, limits: str) -> FastController:
+    return FastController(cycle_robot(arm, limits))
 
 
 def check_random_p_cycles(arm: str, cycles: list[PCycle]) -> None:
@@ -305,20 +317,22 @@ def check_random_p_cycles(arm: str, cycles: list[PCycle]) -> None:
         assert not c.well_conditioned and not c.branch_kept, (arm, c)
 
 
+@pytest.mark.parametrize("limits", LIMITS)
 @pytest.mark.parametrize("arm", CYCLE_ARMS)
-def test_random_p_cycles_return_the_joints(arm: str) -> None:
+def test_random_p_cycles_return_the_joints(arm: str, limits: str) -> None:
     """12 random starts per arm (160 with ``--run-slow``, below; inside the limits by 0.1 rad),
     p 0 → 2 → 0 at the start pose on an ideal kinematic arm at 60 Hz with the fast controller
-    (the reference wherever a re-anchoring or an anchor chain is involved): see
-    :func:`check_random_p_cycles`."""
-    check_random_p_cycles(arm, random_p_cycles(arm, 12))
+    (the reference wherever a re-anchoring or an anchor chain is involved), under the paper's
+    law and with the arm's acceleration limits: see :func:`check_random_p_cycles`."""
+    check_random_p_cycles(arm, random_p_cycles(arm, 12, limits))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", CYCLE_ARMS)
 def test_random_p_cycles_return_the_joints_160(arm: str) -> None:
-    """The same for 160 random starts per arm (issue 16's count)."""
-    check_random_p_cycles(arm, random_p_cycles(arm, 160))
+    """The same for 160 random starts per arm (issue 16's count), with the arm's acceleration
+    limits (before issue 11 §2's fix, start 149 of the K-1207 ended 0.19 rad off, silently)."""
+    check_random_p_cycles(arm, random_p_cycles(arm, 160, "real"))
 
 
 def test_an_acceleration_limited_near_singular_cycle_returns() -> None:
@@ -342,3 +356,80 @@ def test_an_acceleration_limited_near_singular_cycle_returns() -> None:
     assert cycle.anchors >= 1 and cycle.unwinds >= 1 and cycle.depth_end == 0
     assert cycle.branch_kept
     assert cycle.error < CHAIN_RETURN_TOL
+
+
+@dataclasses.dataclass
+class XPLoop:
+    """One loop in (x, p) on an ideal kinematic arm: the end, the anchors, the branch flag."""
+
+    theta_end: np.ndarray
+    error: float  # max |θ_end − θ₀| [rad]
+    anchors: int
+    depth_end: int
+    branch_kept: bool
+    statuses: tuple[str, ...]
+
+
+def xp_loop(
+    controller: sm.Controller | FastController,
+    theta0: np.ndarray,
+    legs: list[tuple[np.ndarray, float]],
+    leg_s: float = 8.0,
+    settle_steps: int = 30,
+) -> XPLoop:
+    """Drive the goals (x₀ + dx, p) of ``legs`` in turn from θ₀, each until it has been
+    "reached" ``settle_steps`` steps in a row (or is "unreachable", or ``leg_s`` passed)."""
+    x0 = controller.robot.task_coordinates(theta0)
+    state = controller.start(theta0)
+    theta = theta0.copy()
+    statuses = []
+    for dx, p_goal in legs:
+        goal = sm.ArmGoal(x=x0 + dx, p=[p_goal])
+        reached = 0
+        for _ in range(round(leg_s / DT)):
+            command, state, info = controller.step(state, goal, theta, DT)
+            if command.mode == "velocity":
+                theta = theta + command.values * DT
+            elif command.mode == "position":
+                theta = command.values.copy()
+            reached = reached + 1 if info.status == "reached" else 0
+            if reached > settle_steps or info.status == "unreachable":
+                break
+        statuses.append(info.status)
+    return XPLoop(
+        theta_end=theta,
+        error=float(np.max(np.abs(theta - theta0))),
+        anchors=info.anchors,
+        depth_end=info.anchor_depth,
+        branch_kept=info.branch_kept,
+        statuses=tuple(statuses),
+    )
+
+
+#: Experiment 4's shape from start 149: p → 2, x₆ + 5 cm, p → 0, x₆ back.
+LOOP_149 = [(ZERO, 2.0), (_dx(6, 0.05), 2.0), (_dx(6, 0.05), 0.0), (ZERO, 0.0)]
+
+
+def test_a_loop_in_x_and_p_that_jumped_branch_returns(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Start 149 (above) on the K-1207 with its acceleration limits, experiment 4's loop p → 2,
+    x₆ + 0.05 m, p → 0, x₆ back (the reference controller, 60 Hz ideal arm): every goal is
+    reached and the joints come back to θ₀ within 1e-9 rad with the chain unwound.  Before the
+    fix — the null bound off (share 0) and the chain's crease-missed rule off, as on main —
+    the same loop reached every goal too but ended 0.42 rad from θ₀ on another branch, with
+    the branch reported kept."""
+    robot = sm.models.rrc_k1207()
+    theta0 = robot.random_configurations(160, np.random.default_rng(16), margin=0.1)[149]
+    now = xp_loop(sm.Controller(robot), theta0, LOOP_149)
+    monkeypatch.setattr(sm.coordinates, "_missed_crease", lambda V, C, C_below: False)
+    before = xp_loop(
+        sm.Controller(robot, sm.ControllerOptions(null_acceleration_share=0.0)), theta0, LOOP_149
+    )
+    print(
+        f"start 149, loop p → 2, x6 + 5 cm, p → 0, x6 back: |θ_end − θ₀|_max = {now.error:.1e} "
+        f"rad ({now.anchors} anchor(s), depth {now.depth_end}, statuses {now.statuses}); "
+        f"before the fix {before.error:.3f} rad ({before.anchors} anchors, depth "
+        f"{before.depth_end}, branch_kept {before.branch_kept}, statuses {before.statuses})"
+    )
+    assert before.statuses == ("reached",) * 4 and before.error > 0.1 and before.branch_kept
+    assert now.statuses == ("reached",) * 4
+    assert now.error < RETURN_TOL and now.depth_end == 0 and now.branch_kept

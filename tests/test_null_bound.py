@@ -6,8 +6,8 @@ Start 149 of ``rrc_k1207().random_configurations(160, default_rng(16), margin=0.
 σ_max of J 0.021 on the way), p 0 → 2 → 0 at its pose with the K-1207's acceleration limits
 (1.8 rad/s²) on an ideal kinematic arm at 60 Hz: without the bound the acceleration stage
 cannot follow the manifold's turn (κ v² reached 6 rad/s²), the hand left its pose (1 cm at
-the re-anchoring, 1.9 cm after), p re-anchored there and the cycle ended 0.19 rad from θ₀.  Run time: about 20 s on the
-shared 2-core machine (the fast kernels cached).
+the re-anchoring, 1.9 cm after), p re-anchored there and the cycle ended 0.19 rad from θ₀.
+Run time: about 20 s on the shared 2-core machine (the fast kernels cached).
 """
 
 from __future__ import annotations

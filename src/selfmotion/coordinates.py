@@ -64,6 +64,12 @@ the unwind waits on anchor a (valid there) until a step on which C_{a−1} align
 turn, and p then moves from p_a(θ) to p_{a−1}(θ) by |d_a(θ)|: it is back on the start's
 map, at the price of that one jump.  Where the way back retraces the way out, no unwind waits.
 
+*A push while an unwind waits* means the chain no longer leads back: θ lies behind the
+active anchor's crease, the anchor below folds there, and a new anchor is stacked on the
+waiting one — the way back has passed to where the start's map of p folds (a loop in (x, p)
+whose return pose's curve crosses C₀'s fold), and p = p^G on the new anchor's map need not be
+the start's configuration.  ``branch_kept`` turns false there (below).
+
 *A crease missed.*  Where the re-anchoring happened off the self-motion curve the arm comes
 back on — a transient had the hand off its final pose (a near-singular start whose null
 motion the acceleration limits cannot follow) — the way back can pass the anchor's crease
@@ -106,6 +112,7 @@ C₁ = B₀ = B(t*), the paper's rule.
   θ_{j+1}, so K_C = [J; C] (the Jacobian of θ ↦ (x, p)) was singular on the step — the map
   folds there, p no longer tells the two sides apart, and no crease can be placed on the
   step.  The chain restarts at the new anchor (it becomes the only one).
+* A re-anchoring while an unwind waits (above).
 * J lost rank (k > k₀).  At a singular configuration the self-motion manifolds of nearby poses
   meet; there K_C is singular for every C, (x, p) does not determine θ locally, and which k₀
   directions of the larger null space continue C is a choice between branches.
@@ -448,6 +455,12 @@ class SelfMotionTracker:
             for _ in range(k0):
                 if eig[0] >= self.options.reanchor_threshold:
                     break
+                if chain.passed and float(chain.toward @ (p - chain.passed[-1].p_at(th))) < 0.0:
+                    chain = chain.lost(
+                        "re-anchored while an unwind waited (θ behind the active anchor's "
+                        "crease, where the anchor below folds): the way back does not return "
+                        "to the start's map of p, so p = p^G need not be the start's θ"
+                    )
                 C_new, w = _rotated_anchor(C, B[:k0])
                 # θ_j (the previous step) keeps the anchor it was on: it stays on the old side
                 # of the new crease, unless its anchor was unwound just now — then the new
