@@ -234,6 +234,9 @@ def _option_cases() -> list[Case]:
         "ControllerOptions.singular_threshold[1]": lambda: sm.ControllerOptions(
             singular_threshold=1.0
         ),
+        "ControllerOptions.null_acceleration_share[1.5]": lambda: sm.ControllerOptions(
+            null_acceleration_share=1.5
+        ),
         "ControllerOptions.stall_steps[1.5]": lambda: sm.ControllerOptions(stall_steps=1.5),  # type: ignore[arg-type]
         "ControllerOptions.tracker[str]": lambda: sm.ControllerOptions(tracker="x"),  # type: ignore[arg-type]
         "TrackerOptions.reanchor_threshold[1]": lambda: sm.TrackerOptions(reanchor_threshold=1.0),

@@ -368,6 +368,7 @@ class XPLoop:
     depth_end: int
     branch_kept: bool
     statuses: tuple[str, ...]
+    branch_detail: str = ""
 
 
 def xp_loop(
@@ -403,6 +404,7 @@ def xp_loop(
         depth_end=info.anchor_depth,
         branch_kept=info.branch_kept,
         statuses=tuple(statuses),
+        branch_detail=info.branch_detail,
     )
 
 
@@ -433,3 +435,29 @@ def test_a_loop_in_x_and_p_that_jumped_branch_returns(monkeypatch: pytest.Monkey
     assert before.statuses == ("reached",) * 4 and before.error > 0.1 and before.branch_kept
     assert now.statuses == ("reached",) * 4
     assert now.error < RETURN_TOL and now.depth_end == 0 and now.branch_kept
+
+
+def test_loops_in_x_and_p_that_cannot_return_report_the_branch_lost() -> None:
+    """Two loops of experiment 4's shape with the K-1207's acceleration limits that end away
+    from θ₀ with every goal reached, and before issue 11 §2 said the branch was kept: from
+    start 149 with x₆ − 5 cm the way back passes where the start's C₀ folds (cos μ through 0)
+    and a new anchor is stacked on the one whose unwind waits; from start 1 with x₆ + 5 cm p
+    yields at a joint limit and the arm re-anchors in the pose-first mode.  Both now end with
+    branch_kept false and the reason in branch_detail."""
+    robot = sm.models.rrc_k1207()
+    starts = robot.random_configurations(160, np.random.default_rng(16), margin=0.1)
+    cases = {
+        "start 149, x6 − 5 cm": (starts[149], -0.05, "unwind waited"),
+        "start 1, x6 + 5 cm": (starts[1], 0.05, "pose-first mode"),
+    }
+    controller = FastController(robot)
+    for name, (theta0, dx6, reason) in cases.items():
+        legs = [(ZERO, 2.0), (_dx(6, dx6), 2.0), (_dx(6, dx6), 0.0), (ZERO, 0.0)]
+        loop = xp_loop(controller, theta0, legs)
+        detail = loop.branch_detail
+        print(
+            f"{name}: |θ_end − θ₀|_max = {loop.error:.3f} rad, statuses {loop.statuses}, "
+            f"branch_kept {loop.branch_kept} ({detail[:60]}…)"
+        )
+        assert loop.statuses[-1] == "reached" and loop.error > 0.1
+        assert not loop.branch_kept and reason in detail

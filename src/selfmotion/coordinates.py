@@ -113,6 +113,10 @@ C₁ = B₀ = B(t*), the paper's rule.
   folds there, p no longer tells the two sides apart, and no crease can be placed on the
   step.  The chain restarts at the new anchor (it becomes the only one).
 * A re-anchoring while an unwind waits (above).
+* A re-anchoring in the controller's pose-first mode, where p yields to the pose or a limit
+  (:mod:`selfmotion.control.controller`): the side of the new anchor is the one the
+  self-motion moves into, and there no self-motion says which (the arm held at a joint limit
+  moves by what the pose needs), so the way back need not unwind it.
 * J lost rank (k > k₀).  At a singular configuration the self-motion manifolds of nearby poses
   meet; there K_C is singular for every C, (x, p) does not determine θ locally, and which k₀
   directions of the larger null space continue C is a choice between branches.

@@ -108,6 +108,15 @@ command     :func:`~.finish.joint_command`                  the joint command (p
                                                             bounded by their chord)
 ==========  ==============================================  ===================================
 
+**Null bound.**  Following the self-motion manifold takes an acceleration where it bends
+(B turns with the arc length: κ v² for k₀ = 1).  Where the last step's turn of B says the null
+rate would need more than ``null_acceleration_share`` of a joint's acceleration limit, the
+null rate of a velocity step is slowed to that (:mod:`~selfmotion.control.null_bound`,
+``StepInfo.null_speed_factor``): otherwise the acceleration stage lets the arm run straight
+off the manifold, the hand leaves its pose, and p re-anchors off the curve the arm comes back
+on (issue 11 §2).  A re-anchoring in the pose-first mode reports ``branch_kept`` false (the
+new anchor's side is not set by a self-motion there; :mod:`selfmotion.coordinates`).
+
 **Pose first.**  Where the paper's step stalls (its line search cuts it, or no progress for a
 third of ``stall_steps``) or a limit is in the way (a joint stopped at a position limit, or,
 far from the pose, driven into the last tenth of its range), the step becomes pose-first for
@@ -229,6 +238,13 @@ class Controller:
         jump = joint_jump(state.tracker.theta, th, bounds.speed, dt, opts)
         if jump and tracker.chain.branch_kept:
             tracker = tracker.with_branch_lost(jump)
+        if state.pose_first and tracker.anchors > state.tracker.anchors:
+            # The side of a new anchor is the one the self-motion moves into (coordinates);
+            # in the pose-first mode p yields to the pose or a limit, and no self-motion says.
+            tracker = tracker.with_branch_lost(
+                "re-anchored in the pose-first mode (p yields to the pose or a limit): the new "
+                "anchor's side follows no self-motion, so the way back need not unwind it"
+            )
         # ---- idle: no goal
         if goal is None:
             return idle_step(state, tracker, dt)
