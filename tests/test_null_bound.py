@@ -169,3 +169,45 @@ def test_the_fast_kernel_slows_the_null_rate_as_the_reference_does() -> None:
         theta = theta + command.values * DT if command.mode == "velocity" else command.values
     print(f"steps the kernel slowed itself, equal to the reference: {kernel_slowed}")
     assert kernel_slowed >= 10
+
+
+def test_null_speed_factor_kernel_equals_the_reference() -> None:
+    """Stage pair (``selfmotion.fast``'s table): the kernel's _null_speed_factor, fed a state
+    buffer holding θ_{j−1}, B_{j−1} and p and a goal holding p^G, gives null_speed_factor's c
+    to 1e-10 on random turns, steps (some below MIN_STEP) and shares, on the K-1207 (k₀ = 1)
+    and a spatial 8-joint arm (k₀ = 2)."""
+    pytest.importorskip("numba", reason="the fast path needs numba (the 'fast' extra)")
+    from selfmotion.fast._numba import load_kernels
+    from selfmotion.fast.convert import CompiledStep
+
+    K = load_kernels()
+    k1207 = sm.models.rrc_k1207()
+    extra = dataclasses.replace(k1207.joints[-1], name="joint8")
+    eight = sm.Chain((*k1207.joints, extra), k1207.tool, k1207.task, "k1207_plus_one")
+    rng = np.random.default_rng(11)
+    slowed = 0
+    for robot in (k1207, eight):
+        n, k0 = robot.n, robot.n - robot.m
+        for share in (0.0, 0.2, 0.5, 1.0):
+            cs = CompiledStep.build(robot, sm.ControllerOptions(null_acceleration_share=share), K)
+            accel = cs.model[cs.layout.slots[K.H_ACCEL][0] :][:n]
+            for _ in range(50):
+                B_prev = np.linalg.qr(rng.normal(size=(n, k0)))[0].T
+                B = B_prev + rng.normal(scale=rng.choice([1e-3, 0.1, 0.5]), size=(k0, n))
+                theta_prev = rng.normal(size=n)
+                step = rng.choice([MIN_STEP / 4, 1e-3, 0.03])
+                theta = theta_prev + rng.normal(scale=step, size=n)
+                p, p_goal = rng.normal(size=k0), rng.normal(scale=2.0, size=k0)
+                state = np.zeros(cs.layout.state_size)
+                goal = np.zeros(cs.layout.goal_size)
+                state[cs.slot(K.S_THETA)] = theta_prev
+                state[cs.slot(K.S_B0)] = B_prev.ravel()
+                state[cs.slot(K.S_P)] = p
+                goal[cs.slot(K.G_P)] = p_goal
+                got = K._null_speed_factor(cs.model, state, goal, theta, B.ravel().copy())
+                u = cs.options.self_motion_gain * (p_goal - p)
+                want = null_speed_factor(B_prev, theta_prev, B, theta, u, accel, share)
+                assert abs(got - want) <= 1e-10, (got, want)
+                slowed += want < 1.0
+    print(f"{slowed} of 400 random cases slowed, kernel = reference")
+    assert slowed > 50

@@ -21,6 +21,9 @@ tracker     ``SelfMotionTracker.update``                       section ``tracker
 idle        ``finish.idle_step``                               section ``idle`` of ``_step``
 law         ``law.control_law``                                section ``law`` of ``_step``
 law (E)     ``law.resolved_rate_matrix``                       ``_damped_solve`` (damped band)
+null bound  ``null_bound.null_speed_factor``,                  ``_null_speed_factor`` (in the
+            ``null_bound.bounded_null_law``                    tracker section), section ``law``
+                                                               (tests/test_null_bound.py)
 limits      ``limits.resolve_with_limits`` (speed scaling,     ``_limits_bind``; where a limit
             the binding check)                                 binds Python runs the reference
 progress    ``progress.pose_errors``                           ``_pose_errors``
@@ -41,8 +44,9 @@ Steps with ``prediction_s`` > 0 and a goal (the law at the predicted θ̂) are t
 (``benchmarks/bench_step.py`` prints the share: all of experiment 3's as shipped).
 
 The kernel takes the reference's constants from published names only: ``Chain.packed()``,
-``control.limits.JointBounds``, ``control.descent.MAX_HALVINGS``, ``lie.SMALL_ANGLE`` and
-``lie.NEAR_PI`` (see :mod:`selfmotion.fast.model`).
+``control.limits.JointBounds``, ``control.descent.MAX_HALVINGS``,
+``control.null_bound.MIN_STEP``, ``lie.SMALL_ANGLE`` and ``lie.NEAR_PI`` (see
+:mod:`selfmotion.fast.model`).
 """
 
 from ..errors import FastPathUnavailableError

@@ -130,9 +130,10 @@ G_ACTIVE, G_T, G_P = 44, 45, 46
 H_ACCEL, S_RATE, O_RATE, O_ACCEL_SCALE, O_DT = 82, 83, 84, 85, 86
 # Where state, goal and out sit in the one buffer a step takes (and its size).
 H_BUF_STATE, H_BUF_GOAL, H_BUF_OUT, H_BUF_SIZE = 87, 88, 89, 90
-# The null bound's share of the acceleration limits (model) and its factor c (out).
-H_NULL_SHARE, O_NULL_FACTOR = 91, 92
-HEADER_SIZE = 93
+# The null bound's share of the acceleration limits and least step [rad] (model), and its
+# factor c (out).
+H_NULL_SHARE, H_NULL_MIN_STEP, O_NULL_FACTOR = 91, 92, 93
+HEADER_SIZE = 94
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -144,8 +145,6 @@ PATH_SVD = 1
 PATH_LIMITS = 2
 #: The reference step in Python (J near rank deficient, or input the kernel does not take).
 PATH_REFERENCE = 4
-#: ``control.null_bound.MIN_STEP`` [rad]: below this travel the last step measures no turn of B.
-NULL_MIN_STEP = 1e-9
 
 
 @dataclass(frozen=True)
@@ -1220,7 +1219,7 @@ def _null_speed_factor(
         d = theta[i] - state[st + i]
         ds += d * d
     ds = math.sqrt(ds)
-    if not ds > NULL_MIN_STEP:
+    if not ds > model[H_NULL_MIN_STEP]:
         return 1.0
     speed = 0.0
     for a in range(k0):

@@ -3,7 +3,8 @@ options packed for the kernels (:func:`build_model`), with the switch threshold 
 
 Everything comes through published names: ``Chain.packed()`` (the A-matrix data, Eq. 54),
 ``JointBounds`` (the limits the reference's commands stay within), ``MAX_HALVINGS`` (the
-reference's line search) and ``lie.SMALL_ANGLE`` / ``lie.NEAR_PI`` (the logarithm's branches).
+reference's line search), ``null_bound.MIN_STEP`` (the null bound's least step) and
+``lie.SMALL_ANGLE`` / ``lie.NEAR_PI`` (the logarithm's branches).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from .._validate import FloatArray
 from ..control import ControllerOptions
 from ..control.descent import MAX_HALVINGS
 from ..control.limits import JointBounds
+from ..control.null_bound import MIN_STEP as NULL_MIN_STEP
 from ..kinematics import Chain
 from ..lie import NEAR_PI, SMALL_ANGLE
 
@@ -57,6 +59,7 @@ def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[Float
         k.H_SMALL_ANGLE: SMALL_ANGLE,
         k.H_NEAR_PI: NEAR_PI,
         k.H_NULL_SHARE: options.null_acceleration_share,
+        k.H_NULL_MIN_STEP: NULL_MIN_STEP,
     }
     for index, value in header.items():
         model[index] = value
