@@ -21,8 +21,8 @@ arm (θ += θ̇ dt, or θ = the position command) at 60 Hz, under the paper's la
 arms' acceleration limits.  Issue 11 §2: an acceleration-limited near-singular cycle and a
 loop in (x, p) from the same start that ended on another branch before the fix return.
 
-Run time: about 70 s on the 2-core machine (the random cycles 55 s of it); ``--run-slow`` adds
-the 160-cycle variants, about 4 min.
+Run time: about 100 s of CPU on the 2-core machine (the random cycles 75 s of it, both kinds of
+limits); ``--run-slow`` adds the 160-cycle variants (the arms' real limits), about 6 min.
 """
 
 from __future__ import annotations
@@ -340,22 +340,30 @@ def test_an_acceleration_limited_near_singular_cycle_returns() -> None:
     limits on (the reference controller; issue 11 §2).  Its start transient (σ_min/σ_max
     0.021; the acceleration stage cannot follow the self-motion curve) re-anchored with the
     hand 1 cm off its pose, so the way back missed that anchor's crease (s d fell to 0.029 and
-    rose), re-anchored again and ended 0.19 rad from θ₀ with the branch reported kept.  Now
-    the anchor is unwound where the crease was nearest (coordinates, "A crease missed"): the
-    joints come back to θ₀ (1e-6 rad) with the chain empty and the branch kept."""
+    rose), re-anchored again and ended 0.19 rad from θ₀ with the branch reported kept.  Now,
+    with the default options (the null bound keeps the hand within 1 mm, tests/test_null_bound
+    .py) the way back crosses the crease (|Δp| ≤ |Δθ| at the unwind), and with the null bound
+    off the anchor is unwound where the crease was nearest (coordinates, "A crease missed"; p
+    jumps there once): either way the joints come back to θ₀ (1e-6 rad) with the chain empty
+    and the branch kept."""
     robot = sm.models.rrc_k1207()
     theta0 = robot.random_configurations(160, np.random.default_rng(16), margin=0.1)[149]
-    cycle = p_cycle(sm.Controller(robot), theta0)
-    print(
-        f"start 149 with acceleration limits: |θ_end − θ₀|_max = {cycle.error:.2e} rad "
-        f"(0.19 before the fix), {cycle.anchors} anchor(s), {cycle.unwinds} unwind(s), "
-        f"depth {cycle.depth_end}, branch_kept {cycle.branch_kept}, statuses {cycle.statuses}, "
-        f"|Δp|/|Δθ| at the unwind {cycle.unwind_ratio:.2f} (the jump where the crease was missed)"
-    )
-    assert cycle.statuses == ("reached", "reached")
-    assert cycle.anchors >= 1 and cycle.unwinds >= 1 and cycle.depth_end == 0
-    assert cycle.branch_kept
-    assert cycle.error < CHAIN_RETURN_TOL
+    for share in (sm.ControllerOptions().null_acceleration_share, 0.0):
+        options = sm.ControllerOptions(null_acceleration_share=share)
+        cycle = p_cycle(sm.Controller(robot, options), theta0)
+        print(
+            f"start 149 with acceleration limits, null bound share {share}: |θ_end − θ₀|_max = "
+            f"{cycle.error:.2e} rad (0.19 before the fix), {cycle.anchors} anchor(s), "
+            f"{cycle.unwinds} unwind(s), depth {cycle.depth_end}, branch_kept "
+            f"{cycle.branch_kept}, statuses {cycle.statuses}, |Δp|/|Δθ| at the unwind "
+            f"{cycle.unwind_ratio:.2f}"
+        )
+        assert cycle.statuses == ("reached", "reached")
+        assert cycle.anchors >= 1 and cycle.unwinds >= 1 and cycle.depth_end == 0
+        assert cycle.branch_kept
+        assert cycle.error < CHAIN_RETURN_TOL
+        if share > 0.0:
+            assert cycle.unwind_ratio <= 1.0 + 1e-12
 
 
 @dataclasses.dataclass
