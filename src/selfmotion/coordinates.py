@@ -113,10 +113,11 @@ C₁ = B₀ = B(t*), the paper's rule.
   folds there, p no longer tells the two sides apart, and no crease can be placed on the
   step.  The chain restarts at the new anchor (it becomes the only one).
 * A re-anchoring while an unwind waits (above).
-* A re-anchoring in the controller's pose-first mode, where p yields to the pose or a limit
-  (:mod:`selfmotion.control.controller`): the side of the new anchor is the one the
-  self-motion moves into, and there no self-motion says which (the arm held at a joint limit
-  moves by what the pose needs), so the way back need not unwind it.
+* While an anchor pushed in the controller's pose-first mode is in the chain, where p yields
+  to the pose or a limit (:mod:`selfmotion.control.controller`): the side of the new anchor
+  is the one the self-motion moves into, and there no self-motion says which (the arm held at
+  a joint limit moves by what the pose needs), so the way back need not unwind it.  Once it
+  is unwound the doubt is gone (``AnchorChain.unsure``).
 * J lost rank (k > k₀).  At a singular configuration the self-motion manifolds of nearby poses
   meet; there K_C is singular for every C, (x, p) does not determine θ locally, and which k₀
   directions of the larger null space continue C is a choice between branches.
@@ -237,22 +238,43 @@ class AnchorChain:
     ``passed`` the earlier anchors, the first (θ₀) first — the active one is the tracker's
     ``C``, ``theta_anchor``, ``p_anchor``; ``toward`` the active anchor's side vector (see
     :class:`Anchor`; empty while the active anchor is the first); ``branch_kept`` false once p
-    could not be kept single-valued, with the reason in ``detail``.
+    could not be kept single-valued, with the reason in ``detail``; ``unsure`` the depth (≥ 1)
+    of the lowest anchor whose side no self-motion set (0: none), with ``unsure_detail``: the
+    branch is in doubt while that anchor is in the chain, and no longer once it is unwound
+    (``kept``, ``reason``).
     """
 
     passed: tuple[Anchor, ...] = ()
     toward: FloatArray = field(default_factory=lambda: np.zeros(0))
     branch_kept: bool = True
     detail: str = ""
+    unsure: int = 0
+    unsure_detail: str = ""
 
     @property
     def depth(self) -> int:
         """How many anchors the active one has below it (0: p = p₀(θ), the start's map)."""
         return len(self.passed)
 
+    @property
+    def kept(self) -> bool:
+        """The branch is kept: never lost, and no anchor in doubt in the chain."""
+        return self.branch_kept and not self.unsure
+
+    @property
+    def reason(self) -> str:
+        """Why the branch is not kept ("" when it is)."""
+        return self.detail if not self.branch_kept else self.unsure_detail if self.unsure else ""
+
     def lost(self, detail: str) -> AnchorChain:
         """This chain with ``branch_kept`` false for ``detail`` (the first reason is kept)."""
         return replace(self, branch_kept=False, detail=detail) if self.branch_kept else self
+
+    def doubted(self, detail: str) -> AnchorChain:
+        """This chain with its active anchor in doubt for ``detail`` (unless one below is)."""
+        if self.unsure or not self.passed:
+            return self
+        return replace(self, unsure=self.depth, unsure_detail=detail)
 
 
 def _unwound(
@@ -285,7 +307,8 @@ def _unwound(
         passed = passed[:-1]
     if passed is chain.passed:
         return C, theta_anchor, p_anchor, chain
-    return C, theta_anchor, p_anchor, replace(chain, passed=passed, toward=toward)
+    unsure = chain.unsure if chain.unsure <= len(passed) else 0
+    return C, theta_anchor, p_anchor, replace(chain, passed=passed, toward=toward, unsure=unsure)
 
 
 def _missed_crease(V: FloatArray, C: FloatArray, C_below: FloatArray) -> bool:
@@ -509,11 +532,18 @@ class SelfMotionTracker:
         chain = self.chain.lost(detail)
         return self if chain is self.chain else replace(self, chain=chain)
 
+    def with_anchor_doubted(self, detail: str) -> SelfMotionTracker:
+        """This tracker with its active anchor in doubt for ``detail`` (a re-anchoring whose side
+        no self-motion set: the controller's pose-first mode): ``branch_kept`` is false while
+        that anchor is in the chain (:class:`AnchorChain`)."""
+        chain = self.chain.doubted(detail)
+        return self if chain is self.chain else replace(self, chain=chain)
+
     @property
     def branch_kept(self) -> bool:
-        """False once p could not be kept single-valued (module docstring); see
-        ``chain.detail``."""
-        return self.chain.branch_kept
+        """False once p could not be kept single-valued (module docstring), or while an anchor
+        in doubt is in the chain; see ``chain.reason``."""
+        return self.chain.kept
 
     @property
     def rank(self) -> int:

@@ -114,8 +114,8 @@ rate would need more than ``null_acceleration_share`` of a joint's acceleration 
 null rate of a velocity step is slowed to that (:mod:`~selfmotion.control.null_bound`,
 ``StepInfo.null_speed_factor``): otherwise the acceleration stage lets the arm run straight
 off the manifold, the hand leaves its pose, and p re-anchors off the curve the arm comes back
-on (issue 11 §2).  A re-anchoring in the pose-first mode reports ``branch_kept`` false (the
-new anchor's side is not set by a self-motion there; :mod:`selfmotion.coordinates`).
+on (issue 11 §2).  An anchor pushed in the pose-first mode reports ``branch_kept`` false while
+it is in the chain (its side is not set by a self-motion there; :mod:`selfmotion.coordinates`).
 
 **Pose first.**  Where the paper's step stalls (its line search cuts it, or no progress for a
 third of ``stall_steps``) or a limit is in the way (a joint stopped at a position limit, or,
@@ -241,7 +241,7 @@ class Controller:
         if state.pose_first and tracker.anchors > state.tracker.anchors:
             # The side of a new anchor is the one the self-motion moves into (coordinates);
             # in the pose-first mode p yields to the pose or a limit, and no self-motion says.
-            tracker = tracker.with_branch_lost(
+            tracker = tracker.with_anchor_doubted(
                 "re-anchored in the pose-first mode (p yields to the pose or a limit): the new "
                 "anchor's side follows no self-motion, so the way back need not unwind it"
             )

@@ -137,8 +137,8 @@ def tracker_facts(tracker: SelfMotionTracker) -> dict[str, Any]:
         "k": tracker.k,
         "anchors": tracker.anchors,
         "anchor_depth": tracker.chain.depth,
-        "branch_kept": tracker.chain.branch_kept,
-        "branch_detail": tracker.chain.detail,
+        "branch_kept": tracker.chain.kept,
+        "branch_detail": tracker.chain.reason,
     }
 
 

@@ -290,8 +290,8 @@ class StepArrays:
             acceleration_scale=self.acceleration_scale,
             null_speed_factor=self.null_speed_factor,
             anchor_depth=self.chain.depth,
-            branch_kept=self.chain.branch_kept,
-            branch_detail=self.chain.detail,
+            branch_kept=self.chain.kept,
+            branch_detail=self.chain.reason,
         )
 
 

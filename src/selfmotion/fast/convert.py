@@ -299,8 +299,8 @@ def buffer_to_objects(
         acceleration_scale=scalar(k.O_ACCEL_SCALE),
         null_speed_factor=scalar(k.O_NULL_FACTOR),
         anchor_depth=tracker.chain.depth,
-        branch_kept=tracker.chain.branch_kept,
-        branch_detail=tracker.chain.detail,
+        branch_kept=tracker.chain.kept,
+        branch_detail=tracker.chain.reason,
     )
     return JointCommand(mode, b[at[k.O_VALUES]]), new_state, info
 
