@@ -64,6 +64,27 @@ the unwind waits on anchor a (valid there) until a step on which C_{a−1} align
 turn, and p then moves from p_a(θ) to p_{a−1}(θ) by |d_a(θ)|: it is back on the start's
 map, at the price of that one jump.  Where the way back retraces the way out, no unwind waits.
 
+*A push while an unwind waits* means the chain no longer leads back: θ lies behind the
+active anchor's crease, the anchor below folds there, and a new anchor is stacked on the
+waiting one — the way back has passed to where the start's map of p folds (a loop in (x, p)
+whose return pose's curve crosses C₀'s fold), and p = p^G on the new anchor's map need not be
+the start's configuration.  ``branch_kept`` turns false there (below).
+
+*A crease missed.*  Where the re-anchoring happened off the self-motion curve the arm comes
+back on — a transient had the hand off its final pose (a near-singular start whose null
+motion the acceleration limits cannot follow) — the way back can pass the anchor's crease
+at a distance: s_a d_a(θ) falls, then rises again without reaching 0 (along the curve its
+rate is the difference of the cosines C_a·B − C_{a−1}·B, so it turns where B aligns with
+C_{a−1} as well as with C_a), and without an unwind the chain re-anchors once more and
+lands at p = 0 on another anchor's map (issue 11 §2: 0.19 rad off θ₀, silently).  So anchor
+a is unwound too where θ is back past its own level, s_a w·C_a(θ − θ*_a) < 0 (p_a below p*_a
+on the side it was pushed from), and B aligns with C_{a−1} at least as well as with C_a
+(their smallest principal cosines): past the point where the crease was nearest.  p then
+moves from p_a(θ) to p_{a−1}(θ) by |d_a(θ)| (0.029 rad in the issue's cycle), the price of
+that one jump, and the arm is back on the start's map.  Where the way back passes through
+the crease it unwinds there first (near θ*_a, B aligns with C_a, not with C_{a−1}), so this
+rule changes nothing on such a way.
+
 *Continuity at an unwind.*  p(θ_j) and p(θ_{j+1}) are values of the one continuous function
 above, so ‖p(θ_{j+1}) − p(θ_j)‖ ≤ ‖θ_{j+1} − θ_j‖, the bound that holds between anchors.  What
 the active map would have read at θ_{j+1}, p_a(θ_{j+1}), differs from the unwound value
@@ -91,6 +112,12 @@ C₁ = B₀ = B(t*), the paper's rule.
   θ_{j+1}, so K_C = [J; C] (the Jacobian of θ ↦ (x, p)) was singular on the step — the map
   folds there, p no longer tells the two sides apart, and no crease can be placed on the
   step.  The chain restarts at the new anchor (it becomes the only one).
+* A re-anchoring while an unwind waits (above).
+* While an anchor pushed in the controller's pose-first mode is in the chain, where p yields
+  to the pose or a limit (:mod:`selfmotion.control.controller`): the side of the new anchor
+  is the one the self-motion moves into, and there no self-motion says which (the arm held at
+  a joint limit moves by what the pose needs), so the way back need not unwind it.  Once it
+  is unwound the doubt is gone (``AnchorChain.unsure``).
 * J lost rank (k > k₀).  At a singular configuration the self-motion manifolds of nearby poses
   meet; there K_C is singular for every C, (x, p) does not determine θ locally, and which k₀
   directions of the larger null space continue C is a choice between branches.
@@ -211,22 +238,43 @@ class AnchorChain:
     ``passed`` the earlier anchors, the first (θ₀) first — the active one is the tracker's
     ``C``, ``theta_anchor``, ``p_anchor``; ``toward`` the active anchor's side vector (see
     :class:`Anchor`; empty while the active anchor is the first); ``branch_kept`` false once p
-    could not be kept single-valued, with the reason in ``detail``.
+    could not be kept single-valued, with the reason in ``detail``; ``unsure`` the depth (≥ 1)
+    of the lowest anchor whose side no self-motion set (0: none), with ``unsure_detail``: the
+    branch is in doubt while that anchor is in the chain, and no longer once it is unwound
+    (``kept``, ``reason``).
     """
 
     passed: tuple[Anchor, ...] = ()
     toward: FloatArray = field(default_factory=lambda: np.zeros(0))
     branch_kept: bool = True
     detail: str = ""
+    unsure: int = 0
+    unsure_detail: str = ""
 
     @property
     def depth(self) -> int:
         """How many anchors the active one has below it (0: p = p₀(θ), the start's map)."""
         return len(self.passed)
 
+    @property
+    def kept(self) -> bool:
+        """The branch is kept: never lost, and no anchor in doubt in the chain."""
+        return self.branch_kept and not self.unsure
+
+    @property
+    def reason(self) -> str:
+        """Why the branch is not kept ("" when it is)."""
+        return self.detail if not self.branch_kept else self.unsure_detail if self.unsure else ""
+
     def lost(self, detail: str) -> AnchorChain:
         """This chain with ``branch_kept`` false for ``detail`` (the first reason is kept)."""
         return replace(self, branch_kept=False, detail=detail) if self.branch_kept else self
+
+    def doubted(self, detail: str) -> AnchorChain:
+        """This chain with its active anchor in doubt for ``detail`` (unless one below is)."""
+        if self.unsure or not self.passed:
+            return self
+        return replace(self, unsure=self.depth, unsure_detail=detail)
 
 
 def _unwound(
@@ -239,15 +287,19 @@ def _unwound(
     B_prev: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray, AnchorChain]:
     """The active anchor at θ after unwinding every crease θ lies behind (module docstring):
-    while s_a d_a(θ) = toward · (p_a(θ) − p_{a−1}(θ)) < 0, anchor a − 1 becomes active —
-    unless B aligned to C_{a−1} would turn back from the previous step's B_prev (C_{a−1} folds
-    at θ): then the unwind waits, on anchor a, for a step where it does not."""
+    while s_a d_a(θ) = toward · (p_a(θ) − p_{a−1}(θ)) < 0, or θ is back past anchor a's own
+    level (toward · C_a (θ − θ*_a) < 0) where C_{a−1} aligns with the null space at least as
+    well as C_a (the crease missed), anchor a − 1 becomes active — unless B aligned to C_{a−1}
+    would turn back from the previous step's B_prev (C_{a−1} folds at θ): then the unwind
+    waits, on anchor a, for a step where it does not."""
     passed = chain.passed
     toward = chain.toward
     while passed:
         below = passed[-1]
-        p_active = p_anchor + C @ (theta - theta_anchor)
-        if float(toward @ (p_active - below.p_at(theta))) >= 0.0:
+        step = C @ (theta - theta_anchor)
+        if float(toward @ (p_anchor + step - below.p_at(theta))) >= 0.0 and not (
+            float(toward @ step) < 0.0 and _missed_crease(V, C, below.C)
+        ):
             break
         if _turned_back(B_prev, align_null_basis(V, below.C)[0][: B_prev.shape[0]]):
             break
@@ -255,7 +307,16 @@ def _unwound(
         passed = passed[:-1]
     if passed is chain.passed:
         return C, theta_anchor, p_anchor, chain
-    return C, theta_anchor, p_anchor, replace(chain, passed=passed, toward=toward)
+    unsure = chain.unsure if chain.unsure <= len(passed) else 0
+    return C, theta_anchor, p_anchor, replace(chain, passed=passed, toward=toward, unsure=unsure)
+
+
+def _missed_crease(V: FloatArray, C: FloatArray, C_below: FloatArray) -> bool:
+    """True when the null space V aligns with C_{a−1} at least as well as with C_a (the
+    smallest principal cosines of ½(C Bᵀ + B Cᵀ), module docstring): moving back along it,
+    s_a d_a(θ) no longer falls, so a way back that has not reached the crease by now misses
+    it (module docstring, "A crease missed")."""
+    return bool(align_null_basis(V, C_below)[1][0] >= align_null_basis(V, C)[1][0])
 
 
 def _rotated_anchor(C: FloatArray, B0: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -421,6 +482,12 @@ class SelfMotionTracker:
             for _ in range(k0):
                 if eig[0] >= self.options.reanchor_threshold:
                     break
+                if chain.passed and float(chain.toward @ (p - chain.passed[-1].p_at(th))) < 0.0:
+                    chain = chain.lost(
+                        "re-anchored while an unwind waited (θ behind the active anchor's "
+                        "crease, where the anchor below folds): the way back does not return "
+                        "to the start's map of p, so p = p^G need not be the start's θ"
+                    )
                 C_new, w = _rotated_anchor(C, B[:k0])
                 # θ_j (the previous step) keeps the anchor it was on: it stays on the old side
                 # of the new crease, unless its anchor was unwound just now — then the new
@@ -465,11 +532,18 @@ class SelfMotionTracker:
         chain = self.chain.lost(detail)
         return self if chain is self.chain else replace(self, chain=chain)
 
+    def with_anchor_doubted(self, detail: str) -> SelfMotionTracker:
+        """This tracker with its active anchor in doubt for ``detail`` (a re-anchoring whose side
+        no self-motion set: the controller's pose-first mode): ``branch_kept`` is false while
+        that anchor is in the chain (:class:`AnchorChain`)."""
+        chain = self.chain.doubted(detail)
+        return self if chain is self.chain else replace(self, chain=chain)
+
     @property
     def branch_kept(self) -> bool:
-        """False once p could not be kept single-valued (module docstring); see
-        ``chain.detail``."""
-        return self.chain.branch_kept
+        """False once p could not be kept single-valued (module docstring), or while an anchor
+        in doubt is in the chain; see ``chain.reason``."""
+        return self.chain.kept
 
     @property
     def rank(self) -> int:

@@ -90,6 +90,9 @@ tracker     ``SelfMotionTracker.update``                    T, J, V, B aligned t
 idle        :func:`~selfmotion.control.finish.idle_step`    the step without a goal (stop)
 law         :func:`~selfmotion.control.law.control_law`     Q, p^G − p, E, Δθ, θ̇, goal time,
                                                             scale, mode, look-ahead
+null bound  :func:`~.null_bound.bounded_null_law`           the null rate slowed where the
+                                                            manifold turns faster than the
+                                                            accelerations allow
 limits      :func:`~.limits.resolve_with_limits`            θ̇ within speed and position limits
 progress    :func:`~.progress.pose_errors`,                 errors, the stall rule
             :func:`~.progress.goal_error`,
@@ -104,6 +107,15 @@ accel.      :func:`~.limits.limit_acceleration`             |θ̇ − θ̇_prev|
 command     :func:`~.finish.joint_command`                  the joint command (position steps
                                                             bounded by their chord)
 ==========  ==============================================  ===================================
+
+**Null bound.**  Following the self-motion manifold takes an acceleration where it bends
+(B turns with the arc length: κ v² for k₀ = 1).  Where the last step's turn of B says the null
+rate would need more than ``null_acceleration_share`` of a joint's acceleration limit, the
+null rate of a velocity step is slowed to that (:mod:`~selfmotion.control.null_bound`,
+``StepInfo.null_speed_factor``): otherwise the acceleration stage lets the arm run straight
+off the manifold, the hand leaves its pose, and p re-anchors off the curve the arm comes back
+on (issue 11 §2).  An anchor pushed in the pose-first mode reports ``branch_kept`` false while
+it is in the chain (its side is not set by a self-motion there; :mod:`selfmotion.coordinates`).
 
 **Pose first.**  Where the paper's step stalls (its line search cuts it, or no progress for a
 third of ``stall_steps``) or a limit is in the way (a joint stopped at a position limit, or,
@@ -134,6 +146,7 @@ from .descent import descent_fraction
 from .finish import PositionChord, idle_step, joint_command, step_status
 from .law import Law, control_law, damped_detail
 from .limits import JointBounds, limit_acceleration, measured_rate, resolve_with_limits
+from .null_bound import bounded_null_law, null_speed_factor
 from .options import ControllerOptions
 from .priority import (
     PriorityStep,
@@ -225,6 +238,13 @@ class Controller:
         jump = joint_jump(state.tracker.theta, th, bounds.speed, dt, opts)
         if jump and tracker.chain.branch_kept:
             tracker = tracker.with_branch_lost(jump)
+        if state.pose_first and tracker.anchors > state.tracker.anchors:
+            # The side of a new anchor is the one the self-motion moves into (coordinates);
+            # in the pose-first mode p yields to the pose or a limit, and no self-motion says.
+            tracker = tracker.with_anchor_doubted(
+                "re-anchored in the pose-first mode (p yields to the pose or a limit): the new "
+                "anchor's side follows no self-motion, so the way back need not unwind it"
+            )
         # ---- idle: no goal
         if goal is None:
             return idle_step(state, tracker, dt)
@@ -246,6 +266,18 @@ class Controller:
             # (one from θ̂ would lead the arm on, and the lead grows with the speed it causes).
             at = tracker
             law = control_law(at, T_goal, goal.p, opts, bounds.speed, dt)
+        # ---- null bound: the self-motion no faster than the accelerations can turn it
+        k0 = tracker.k0
+        null_factor = null_speed_factor(
+            state.tracker.B[:k0],
+            state.tracker.theta,
+            tracker.B[:k0],
+            th,
+            opts.self_motion_gain * law.p_error,
+            bounds.acceleration,
+            opts.null_acceleration_share,
+        )
+        law = bounded_null_law(law, null_factor, bounds.speed)
         if law.damped:
             # A damped E: (x, p) no longer fixes θ to the branch (coordinates, anchor chain).
             tracker = tracker.with_branch_lost(
@@ -367,6 +399,7 @@ class Controller:
             null_task=prio.null_task if prio is not None else "",
             p_yield=prio.p_yield if prio is not None else "",
             p_deviation=p_deviation(status, dp, prio),
+            null_speed_factor=null_factor if law.mode == "velocity" and not law.tracking else 1.0,
         )
         return command, new_state, info
 
