@@ -187,6 +187,30 @@ def test_batched_distances_equal_one_at_a_time(panda_body: RobotBody) -> None:
         assert one.self_collision[0] == batch.self_collision[b]
 
 
+@needs_data
+def test_compiled_pair_distances_equal_the_numpy_reference(panda_body: RobotBody) -> None:
+    """The compiled self-collision distances (batches of >= 8 configurations) equal the NumPy
+    segment–segment reference to 1e-12, also for degenerate (point) and parallel axes."""
+    pytest.importorskip("numba")
+    from selfmotion.collision import _compiled
+    from selfmotion.kinematics import _compiled as kinematics_compiled
+
+    assert _compiled.kernel() is not None
+    theta = panda_body.robot.random_configurations(400, np.random.default_rng(2))
+    p0, p1 = panda_body.capsule_axes(theta)
+    p1[:50] = p0[:50]  # points
+    p1[50:100, 1] = p0[50:100, 1] + (p1[50:100, 2] - p0[50:100, 2])  # parallel axes
+    fast = panda_body._pairs(p0, p1)
+    kinematics_compiled.set_enabled(False)
+    try:
+        reference = panda_body._pairs(p0, p1)
+    finally:
+        kinematics_compiled.set_enabled(True)
+    err = float(np.max(np.abs(fast - reference)))
+    print(f"compiled vs NumPy pair distances: max |difference| {err:.1e} m")
+    assert err <= 1e-12
+
+
 URDF = """<robot name="prims">
   <link name="base"><collision><geometry><box size="0.4 0.1 0.2"/></geometry></collision></link>
   <link name="upper">

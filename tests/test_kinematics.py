@@ -510,6 +510,35 @@ def test_auto_runs_the_compiled_kernel_on_one_configuration_and_numpy_on_batches
         chain.fk(thetas[0], "fortran")  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_the_batched_kernel_equals_the_numpy_reference(name: str) -> None:
+    """For every built-in model: the batched kernel's T, J (Chain._fk_and_jacobian, the
+    planner's path) and partial products U (Chain._frames) of 300 configurations equal the
+    NumPy reference to 1e-12; a batch with a NaN row, and the switch off, run NumPy."""
+    _numba_or_skip()
+    from selfmotion.kinematics import _compiled
+
+    chain = model(name)
+    theta = configurations(chain, 300, seed=11)
+    assert _compiled.batch_kernel() is not None
+    T, J = chain._fk_and_jacobian(theta)
+    T0, J0 = chain._numpy_fk_and_jacobian(theta)
+    U, U0 = chain._frames(theta), chain._partial_products(theta)
+    err = max(float(np.max(np.abs(a - b))) for a, b in ((T, T0), (J, J0), (U, U0)))
+    print(f"{name}: batched kernel vs NumPy, max |difference| {err:.1e}")
+    assert err <= 1e-12
+    bad = theta.copy()
+    bad[5, 0] = np.nan
+    Tn, _ = chain._fk_and_jacobian(bad)
+    assert np.isnan(Tn[5]).any()
+    assert np.array_equal(Tn[:5], chain._numpy_fk_and_jacobian(bad)[0][:5])
+    _compiled.set_enabled(False)
+    try:
+        assert np.array_equal(chain._fk_and_jacobian(theta)[1], J0)
+    finally:
+        _compiled.set_enabled(True)
+
+
 @pytest.mark.parametrize(
     ("bad", "words"), [(np.nan, "NaN"), (np.inf, "infinite"), (1e300, r"beyond ±1e\+06")]
 )

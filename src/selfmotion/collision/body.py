@@ -35,7 +35,9 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import FloatArray, as_finite_array
 from ..errors import InvalidInputError, ModelError
 from ..kinematics import Chain
+from ..kinematics.chain import BATCH_MIN
 from ..kinematics.links import adjacent_pairs
+from . import _compiled
 from .distance import segment_segment_distance
 from .shapes import Scene
 
@@ -284,7 +286,7 @@ class RobotBody:
         """The capsule axes p₀, p₁ in the base frame [m]: two (B, C, 3) arrays (B = 1 for θ of
         shape (n,))."""
         th = np.atleast_2d(self.robot.check_joints(theta))
-        U = self.robot.partial_products(th)
+        U = self.robot._frames(th)
         B, C = th.shape[0], len(self.links)
         p0 = np.empty((B, C, 3))
         p1 = np.empty((B, C, 3))
@@ -333,6 +335,17 @@ class RobotBody:
         return out
 
     def _pairs(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
+        kernel = _compiled.kernel() if p0.shape[0] >= BATCH_MIN else None
+        if kernel is not None:
+            out = np.empty((p0.shape[0], self.pairs.shape[0]))
+            kernel(
+                np.ascontiguousarray(p0),
+                np.ascontiguousarray(p1),
+                np.array(self.pairs, dtype=np.int64),
+                np.array(self.radius),
+                out,
+            )
+            return out
         i, j = self.pairs[:, 0], self.pairs[:, 1]
         d = segment_segment_distance(p0[:, i], p1[:, i], p0[:, j], p1[:, j])
         return np.asarray(d - self.radius[i] - self.radius[j], dtype=np.float64)

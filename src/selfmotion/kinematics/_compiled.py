@@ -5,8 +5,15 @@ reference (``backend="numpy"``); the two agree to 1e-12 on every built-in model 
 
 **When it runs.**  ``Chain.fk``, ``jacobian``, ``fk_and_jacobian``, ``task_jacobian`` and
 ``task_coordinates`` on ONE configuration (θ of shape (n,)) with ``backend="auto"`` (the
-default) use this kernel when numba imports and the switch below is on; batches (N, n) always
+default) use this kernel when numba imports and the switch below is on; their batches (N, n)
 run the NumPy code.  A call costs ≈ 2 µs instead of ≈ 60 µs.
+
+**Batches.**  :func:`fk_batch` runs the same row code over θ (N, n) and can also write the
+partial products U_i: the library's own batched paths (``Chain._fk_and_jacobian``, used by the
+planner's Newton steps, and ``Chain._frames``, used by ``RobotBody`` to place its capsules)
+take it for batches of at least ``chain.BATCH_MIN`` rows, ≈ 12× faster than the NumPy
+product (2.5 µs against 30 µs per 7-joint row, benchmarks/bench_kinematics.py); with the
+switch off or without numba they run NumPy.
 
 **What the first call costs.**  Importing this module imports nothing heavy.  The first
 single-configuration call in a process imports numba (≈ 0.5 s) and loads the kernel from numba's
@@ -42,6 +49,10 @@ ENV_SWITCH = "SELFMOTION_COMPILED_KINEMATICS"
 #: offset, revolute (1.0 / 0.0), the axis kind (0, 1, 2 for exactly x, y, z; 3 otherwise).
 JOINT_STRIDE = 18
 _SIGNATURE = "int64(float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], boolean, float64)"
+_BATCH_SIGNATURE = (
+    "int64(float64[::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
+    "float64[:, :, :, ::1], boolean, boolean, float64)"
+)
 
 
 class CompilingWarning(UserWarning):
@@ -63,6 +74,7 @@ class KernelStatus:
 
 _lock = threading.Lock()
 _kernel: Any = None
+_batch: Any = None
 _status = KernelStatus("unloaded")
 _enabled: bool | None = None
 
@@ -104,6 +116,41 @@ def fk_jacobian(
     Returns 1 (and writes nothing) when some |θ_i| is not ≤ ``bound`` (NaN, ±inf, too large),
     0 otherwise.  Plain Python; numba compiles it (:func:`kernel`).
     """
+    return int(_chain_row(data, theta, T, J, T.reshape(1, 4, 4), with_jacobian, False, bound))
+
+
+def fk_batch(
+    data: FloatArray,
+    theta: FloatArray,
+    T: FloatArray,
+    J: FloatArray,
+    U: FloatArray,
+    with_jacobian: bool,
+    with_frames: bool,
+    bound: float,
+) -> int:
+    """:func:`fk_jacobian` for every row of θ (N, n): T (N, 4, 4), J (N, 6, n) if
+    ``with_jacobian``, and the partial products U (N, n, 4, 4) (Eqs. 56–57) if
+    ``with_frames``.  Returns the number of rows refused (some |θ_i| not ≤ ``bound``; those
+    rows are left unwritten)."""
+    bad = 0
+    for r in range(theta.shape[0]):
+        bad += _chain_row(data, theta[r], T[r], J[r], U[r], with_jacobian, with_frames, bound)
+    return bad
+
+
+def chain_row(
+    data: FloatArray,
+    theta: FloatArray,
+    T: FloatArray,
+    J: FloatArray,
+    U: FloatArray,
+    with_jacobian: bool,
+    with_frames: bool,
+    bound: float,
+) -> int:
+    """The product of one configuration (:func:`fk_jacobian`), also writing U_i (n, 4, 4) if
+    ``with_frames``."""
     n = theta.shape[0]
     for i in range(n):
         if not abs(theta[i]) <= bound:
@@ -208,6 +255,11 @@ def fk_jacobian(
                 J[3, i] = w0
                 J[4, i] = w1
                 J[5, i] = w2
+        if with_frames:
+            U[i, 0, 0], U[i, 0, 1], U[i, 0, 2], U[i, 0, 3] = r00, r01, r02, d0
+            U[i, 1, 0], U[i, 1, 1], U[i, 1, 2], U[i, 1, 3] = r10, r11, r12, d1
+            U[i, 2, 0], U[i, 2, 1], U[i, 2, 2], U[i, 2, 3] = r20, r21, r22, d2
+            U[i, 3, 0], U[i, 3, 1], U[i, 3, 2], U[i, 3, 3] = 0.0, 0.0, 0.0, 1.0
     # T = U_n · T_tool
     tl = n * JOINT_STRIDE
     for rr in range(3):
@@ -225,6 +277,11 @@ def fk_jacobian(
     T[3, 2] = 0.0
     T[3, 3] = 1.0
     return 0
+
+
+#: The row function the two entry points call: :func:`chain_row` in plain Python, its compiled
+#: dispatcher once :func:`load` has run (numba resolves the name when it compiles a caller).
+_chain_row: Any = chain_row
 
 
 def set_enabled(enabled: bool) -> None:
@@ -259,10 +316,16 @@ def kernel() -> Any:
         return None
 
 
+def batch_kernel() -> Any:
+    """The compiled :func:`fk_batch` (loaded with :func:`kernel`), or None: numba missing or
+    the switch off (:func:`enabled`, read at every call)."""
+    return _batch if enabled() and kernel() is not None else None
+
+
 def load() -> Any:
     """The compiled :func:`fk_jacobian`: from numba's cache, or compiled (warning first with a
     :class:`CompilingWarning`).  Raises :class:`FastPathUnavailableError` without numba."""
-    global _kernel, _status
+    global _kernel, _batch, _status, _chain_row
     if _kernel is not None:
         return _kernel
     with _lock:
@@ -277,8 +340,11 @@ def load() -> Any:
                 "the compiled kinematics kernel needs numba, which is not installed: "
                 "pip install 'selfmotion[fast]'"
             ) from exc
-        dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy")(fk_jacobian)
-        compiled = not _in_cache(dispatcher)
+        jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+        _chain_row = jit(chain_row)
+        dispatcher = jit(fk_jacobian)
+        batch = jit(fk_batch)
+        compiled = not (_in_cache(dispatcher, _SIGNATURE) and _in_cache(batch, _BATCH_SIGNATURE))
         if compiled:
             warnings.warn(
                 "selfmotion: compiling the single-configuration fk/Jacobian kernel for this "
@@ -289,6 +355,9 @@ def load() -> Any:
             )
         dispatcher.compile(_SIGNATURE)
         dispatcher.disable_compile()
+        batch.compile(_BATCH_SIGNATURE)
+        batch.disable_compile()
+        _batch = batch
         _status = KernelStatus(
             "ready", time.perf_counter() - start, compiled, str(dispatcher.stats.cache_path)
         )
@@ -296,10 +365,10 @@ def load() -> Any:
     return _kernel
 
 
-def _in_cache(dispatcher: Any) -> bool:
+def _in_cache(dispatcher: Any, signature: str) -> bool:
     """Whether numba's cache holds the kernel for this machine (numba's cache reader; a numba
     whose internals differ counts as "not cached", so the warning errs on the side of saying)."""
     try:
-        return dispatcher._cache.load_overload(_SIGNATURE, dispatcher.targetctx) is not None
+        return dispatcher._cache.load_overload(signature, dispatcher.targetctx) is not None
     except Exception:  # any failure of this private reader means "not known to be cached"
         return False

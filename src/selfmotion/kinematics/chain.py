@@ -52,6 +52,9 @@ MAX_JOINT_VALUE = 1e6
 #: Where a single-configuration fk (or jacobian) runs: "auto", "numpy" or "compiled".
 Backend = Literal["auto", "numpy", "compiled"]
 _NO_JACOBIAN = np.empty((6, 0))
+#: Batches of at least this many rows run the batched compiled kernel in the library's own
+#: batched paths (:meth:`Chain._fk_and_jacobian`, :meth:`Chain._frames`) when it is available.
+BATCH_MIN = 8
 
 
 def _holds_bool(value: Any) -> bool:
@@ -403,10 +406,45 @@ class Chain:
         if single is not None:
             return single
         th = self.check_joints(theta)
-        T, J = self._fk_and_jacobian(np.atleast_2d(th))
+        T, J = self._numpy_fk_and_jacobian(np.atleast_2d(th))
         return (T[0], J[0]) if th.ndim == 1 else (T, J)
 
+    def _compiled_batch(
+        self, theta: FloatArray, with_jacobian: bool, with_frames: bool
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """(T, J, U) of a batch θ (N, n) from the batched kernel (:func:`._compiled.fk_batch`),
+        or None where NumPy runs: fewer than :data:`BATCH_MIN` rows, the kernel off or missing,
+        a row with a value the kernel refuses (NaN, inf)."""
+        N = theta.shape[0]
+        if N < BATCH_MIN:
+            return None
+        kernel = _compiled.batch_kernel()
+        if kernel is None:
+            return None
+        th = np.require(theta, np.float64, ["C", "W"])
+        n = len(self.joints)
+        T = np.empty((N, 4, 4))
+        J = np.empty((N, 6, n if with_jacobian else 0))
+        U = np.empty((N, n if with_frames else 0, 4, 4))
+        if kernel(self._fk_data, th, T, J, U, with_jacobian, with_frames, MAX_JOINT_VALUE):
+            return None
+        return T, J, U
+
+    def _frames(self, theta: FloatArray) -> FloatArray:
+        """The partial products U (N, n, 4, 4) of a checked batch (Eqs. 56–57), on the batched
+        kernel where it runs (:meth:`_compiled_batch`), else NumPy."""
+        out = self._compiled_batch(theta, False, True)
+        return self._partial_products(theta) if out is None else out[2]
+
     def _fk_and_jacobian(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(T, J) of a checked batch θ (N, n): the batched kernel where it runs
+        (:meth:`_compiled_batch`; the planner's Newton steps), else NumPy."""
+        out = self._compiled_batch(theta, True, False)
+        if out is None:
+            return self._numpy_fk_and_jacobian(theta)
+        return out[0], out[1]
+
+    def _numpy_fk_and_jacobian(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
         U = self._partial_products(theta)
         axes_world = np.einsum("nkij,kj->nki", U[..., :3, :3], self._axes)  # R_i a_i, (N, n, 3)
         origins = U[..., :3, 3]
@@ -423,7 +461,7 @@ class Chain:
         if single is not None:
             return self.task.jacobian(single[1], single[0])
         th = self.check_joints(theta)
-        T, J = self._fk_and_jacobian(np.atleast_2d(th))
+        T, J = self._numpy_fk_and_jacobian(np.atleast_2d(th))
         Jt = self.task.jacobian(J, T)
         return Jt[0] if th.ndim == 1 else Jt
 
