@@ -13,14 +13,19 @@ Two objectives over the closed path (θ_0 … θ_360, θ_360 = θ_0):
 
 Rows:
 
-* plan — :func:`selfmotion.plan.plan_path`: nodes on a p grid, banded DP, continuous
-  refinement (coarse grid: p_step 0.1 in run 1, 0.05 in run 2);
+* plan — :func:`selfmotion.plan.plan_path`: nodes on a p grid, the DP with cells and bounds
+  (:mod:`selfmotion.plan.search`: exact, evaluating only edges that can change the optimum),
+  continuous refinement (coarse grid: p_step 0.15 in both runs);
 * fine grid — the same nodes on a finer p grid and the exact DP (the brute-force fine-grid
   optimum; the banded DP equals a dense DP, tests/test_plan.py), no refinement;
 * ladder h — a Descartes-style ladder graph: the free joint θ1 sampled every h on [−π, π),
   the other three joints by closed-form IK (both elbows), the same DP and costs; edge
-  evaluations counted as a ladder graph does them (every pair of consecutive rungs) and,
-  for a ladder that uses the step bound on θ1 (|Δθ1| ≤ 7°), the banded count;
+  evaluations counted as a ladder graph does them (every pair of consecutive rungs: "dense"),
+  for a ladder that uses the step bound on θ1 (|Δθ1| ≤ 7°: "banded", the issue's measure,
+  ≥ 10× the plan's wanted at every h, the ladder's cost being higher), and for the ladder
+  searched with the plan's own cells and bounds (‖Δθ‖ ≥ |Δθ1|; shown for honesty: the cells
+  and bounds help a ladder too, so at its coarse h, whose cost is far above the plan's, it
+  evaluates fewer edges than the plan);
 * constant p — the local controller at a constant p (today's behaviour): from the plan's
   start, Newton on K = [J; C] at p fixed along the path (the controller's fixed point).
 
@@ -45,6 +50,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 from _kw4r import PlanarLinks, circle_poses, kazerounian_wang_4r
 from selfmotion.plan import PlanOptions, cheapest_path, newton_on_manifold, plan_path
+from selfmotion.plan.search import band_pairs
 
 STEP = math.radians(7.0)
 
@@ -103,13 +109,18 @@ def ladder(poses: np.ndarray, h: float, motion_weight: float, term: object | Non
     ]
     costs[-1] = np.zeros_like(costs[-1])  # the last pose is the first: counted once
     band = math.ceil(STEP / h) + 1
-    result = cheapest_path(rungs, index, costs, np.full(4, STEP), band, motion_weight, True)
+    # The same DP with the plan's cells and bounds (‖Δθ‖ ≥ |Δθ1| = h |Δj|: grid_spacing h).
+    result = cheapest_path(
+        rungs, index, costs, np.full(4, STEP), band, motion_weight, True, grid_spacing=h
+    )
     dense = sum(rungs[w].shape[0] * rungs[w + 1].shape[0] for w in range(len(rungs) - 1))
+    banded = sum(band_pairs(index[w], index[w + 1], band)[0].size for w in range(len(rungs) - 1))
     out = {
         "time_s": time.perf_counter() - t0,
         "nodes": sum(r.shape[0] for r in rungs),
         "dense_edges": dense,
-        "banded_edges": 0 if result is None else result.edge_evaluations,
+        "banded_edges": banded,
+        "lazy_edges": 0 if result is None else result.edge_evaluations,
         "cost": math.inf if result is None else result.cost,
         "closure": math.nan,
     }
@@ -190,12 +201,16 @@ def run(
         gap = 100 * (lad["cost"] / best - 1)
         ratio_dense = lad["dense_edges"] / plan.counts["edge_evaluations"]
         ratio_band = lad["banded_edges"] / plan.counts["edge_evaluations"]
+        ratio_lazy = lad["lazy_edges"] / plan.counts["edge_evaluations"]
         verdict = "<= plan cost" if lad["cost"] <= plan.cost["total"] else "> plan cost"
+        target = "ok" if ratio_band >= 10.0 and lad["cost"] >= plan.cost["total"] else "NOT MET"
         print(
             f"ladder h {h_deg:g} deg: cost {lad['cost']:.6f} ({verdict}), gap {gap:+.2f} %, "
             f"edges dense {lad['dense_edges']} ({ratio_dense:.1f}x plan), banded "
-            f"{lad['banded_edges']} ({ratio_band:.1f}x plan), nodes {lad['nodes']}, closure "
-            f"{lad['closure']:.1e}, {lad['time_s']:.1f} s"
+            f"{lad['banded_edges']} ({ratio_band:.1f}x plan: >= 10x at a cost >= the plan's "
+            f"{target}), with the plan's cells and bounds {lad['lazy_edges']} "
+            f"({ratio_lazy:.1f}x plan), nodes {lad['nodes']}, closure {lad['closure']:.1e}, "
+            f"{lad['time_s']:.1f} s"
         )
     cp = constant_p(robot, poses, plan.theta[0], motion_weight, term)
     if cp["failed_at"] >= 0:
@@ -248,13 +263,13 @@ def main() -> None:
         f"# bench_pathwise — {platform.processor() or platform.machine()}, numpy {np.__version__}"
     )
     body = PlanarLinks(kazerounian_wang_4r())
-    run("run 1: sum |dtheta|^2", waypoints, 1.0, None, 0.1, 0.0125, [2.0, 1.0, 0.5, 0.25])
+    run("run 1: sum |dtheta|^2", waypoints, 1.0, None, 0.15, 0.0125, [2.0, 1.0, 0.5, 0.25])
     run(
         "run 2: 0.1 sum |dtheta|^2 + 0.9 sum exp(-d^2/2)",
         waypoints,
         0.1,
         centre_term(body, 0.9),
-        0.05,
+        0.15,
         0.0125,
         [2.0, 1.0, 0.5, 0.25],
     )

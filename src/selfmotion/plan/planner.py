@@ -466,6 +466,7 @@ def _search(
             opts.motion_weight,
             closed,
             blocked=blocked,
+            grid_spacing=opts.p_step / float(np.linalg.norm(layers.C, 2)),
         )
         if result is None:
             return None, checks
