@@ -189,8 +189,9 @@ def test_batched_distances_equal_one_at_a_time(panda_body: RobotBody) -> None:
 
 @needs_data
 def test_compiled_pair_distances_equal_the_numpy_reference(panda_body: RobotBody) -> None:
-    """The compiled self-collision distances (batches of >= 8 configurations) equal the NumPy
-    segment–segment reference to 1e-12, also for degenerate (point) and parallel axes."""
+    """The compiled capsule axes and self-collision distances (batches of >= 8
+    configurations) equal the NumPy reference to 1e-12, the distances also for degenerate
+    (point) and parallel axes."""
     pytest.importorskip("numba")
     from selfmotion.collision import _compiled
     from selfmotion.kinematics import _compiled as kinematics_compiled
@@ -204,11 +205,16 @@ def test_compiled_pair_distances_equal_the_numpy_reference(panda_body: RobotBody
     kinematics_compiled.set_enabled(False)
     try:
         reference = panda_body._pairs(p0, p1)
+        axes = panda_body.capsule_axes(theta)
     finally:
         kinematics_compiled.set_enabled(True)
     err = float(np.max(np.abs(fast - reference)))
-    print(f"compiled vs NumPy pair distances: max |difference| {err:.1e} m")
+    axes_err = max(
+        float(np.max(np.abs(a - b))) for a, b in zip(panda_body.capsule_axes(theta), axes)
+    )
+    print(f"compiled vs NumPy: pair distances {err:.1e} m, capsule axes {axes_err:.1e} m")
     assert err <= 1e-12
+    assert axes_err <= 1e-12
 
 
 URDF = """<robot name="prims">

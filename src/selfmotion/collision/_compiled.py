@@ -1,6 +1,8 @@
-"""The self-collision distances of :class:`~selfmotion.collision.body.RobotBody` compiled with
-numba (the ``fast`` extra), for the planner's large batches.
+"""The capsule axes and self-collision distances of :class:`~selfmotion.collision.body.RobotBody`
+compiled with numba (the ``fast`` extra), for the planner's large batches.
 
+:func:`capsule_axes` places every capsule's axis, p_k = U_j q_k (Eqs. 56–57), from the partial
+products.
 :func:`pair_distances` is a line-by-line port of
 :func:`~selfmotion.collision.distance.segment_segment_distance` (the clamped solution of the
 2×2 normal equations, the same parallel and degenerate cases and thresholds) applied to the
@@ -26,10 +28,43 @@ from ..kinematics import _compiled as _kinematics
 _SIGNATURE = (
     "void(float64[:, :, ::1], float64[:, :, ::1], int64[:, ::1], float64[::1], float64[:, ::1])"
 )
+_AXES_SIGNATURE = (
+    "void(float64[:, :, :, ::1], int64[::1], float64[:, ::1], float64[:, ::1], "
+    "float64[:, :, ::1], float64[:, :, ::1])"
+)
 _EPS = 1e-18
 _lock = threading.Lock()
 _kernel: Any = None
+_axes: Any = None
 _unavailable = False
+
+
+def capsule_axes(
+    U: FloatArray, frame: Any, q0: FloatArray, q1: FloatArray, p0: FloatArray, p1: FloatArray
+) -> None:
+    """p_k (B, C, 3) = U_j q_k for each capsule c on partial product j = frame[c] − 1 (frame 0:
+    the base, p = q): the axes of :meth:`RobotBody.capsule_axes` from U (B, n, 4, 4).  Plain
+    Python; numba compiles it (:func:`axes_kernel`)."""
+    for b in range(U.shape[0]):
+        for c in range(frame.shape[0]):
+            f = frame[c] - 1
+            for r in range(3):
+                if f < 0:
+                    p0[b, c, r] = q0[c, r]
+                    p1[b, c, r] = q1[c, r]
+                else:
+                    p0[b, c, r] = (
+                        U[b, f, r, 0] * q0[c, 0]
+                        + U[b, f, r, 1] * q0[c, 1]
+                        + U[b, f, r, 2] * q0[c, 2]
+                        + U[b, f, r, 3]
+                    )
+                    p1[b, c, r] = (
+                        U[b, f, r, 0] * q1[c, 0]
+                        + U[b, f, r, 1] * q1[c, 1]
+                        + U[b, f, r, 2] * q1[c, 2]
+                        + U[b, f, r, 3]
+                    )
 
 
 def pair_distances(
@@ -82,7 +117,7 @@ def pair_distances(
 def kernel() -> Any:
     """The compiled :func:`pair_distances`, or None (numba missing, or the compiled
     kinematics switched off)."""
-    global _kernel, _unavailable
+    global _kernel, _axes, _unavailable
     if _unavailable or not _kinematics.enabled():
         return None
     if _kernel is not None:
@@ -94,11 +129,21 @@ def kernel() -> Any:
             except ImportError:
                 _unavailable = True
                 return None
-            dispatcher = numba.njit(cache=True, nogil=True, error_model="numpy")(pair_distances)
+            jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+            axes = jit(capsule_axes)
+            axes.compile(_AXES_SIGNATURE)
+            axes.disable_compile()
+            _axes = axes
+            dispatcher = jit(pair_distances)
             dispatcher.compile(_SIGNATURE)
             dispatcher.disable_compile()
             _kernel = dispatcher
     return _kernel
 
 
-__all__ = ["kernel", "pair_distances"]
+def axes_kernel() -> Any:
+    """The compiled :func:`capsule_axes` (loaded with :func:`kernel`), or None like it."""
+    return _axes if kernel() is not None else None
+
+
+__all__ = ["axes_kernel", "capsule_axes", "kernel", "pair_distances"]

@@ -290,6 +290,11 @@ class RobotBody:
         B, C = th.shape[0], len(self.links)
         p0 = np.empty((B, C, 3))
         p1 = np.empty((B, C, 3))
+        kernel = _compiled.axes_kernel() if B >= BATCH_MIN else None
+        if kernel is not None:
+            frame = np.array(self._frame, dtype=np.int64)
+            kernel(np.ascontiguousarray(U), frame, np.array(self._q0), np.array(self._q1), p0, p1)
+            return p0, p1
         ends = np.stack([self._q0, self._q1], axis=-1)  # (C, 3, 2)
         for f in np.unique(self._frame):
             cols = np.flatnonzero(self._frame == f)

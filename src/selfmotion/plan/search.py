@@ -40,7 +40,7 @@ from .._validate import FloatArray
 
 #: Most joints used for the cells of step 1 (the widest-spread ones): 2^(k + CELL_JOINTS)
 #: look-ups per node.
-CELL_JOINTS = 4
+CELL_JOINTS = 3
 #: First relative slack above the least lower bound F for the closed path's branch and bound
 #: (grown ×8 until a cycle is found within it; exact at any value).
 CLOSED_SLACK = 1e-3
