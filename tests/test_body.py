@@ -210,7 +210,8 @@ def test_compiled_pair_distances_equal_the_numpy_reference(panda_body: RobotBody
         kinematics_compiled.set_enabled(True)
     err = float(np.max(np.abs(fast - reference)))
     axes_err = max(
-        float(np.max(np.abs(a - b))) for a, b in zip(panda_body.capsule_axes(theta), axes)
+        float(np.max(np.abs(a - b)))
+        for a, b in zip(panda_body.capsule_axes(theta), axes, strict=True)
     )
     print(f"compiled vs NumPy: pair distances {err:.1e} m, capsule axes {axes_err:.1e} m")
     assert err <= 1e-12
