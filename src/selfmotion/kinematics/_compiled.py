@@ -49,6 +49,11 @@ ENV_SWITCH = "SELFMOTION_COMPILED_KINEMATICS"
 #: offset, revolute (1.0 / 0.0), the axis kind (0, 1, 2 for exactly x, y, z; 3 otherwise).
 JOINT_STRIDE = 18
 _SIGNATURE = "int64(float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], boolean, float64)"
+_NEWTON_SIGNATURE = (
+    "void(float64[::1], int64, int64[::1], float64[:, ::1], float64[:, :, ::1], "
+    "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], float64[:, ::1], "
+    "boolean[::1], float64, float64)"
+)
 _BATCH_SIGNATURE = (
     "int64(float64[::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
     "float64[:, :, :, ::1], boolean, boolean, float64)"
@@ -75,6 +80,7 @@ class KernelStatus:
 _lock = threading.Lock()
 _kernel: Any = None
 _batch: Any = None
+_newton: Any = None
 _status = KernelStatus("unloaded")
 _enabled: bool | None = None
 
@@ -279,6 +285,136 @@ def chain_row(
     return 0
 
 
+def newton_rows(
+    data: FloatArray,
+    kind: int,
+    components: Any,
+    theta: FloatArray,
+    goals: FloatArray,
+    C: FloatArray,
+    theta_ref: FloatArray,
+    p: FloatArray,
+    err: FloatArray,
+    step: FloatArray,
+    ok: Any,
+    max_step: float,
+    min_ratio: float,
+) -> None:
+    """One Newton iteration on F(θ) = [e(T_g, T(θ)); C (θ − θ_ref) − p] for every row
+    (:func:`selfmotion.plan.manifold.newton_on_manifold`, Eq. 20's K = [J; C]): the residual's
+    largest |entry| ``err`` (G,), the step Δθ solving K Δθ = [e; p − C (θ − θ_ref)] scaled so
+    that max |Δθ_i| ≤ ``max_step`` (G, n), and ``ok`` (G,) where the Hadamard ratio
+    |det K| / Π_i ‖K_i‖ exceeds ``min_ratio``.  ``kind``: 0 spatial, 1 planar, 2 point
+    (``components`` its rows of d); e as :func:`selfmotion.plan.manifold.task_residual`.
+    LU with partial pivoting gives det K and the solve.  Plain Python; numba compiles it."""
+    n = theta.shape[1]
+    k = C.shape[0]
+    m = n - k
+    T = np.empty((4, 4))
+    J = np.empty((6, n))
+    K = np.empty((n, n))
+    rhs = np.empty(n)
+    e6 = np.empty(6)
+    rc = np.empty((3, 3))
+    for r in range(theta.shape[0]):
+        if _chain_row(data, theta[r], T, J, T.reshape(1, 4, 4), True, False, 1e6):
+            err[r] = np.inf
+            ok[r] = False
+            step[r, :] = 0.0
+            continue
+        d0, d1, d2 = T[0, 3], T[1, 3], T[2, 3]
+        u0, u1, u2 = goals[r, 0, 3] - d0, goals[r, 1, 3] - d1, goals[r, 2, 3] - d2
+        if kind == 2:
+            for i in range(components.shape[0]):
+                c = components[i]
+                rhs[i] = u0 if c == 0 else (u1 if c == 1 else u2)
+                for j in range(n):
+                    if c == 0:
+                        K[i, j] = J[3, j] - (-d2 * J[1, j] + d1 * J[2, j])
+                    elif c == 1:
+                        K[i, j] = J[4, j] - (d2 * J[0, j] - d0 * J[2, j])
+                    else:
+                        K[i, j] = J[5, j] - (-d1 * J[0, j] + d0 * J[1, j])
+        else:
+            # Rc = R_g Rᵀ; w = θ/sin θ · vee of its skew part (the log of SO(3)).
+            for a in range(3):
+                for b in range(3):
+                    rc[a, b] = (
+                        goals[r, a, 0] * T[b, 0]
+                        + goals[r, a, 1] * T[b, 1]
+                        + goals[r, a, 2] * T[b, 2]
+                    )
+            s0 = 0.5 * (rc[2, 1] - rc[1, 2])
+            s1 = 0.5 * (rc[0, 2] - rc[2, 0])
+            s2 = 0.5 * (rc[1, 0] - rc[0, 1])
+            sin_th = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+            cos_th = 0.5 * (rc[0, 0] + rc[1, 1] + rc[2, 2] - 1.0)
+            th = math.atan2(sin_th, cos_th)
+            scale = th / sin_th if sin_th > 1e-12 else 1.0 + th * th / 6.0
+            w0, w1, w2 = s0 * scale, s1 * scale, s2 * scale
+            e6[0], e6[1], e6[2] = w0, w1, w2
+            e6[3] = u0 - (w1 * d2 - w2 * d1)
+            e6[4] = u1 - (w2 * d0 - w0 * d2)
+            e6[5] = u2 - (w0 * d1 - w1 * d0)
+            first = 2 if kind == 1 else 0
+            for i in range(m):
+                rhs[i] = e6[first + i]
+                for j in range(n):
+                    K[i, j] = J[first + i, j]
+        worst = 0.0
+        for i in range(m):
+            worst = max(worst, abs(rhs[i]))
+        for i in range(k):
+            value = p[r, i]
+            for j in range(n):
+                value -= C[i, j] * (theta[r, j] - theta_ref[j])
+                K[m + i, j] = C[i, j]
+            rhs[m + i] = value
+            worst = max(worst, abs(value))
+        err[r] = worst
+        norms = 1.0
+        for i in range(n):
+            q = 0.0
+            for j in range(n):
+                q += K[i, j] * K[i, j]
+            norms *= math.sqrt(q)
+        det = 1.0
+        for c in range(n):  # LU with partial pivoting, applied to rhs as it goes
+            piv = c
+            for i in range(c + 1, n):
+                if abs(K[i, c]) > abs(K[piv, c]):
+                    piv = i
+            if piv != c:
+                det = -det
+                for j in range(n):
+                    K[c, j], K[piv, j] = K[piv, j], K[c, j]
+                rhs[c], rhs[piv] = rhs[piv], rhs[c]
+            det *= K[c, c]
+            if K[c, c] == 0.0:
+                break
+            for i in range(c + 1, n):
+                f = K[i, c] / K[c, c]
+                for j in range(c, n):
+                    K[i, j] -= f * K[c, j]
+                rhs[i] -= f * rhs[c]
+        good = abs(det) / max(norms, 1e-300) > min_ratio
+        ok[r] = good
+        if not good:
+            for j in range(n):
+                step[r, j] = 0.0
+            continue
+        big = 0.0
+        for i in range(n - 1, -1, -1):
+            value = rhs[i]
+            for j in range(i + 1, n):
+                value -= K[i, j] * step[r, j]
+            step[r, i] = value / K[i, i]
+            big = max(big, abs(step[r, i]))
+        shrink = min(1.0, max_step / max(big, 1e-300))
+        for j in range(n):
+            step[r, j] *= shrink
+
+
 #: The row function the two entry points call: :func:`chain_row` in plain Python, its compiled
 #: dispatcher once :func:`load` has run (numba resolves the name when it compiles a caller).
 _chain_row: Any = chain_row
@@ -322,10 +458,16 @@ def batch_kernel() -> Any:
     return _batch if enabled() and kernel() is not None else None
 
 
+def newton_kernel() -> Any:
+    """The compiled :func:`newton_rows` (loaded with :func:`kernel`), or None like
+    :func:`batch_kernel`."""
+    return _newton if enabled() and kernel() is not None else None
+
+
 def load() -> Any:
     """The compiled :func:`fk_jacobian`: from numba's cache, or compiled (warning first with a
     :class:`CompilingWarning`).  Raises :class:`FastPathUnavailableError` without numba."""
-    global _kernel, _batch, _status, _chain_row
+    global _kernel, _batch, _newton, _status, _chain_row
     if _kernel is not None:
         return _kernel
     with _lock:
@@ -344,7 +486,12 @@ def load() -> Any:
         _chain_row = jit(chain_row)
         dispatcher = jit(fk_jacobian)
         batch = jit(fk_batch)
-        compiled = not (_in_cache(dispatcher, _SIGNATURE) and _in_cache(batch, _BATCH_SIGNATURE))
+        newton = jit(newton_rows)
+        compiled = not (
+            _in_cache(dispatcher, _SIGNATURE)
+            and _in_cache(batch, _BATCH_SIGNATURE)
+            and _in_cache(newton, _NEWTON_SIGNATURE)
+        )
         if compiled:
             warnings.warn(
                 "selfmotion: compiling the single-configuration fk/Jacobian kernel for this "
@@ -357,7 +504,9 @@ def load() -> Any:
         dispatcher.disable_compile()
         batch.compile(_BATCH_SIGNATURE)
         batch.disable_compile()
-        _batch = batch
+        newton.compile(_NEWTON_SIGNATURE)
+        newton.disable_compile()
+        _batch, _newton = batch, newton
         _status = KernelStatus(
             "ready", time.perf_counter() - start, compiled, str(dispatcher.stats.cache_path)
         )

@@ -28,6 +28,7 @@ import numpy as np
 
 from .._validate import FloatArray
 from ..kinematics import Chain
+from .newton_step import newton_step
 
 #: |e|_∞ [m or rad] and |Δp| [rad] at which Newton has converged.
 NEWTON_TOLERANCE = 1e-11
@@ -128,18 +129,16 @@ def newton_on_manifold(
     per_row = goals.ndim == 3
     active = ~np.isnan(th[:, 0])
     done = np.zeros(th.shape[0], dtype=bool)
-    k = C.shape[0]
     last = np.full(th.shape[0], np.inf)
     for it in range(iterations):
         idx = np.flatnonzero(active & ~done)
         if idx.size == 0:
             break
         x = th[idx]
-        T, J6 = robot._fk_and_jacobian(x)
-        J = robot.task.jacobian(J6, T)
-        e = task_residual(robot, goals[idx] if per_row else goals, T)
-        dp = p[idx] - (x - theta_ref) @ C.T
-        err = np.maximum(np.max(np.abs(e), axis=1), np.max(np.abs(dp), axis=1, initial=0.0))
+        err, step, ok = newton_step(
+            robot, goals[idx] if per_row else goals, C, theta_ref, p[idx], x,
+            NEWTON_MAX_STEP, NEWTON_MIN_RATIO,
+        )  # fmt: skip
         conv = err < tolerance
         done[idx[conv]] = True
         if it >= 3:
@@ -149,16 +148,7 @@ def newton_on_manifold(
         go = ~conv & active[idx]
         if not go.any():
             continue
-        G = int(go.sum())
-        K = np.concatenate([J[go], np.broadcast_to(C, (G, k, C.shape[1]))], axis=1)
-        rhs = np.concatenate([e[go], dp[go]], axis=1)
-        rows_norm = np.prod(np.sqrt(np.einsum("gij,gij->gi", K, K)), axis=1)
-        ratio = np.abs(np.linalg.det(K)) / np.maximum(rows_norm, 1e-300)
-        ok = ratio > NEWTON_MIN_RATIO
-        K[~ok] = np.eye(K.shape[1])
-        step = np.linalg.solve(K, rhs[..., None])[..., 0]
-        big = np.max(np.abs(step), axis=1)
-        step *= np.minimum(1.0, NEWTON_MAX_STEP / np.maximum(big, 1e-300))[:, None]
+        step, ok = step[go], ok[go]
         rows = idx[go]
         th[rows[ok]] += step[ok]
         active[rows[~ok]] = False
