@@ -180,6 +180,10 @@ class _Graph:
         S = V.shape[0]
         newV = np.full((S, M_dst), np.inf)
         arg = np.zeros((S, M_dst), dtype=np.int64)
+        # Only candidates whose bound is finite (and below the cap) in some row can matter.
+        reach = np.min(V, axis=0)[src] + p.lower[ids]
+        live = np.isfinite(reach) if cap is None else reach < cap[dst]
+        ids, src, dst = ids[live], src[live], dst[live]
         if ids.size == 0:
             return newV, arg
         groups, starts = np.unique(dst, return_index=True)
