@@ -3,8 +3,9 @@
 Modules, each importing only those listed before it: :mod:`.task` (task spaces), :mod:`.joint`
 (one joint, the bounds), :mod:`.links` (link frames, inertias, collision primitives),
 :mod:`.builders` (DH / POE descriptions, :class:`ChainOptions`), :mod:`.urdf` (URDF
-descriptions), :mod:`._compiled` (the single-configuration FK + J kernel, numba), :mod:`.chain`
-(:class:`Chain`: FK, U_i, link frames, J).
+descriptions), :mod:`._compiled` (the FK + J kernels, numba: one configuration, batches, and
+the planner's batched Newton iteration on K = [J; C]), :mod:`.chain` (:class:`Chain`: FK, U_i,
+link frames, J).
 
 Single-configuration ``fk`` / ``jacobian`` calls run a compiled kernel when numba (the ``fast``
 extra) is installed: :func:`set_compiled` (False) or ``SELFMOTION_COMPILED_KINEMATICS=0`` keeps
