@@ -8,6 +8,7 @@ import pytest
 
 import selfmotion as sm
 from _kw4r import kazerounian_wang_4r
+from selfmotion.plan.manifold import task_residual
 from selfmotion.plan.newton_step import _numpy_step, newton_step
 
 
@@ -24,8 +25,8 @@ def test_compiled_newton_iteration_equals_the_numpy_reference(name: str) -> None
     k = robot.n - robot.m
     C = np.linalg.qr(rng.normal(size=(robot.n, k)))[0].T
     p = rng.normal(size=(400, k))
-    err, step, ok = newton_step(robot, goal, C, theta[0], p, theta, 0.3, 1e-10)
-    err0, step0, ok0 = _numpy_step(robot, goal, C, theta[0], p, theta, 0.3, 1e-10)
+    err, step, ok = newton_step(robot, goal, C, theta[0], p, theta, 0.3, 1e-10, task_residual)
+    err0, step0, ok0 = _numpy_step(robot, goal, C, theta[0], p, theta, 0.3, 1e-10, task_residual)
     de = float(np.max(np.abs(err - err0) / np.maximum(1.0, np.abs(err0))))
     ds = float(np.max(np.abs(step - step0)))
     print(f"{name}: err {de:.1e}, step {ds:.1e} rad, flags differ {int(np.sum(ok != ok0))}")

@@ -137,7 +137,7 @@ def newton_on_manifold(
         x = th[idx]
         err, step, ok = newton_step(
             robot, goals[idx] if per_row else goals, C, theta_ref, p[idx], x,
-            NEWTON_MAX_STEP, NEWTON_MIN_RATIO,
+            NEWTON_MAX_STEP, NEWTON_MIN_RATIO, task_residual,
         )  # fmt: skip
         conv = err < tolerance
         done[idx[conv]] = True

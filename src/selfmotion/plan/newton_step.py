@@ -14,6 +14,8 @@ NumPy (the reference; the two agree to 1e-12, tested).
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from .._validate import FloatArray
@@ -31,9 +33,11 @@ def newton_step(
     theta: FloatArray,
     max_step: float,
     min_ratio: float,
+    residual: Callable[[Chain, FloatArray, FloatArray], FloatArray],
 ) -> tuple[FloatArray, FloatArray, np.ndarray]:
     """(err (G,), step (G, n), ok (G,)) of the module docstring; ``goals`` (4, 4) for every
-    row or (G, 4, 4)."""
+    row or (G, 4, 4); ``residual`` (robot, goals, T) → e, the NumPy task error
+    (:func:`.manifold.task_residual`) the reference uses."""
     G = theta.shape[0]
     kernel = _compiled.newton_kernel() if G >= 8 else None
     if kernel is not None:
@@ -60,7 +64,7 @@ def newton_step(
             float(min_ratio),
         )
         return err, step, ok
-    return _numpy_step(robot, goals, C, theta_ref, p, theta, max_step, min_ratio)
+    return _numpy_step(robot, goals, C, theta_ref, p, theta, max_step, min_ratio, residual)
 
 
 def _numpy_step(
@@ -72,13 +76,12 @@ def _numpy_step(
     theta: FloatArray,
     max_step: float,
     min_ratio: float,
+    residual: Callable[[Chain, FloatArray, FloatArray], FloatArray],
 ) -> tuple[FloatArray, FloatArray, np.ndarray]:
-    from .manifold import task_residual
-
     k = C.shape[0]
     T, J6 = robot._fk_and_jacobian(theta)
     J = robot.task.jacobian(J6, T)
-    e = task_residual(robot, goals, T)
+    e = residual(robot, goals, T)
     dp = p - (theta - theta_ref) @ C.T
     err = np.maximum(np.max(np.abs(e), axis=1), np.max(np.abs(dp), axis=1, initial=0.0))
     G = theta.shape[0]
