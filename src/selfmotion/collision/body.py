@@ -35,7 +35,9 @@ from numpy.typing import ArrayLike, NDArray
 from .._validate import FloatArray, as_finite_array
 from ..errors import InvalidInputError, ModelError
 from ..kinematics import Chain
+from ..kinematics.chain import BATCH_MIN
 from ..kinematics.links import adjacent_pairs
+from . import _compiled
 from .distance import segment_segment_distance
 from .shapes import Scene
 
@@ -284,10 +286,15 @@ class RobotBody:
         """The capsule axes p₀, p₁ in the base frame [m]: two (B, C, 3) arrays (B = 1 for θ of
         shape (n,))."""
         th = np.atleast_2d(self.robot.check_joints(theta))
-        U = self.robot.partial_products(th)
+        U = self.robot._frames(th)
         B, C = th.shape[0], len(self.links)
         p0 = np.empty((B, C, 3))
         p1 = np.empty((B, C, 3))
+        kernel = _compiled.axes_kernel() if B >= BATCH_MIN else None
+        if kernel is not None:
+            frame = np.array(self._frame, dtype=np.int64)
+            kernel(np.ascontiguousarray(U), frame, np.array(self._q0), np.array(self._q1), p0, p1)
+            return p0, p1
         ends = np.stack([self._q0, self._q1], axis=-1)  # (C, 3, 2)
         for f in np.unique(self._frame):
             cols = np.flatnonzero(self._frame == f)
@@ -333,6 +340,17 @@ class RobotBody:
         return out
 
     def _pairs(self, p0: FloatArray, p1: FloatArray) -> FloatArray:
+        kernel = _compiled.kernel() if p0.shape[0] >= BATCH_MIN else None
+        if kernel is not None:
+            out = np.empty((p0.shape[0], self.pairs.shape[0]))
+            kernel(
+                np.ascontiguousarray(p0),
+                np.ascontiguousarray(p1),
+                np.array(self.pairs, dtype=np.int64),
+                np.array(self.radius),
+                out,
+            )
+            return out
         i, j = self.pairs[:, 0], self.pairs[:, 1]
         d = segment_segment_distance(p0[:, i], p1[:, i], p0[:, j], p1[:, j])
         return np.asarray(d - self.radius[i] - self.radius[j], dtype=np.float64)
