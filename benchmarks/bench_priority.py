@@ -6,9 +6,14 @@
 * ``--paths N`` random 8 cm circles and 20 cm lines from well-conditioned starts at constant
   p^G = 0, goals every 0.5 s: how many stall, the worst intermediate error.
 
+The models keep their speed and acceleration limits (the K-1207's estimated 1.8 rad/s²); the
+runs use FastController (the reference's results; the pose-first and recovery steps are the
+reference's).  Goals on which the recovery stage ran (control/recovery.py) are listed.
+
     PYTHONPATH=src python benchmarks/bench_priority.py --goals 100 --paths 20
 
-The scenarios are those of tests/test_priority.py (which runs fewer of them).
+The scenarios are those of tests/test_priority.py, which runs all the paths and the goals of
+its ``GOALS_IN_SUITE``.
 """
 
 from __future__ import annotations
@@ -24,71 +29,48 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import selfmotion as sm
-from test_priority import ARMS, _mid_range, _run, _well_conditioned
+from test_priority import ARMS, _fast, _goal_outcome, _goals, _path, _path_outcome
 
 
 def goals(arm: str, count: int) -> None:
     robot = getattr(sm.models, arm)()
-    ctrl = sm.Controller(robot)
-    rng = np.random.default_rng(0)
+    ctrl = _fast(robot)
     outcome: collections.Counter[str] = collections.Counter()
-    reasons: collections.Counter[str] = collections.Counter()
+    missed, recovered, yielded = [], [], []
     start = time.perf_counter()
-    for _ in range(count):
-        theta0 = _mid_range(robot)
-        goal = sm.ArmGoal(
-            pose=robot.fk(robot.random_configurations(1, rng)[0]), p=rng.uniform(-1, 1, size=1)
-        )
-        _, _, info = _run(ctrl, ctrl.start(theta0), goal, theta0, 3000)
-        pose_ok = info.translation_error < 1e-4 and info.orientation_error < 1e-4
-        outcome["pose reached" if pose_ok else "pose not reached"] += 1
-        outcome[info.status] += 1
-        if not pose_ok:
-            reasons["limits" if "limits bind" in info.detail else "singular J"] += 1
+    for index, (T, p) in enumerate(_goals(robot, count)):
+        out = _goal_outcome(ctrl, robot, T, p)
+        outcome["pose reached" if out["pose"] else "pose not reached"] += 1
+        outcome[str(out["status"])] += 1
+        if not out["pose"]:
+            missed.append(index)
+            print(f"  {arm} goal {index}: {out['status']}: {out['detail']}")
+        if out["recovered"]:
+            recovered.append(index)
+        if out["status"] == "p_yielded":
+            yielded.append((index, round(float(out["p_deviation"]), 3)))
     print(
-        f"{arm:10s} goals {count}: {dict(outcome)}; pose not reached because of {dict(reasons)}"
-        f" ({time.perf_counter() - start:.0f} s)"
+        f"{arm:10s} goals {count}: {dict(outcome)}; pose missed on {missed}; recovery ran on "
+        f"{recovered}; p yielded (goal, deviation [rad]) {yielded} "
+        f"({time.perf_counter() - start:.0f} s)",
+        flush=True,
     )
 
 
 def paths(arm: str, count: int) -> None:
     robot = getattr(sm.models, arm)()
-    ctrl = sm.Controller(robot)
+    ctrl = _fast(robot)
     for kind in ("circle", "line"):
         rng = np.random.default_rng(5)
         stalls, worst, final = 0, 0.0, 0.0
         for _ in range(count):
-            theta = _well_conditioned(robot, rng)
-            T0 = robot.fk(theta)
-            u = rng.normal(size=3)
-            if kind == "line":
-                u = 0.5 * u / np.linalg.norm(u) - (T0[:3, 3] - [0.0, 0.0, 0.3])
-            u /= np.linalg.norm(u)
-            if kind == "circle":
-                w = np.cross(u, rng.normal(size=3))
-                w /= np.linalg.norm(w)
-                centre = T0[:3, 3] - 0.04 * u
-                angles = 2 * np.pi * np.arange(1, 25) / 24
-                points = [centre + 0.04 * (np.cos(a) * u + np.sin(a) * w) for a in angles]
-            else:
-                points = [T0[:3, 3] + 0.2 * u * k / 10 for k in range(1, 11)]
-            state = ctrl.start(theta)
-            stalled = False
-            for i, point in enumerate(points):
-                T = T0.copy()
-                T[:3, 3] = point
-                last = i == len(points) - 1
-                goal = sm.ArmGoal(pose=T, p=[0.0])
-                state, theta, info = _run(ctrl, state, goal, theta, 600 if last else 30, last)
-                stalled |= info.status == "unreachable"
-                if last:
-                    final = max(final, info.translation_error, info.orientation_error)
-                else:
-                    worst = max(worst, info.translation_error)
+            stalled, w, f = _path_outcome(ctrl, *_path(robot, rng, kind))
             stalls += stalled
+            worst, final = max(worst, w), max(final, f)
         print(
             f"{arm:10s} {kind}s {count}: stalled {stalls}, worst intermediate {worst:.2e} m, "
-            f"worst final {final:.2e}"
+            f"worst final {final:.2e}",
+            flush=True,
         )
 
 

@@ -31,23 +31,43 @@ def _well_conditioned(robot: sm.Chain, rng: np.random.Generator) -> np.ndarray:
             return theta
 
 
+def _fast(robot: sm.Chain):
+    """FastController (the reference's results to 1e-10, the kernel's speed outside the
+    pose-first mode), or the reference where numba is missing."""
+    try:
+        from selfmotion.fast import FastController
+
+        return FastController(robot)
+    except ImportError:  # pragma: no cover - numba is in CI
+        return sm.Controller(robot)
+
+
 def _mid_range(robot: sm.Chain) -> np.ndarray:
     lim = robot.position_limits
     return np.where(np.isfinite(lim).all(axis=1), lim.mean(axis=1), 0.0)
 
 
-def _run(ctrl: sm.Controller, state, goal, theta, steps: int, stop_when_reached: bool = True):
-    """An ideal kinematic arm at 60 Hz (θ += θ̇ dt; a position command is reached)."""
+def _run(ctrl, state, goal, theta, steps: int, stop_when_reached: bool = True):
+    """An ideal kinematic arm at 60 Hz (θ += θ̇ dt; a position command is reached).  With
+    ``stop_when_reached`` the run ends at "reached", "unreachable", or "p_yielded" once p has
+    made no progress for ``stall_steps`` (p as close as the limits allow, for good).  Returns
+    (state, θ, last info, whether a recovery ran, :mod:`selfmotion.control.recovery`)."""
     info = None
+    stall = ctrl.options.stall_steps
+    recovered = False
     for _ in range(steps):
         command, state, info = ctrl.step(state, goal, theta, 1 / 60)
         if command.mode == "velocity":
             theta = theta + command.values / 60
         elif command.mode == "position":
             theta = command.values.copy()
-        if stop_when_reached and info.status in ("reached", "unreachable"):
+        recovered |= bool(info.recovery)
+        if stop_when_reached and (
+            info.status in ("reached", "unreachable")
+            or (info.status == "p_yielded" and state.steps_without_progress >= stall)
+        ):
             break
-    return state, theta, info
+    return state, theta, info, recovered
 
 
 # ------------------------------------------------------------------------------ the box
@@ -144,84 +164,140 @@ def test_pose_weight_measures_the_hand_point_velocity() -> None:
 
 
 # ------------------------------------------------------------------------------ goals
-@pytest.mark.slow
-@pytest.mark.parametrize("arm", ARMS)
-def test_random_reachable_pose_goals_reach_the_pose_or_say_why(arm: str) -> None:
-    """Goals = FK of a configuration inside the limits, p^G random in [−1, 1], from mid-range,
-    on an ideal arm at 60 Hz for up to 50 s: the pose is reached (1e-4 m, 1e-4 rad) on at least
-    the share measured (issue 11 asks 100/100: see the report); where the pose is reached and
-    p is not, the status is p_yielded with its deviation and reason; where the pose is not,
-    the status is unreachable with the joints or the singularity named.  The arm is ideal in
-    its accelerations too (no acceleration limits: the share was measured so; with the models'
-    acceleration limits the K-1207 reaches 14/20, the paths differ from the first goals on)."""
-    robot = _robot(arm)
-    robot = robot.with_limits(acceleration_limits=np.full(robot.n, np.inf))
-    ctrl = sm.Controller(robot)
+#: Goals of the seeded sequence (:func:`_goals`) the suite runs per arm (all 100 per arm:
+#: benchmarks/bench_priority.py): every goal of the first 100 whose pose main missed before the
+#: recovery stage (issue 11 §1) that fits the suite's time, then the first goals.
+GOALS_IN_SUITE: dict[str, tuple[int, ...]] = {
+    "rrc_k1207": (0, 1, 3, 6, 7),
+    "panda": (0, 1),
+    "iiwa14": (0, 1),
+    "gen3": (0, 1),
+}
+
+
+def _goals(robot: sm.Chain, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The issue's random reachable goals: (T^G = FK of a configuration inside the limits, p^G
+    uniform in [−1, 1]) for goals 0 … count − 1 of a sequence seeded with 0."""
     rng = np.random.default_rng(0)
-    count, reached, p_reached, yielded = 20, 0, 0, 0
+    out = []
     for _ in range(count):
-        theta0 = _mid_range(robot)
-        goal_theta = robot.random_configurations(1, rng)[0]
-        goal = sm.ArmGoal(pose=robot.fk(goal_theta), p=rng.uniform(-1, 1, size=1))
-        _, theta, info = _run(ctrl, ctrl.start(theta0), goal, theta0, 3000)
-        pose_ok = info.translation_error < 1e-4 and info.orientation_error < 1e-4
-        reached += pose_ok
-        p_reached += info.status == "reached"
-        assert robot.within_position_limits(theta)
-        if pose_ok and info.status != "reached":
-            yielded += 1
-            assert info.status in ("p_yielded", "moving", "joint_limit")
-            if info.status == "p_yielded":
-                assert info.p_deviation > 1e-4 and "p deviates" in info.detail
-        if not pose_ok:
-            assert info.status == "unreachable"
-            assert "limits bind" in info.detail or "singular" in info.detail
-    print(f"{arm}: pose reached {reached}/{count}, p too {p_reached}, p yielded {yielded}")
-    assert reached >= 0.75 * count
+        T = robot.fk(robot.random_configurations(1, rng)[0])
+        out.append((T, rng.uniform(-1, 1, size=1)))
+    return out
+
+
+def _goal_outcome(ctrl, robot: sm.Chain, T: np.ndarray, p: np.ndarray) -> dict[str, object]:
+    """One goal from mid-range for up to 50 s (:func:`_run`): what the issue's table counts."""
+    theta0 = _mid_range(robot)
+    _, theta, info, recovered = _run(
+        ctrl, ctrl.start(theta0), sm.ArmGoal(pose=T, p=p), theta0, 3000
+    )
+    return {
+        "pose": info.translation_error < 1e-4 and info.orientation_error < 1e-4,
+        "status": info.status,
+        "detail": info.detail,
+        "p_deviation": info.p_deviation,
+        "recovered": recovered,
+        "within_limits": robot.within_position_limits(theta),
+    }
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
-@pytest.mark.parametrize("path", ["circle", "line"])
-def test_circles_and_lines_at_constant_p_do_not_stall(arm: str, path: str) -> None:
-    """8 cm circles (24 goals) and 20 cm lines toward the shoulder (10 goals), goals every
-    0.5 s, p^G = 0 held, from well-conditioned starts (3 of each per arm; more in
-    benchmarks/bench_priority.py): every goal pose reached to 1 mm before the next, the last
-    to 1e-4 m / 1e-4 rad, and never "unreachable"."""
+def test_random_reachable_pose_goals_reach_the_pose(arm: str) -> None:
+    """Goals = FK of a configuration inside the limits, p^G random in [−1, 1], from mid-range,
+    on an ideal arm at 60 Hz with the model's speed and acceleration limits (the K-1207's
+    estimated 1.8 rad/s²), for up to 50 s: the pose is reached (1e-4 m, 1e-4 rad) on every goal
+    of :data:`GOALS_IN_SUITE` — among them those main stalled on, held by joint limits with the
+    goal on another IK branch, which the recovery stage (control/recovery.py) now reaches; p is
+    reached too, or the status is p_yielded with the deviation and the reason."""
     robot = _robot(arm)
-    ctrl = sm.Controller(robot)
-    rng = np.random.default_rng(5)
-    worst = 0.0
-    for _ in range(3):
-        theta = _well_conditioned(robot, rng)
-        T0 = robot.fk(theta)
-        u = rng.normal(size=3)
-        if path == "line":
-            # Toward the shoulder (0.3 m above the base), 20 cm stay inside the workspace.
-            u = 0.5 * u / np.linalg.norm(u) - (T0[:3, 3] - [0.0, 0.0, 0.3])
-        u /= np.linalg.norm(u)
-        if path == "circle":
-            w = np.cross(u, rng.normal(size=3))
-            w /= np.linalg.norm(w)
-            angles = 2 * np.pi * np.arange(1, 25) / 24
-            centre = T0[:3, 3] - 0.04 * u
-            points = [centre + 0.04 * (np.cos(a) * u + np.sin(a) * w) for a in angles]
+    ctrl = _fast(robot)
+    goals = _goals(robot, max(GOALS_IN_SUITE[arm]) + 1)
+    counts = {"pose": 0, "reached": 0, "p_yielded": 0, "recovered": 0}
+    for index in GOALS_IN_SUITE[arm]:
+        out = _goal_outcome(ctrl, robot, *goals[index])
+        print(arm, index, out)
+        assert out["within_limits"]
+        assert out["pose"], f"goal {index}: {out}"
+        assert out["status"] in ("reached", "p_yielded")
+        if out["status"] == "p_yielded":
+            assert out["p_deviation"] > 1e-4 and "p deviates" in str(out["detail"])
+        for key in ("pose", "recovered"):
+            counts[key] += bool(out[key])
+        counts[str(out["status"])] += 1
+    count = len(GOALS_IN_SUITE[arm])
+    print(
+        f"{arm}: pose reached {counts['pose']}/{count}, p too {counts['reached']}, p yielded "
+        f"{counts['p_yielded']}, recovered {counts['recovered']}"
+    )
+    assert counts["pose"] == count
+
+
+def _path(robot: sm.Chain, rng: np.random.Generator, kind: str) -> tuple[np.ndarray, list]:
+    """A random well-conditioned start and the goal poses of an 8 cm circle (24 goals) or a
+    20 cm line toward the shoulder (10 goals) from its hand pose."""
+    theta = _well_conditioned(robot, rng)
+    T0 = robot.fk(theta)
+    u = rng.normal(size=3)
+    if kind == "line":
+        # Toward the shoulder (0.3 m above the base), 20 cm stay inside the workspace.
+        u = 0.5 * u / np.linalg.norm(u) - (T0[:3, 3] - [0.0, 0.0, 0.3])
+    u /= np.linalg.norm(u)
+    if kind == "circle":
+        w = np.cross(u, rng.normal(size=3))
+        w /= np.linalg.norm(w)
+        angles = 2 * np.pi * np.arange(1, 25) / 24
+        centre = T0[:3, 3] - 0.04 * u
+        points = [centre + 0.04 * (np.cos(a) * u + np.sin(a) * w) for a in angles]
+    else:
+        points = [T0[:3, 3] + 0.2 * u * k / 10 for k in range(1, 11)]
+    poses = []
+    for point in points:
+        T = T0.copy()
+        T[:3, 3] = point
+        poses.append(T)
+    return theta, poses
+
+
+def _path_outcome(ctrl, theta: np.ndarray, poses: list) -> tuple[bool, float, float]:
+    """(stalled, worst intermediate error [m], final error max(m, rad)) of a path at p^G = 0
+    with a new goal every 0.5 s (30 steps at 60 Hz), the last held for up to 10 s."""
+    state = ctrl.start(theta)
+    stalled, worst, final = False, 0.0, 0.0
+    for i, T in enumerate(poses):
+        last = i == len(poses) - 1
+        goal = sm.ArmGoal(pose=T, p=[0.0])
+        state, theta, info, _ = _run(ctrl, state, goal, theta, 600 if last else 30, last)
+        stalled |= info.status == "unreachable"
+        if last:
+            final = max(info.translation_error, info.orientation_error)
         else:
-            points = [T0[:3, 3] + 0.2 * u * k / 10 for k in range(1, 11)]
-        state = ctrl.start(theta)
-        for i, point in enumerate(points):
-            T = T0.copy()
-            T[:3, 3] = point
-            last = i == len(points) - 1
-            goal = sm.ArmGoal(pose=T, p=[0.0])
-            state, theta, info = _run(ctrl, state, goal, theta, 600 if last else 30, last)
-            assert info.status != "unreachable"
-            if last:
-                assert info.translation_error < 1e-4 and info.orientation_error < 1e-4
-            else:
-                worst = max(worst, info.translation_error)
-    print(f"{arm} {path}: worst intermediate error {worst:.2e} m")
-    assert worst < 1e-3
+            worst = max(worst, info.translation_error)
+    return stalled, worst, final
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ARMS)
+def test_circles_and_lines_at_constant_p_do_not_stall(arm: str) -> None:
+    """20 random 8 cm circles and 20 random 20 cm lines per arm from random well-conditioned
+    starts (ε ≥ 0.15), goals every 0.5 s, p^G = 0 held, the model's speed and acceleration
+    limits: none stalls ("unreachable"), every goal pose is reached to 1 mm before the next,
+    the last to 1e-4 m / 1e-4 rad."""
+    robot = _robot(arm)
+    ctrl = _fast(robot)
+    for kind in ("circle", "line"):
+        rng = np.random.default_rng(5)
+        stalls, worst, final = 0, 0.0, 0.0
+        for _ in range(20):
+            stalled, w, f = _path_outcome(ctrl, *_path(robot, rng, kind))
+            stalls += stalled
+            worst, final = max(worst, w), max(final, f)
+        print(
+            f"{arm} {kind}s 20: stalled {stalls}, worst intermediate {worst:.2e} m, "
+            f"worst final {final:.2e}"
+        )
+        assert stalls == 0 and worst < 1e-3 and final < 1e-4
 
 
 # ------------------------------------------------------------------------------ branch jumps

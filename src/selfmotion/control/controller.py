@@ -157,6 +157,17 @@ from .progress import (
     yield_status,
 )
 from .records import ArmGoal, JointCommand
+from .recovery import (
+    MAX_ATTEMPTS,
+    SEEDS,
+    Recovery,
+    SelfMotionRow,
+    arrived,
+    find_target,
+    move_rate,
+    move_steps,
+    should_recover,
+)
 from .state import ControllerState, StepInfo, check_state, tracker_facts
 
 Status = StatusName
@@ -289,6 +300,8 @@ class Controller:
         # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
         fraction = 1.0
         prio = None
+        recovery = state.recovery if was_pose_first else None
+        mode_now = law.mode
         pose_first = was_pose_first
         escape_steps = state.escape_steps if pose_first else 0
         if status not in ("reached", "unreachable") and not law.tracking:
@@ -301,22 +314,49 @@ class Controller:
                 fraction, stale, opts.stall_steps, limited, pose_err, entering, law.damped
             ):
                 pose_first = True
-                # ---- priority: the paper's step stalls; the pose first, p yields (priority.py)
-                escape = may_escape(stale, opts.stall_steps, escape_steps)
-                prio, limited = self._pose_first(th, tracker, law, pose_err, dt, escape, state.rate)
-                escape_steps += prio.null_task not in ("p", "")
-                theta_dot = prio.theta_dot
-                status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
-                status, detail = yield_status(status, detail, pose_err, dp, prio.p_yield)
-                fraction = descent_fraction(
-                    th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts, with_p=False
+                # ---- recovery: the pose-first step is stuck; move to an IK solution (recovery.py)
+                recovery = self._recovery(
+                    recovery,
+                    th,
+                    tracker,
+                    T_goal,
+                    goal.p,
+                    pose_err,
+                    stale,
+                    dt,
                 )
+                if recovery is not None and recovery.target is not None:
+                    if recovery.steps == 0:
+                        tracker = tracker.with_branch_lost(recovery.detail)
+                    horizon = max(dt, opts.command_hold_s)
+                    mode_now = "velocity"
+                    theta_dot = move_rate(
+                        th, recovery.target, bounds.speed, bounds.acceleration, horizon
+                    )
+                    recovery = replace(recovery, steps=recovery.steps + 1)
+                    best, stale, limited = math.inf, 0, ()
+                    status, detail = "moving", recovery.detail
+                else:
+                    # ---- priority: the paper's step stalls; the pose first, p yields
+                    escape = may_escape(stale, opts.stall_steps, escape_steps)
+                    prio, limited = self._pose_first(
+                        th, tracker, law, pose_err, dt, escape, state.rate
+                    )
+                    escape_steps += prio.null_task not in ("p", "")
+                    theta_dot = prio.theta_dot
+                    status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
+                    status, detail = yield_status(status, detail, pose_err, dp, prio.p_yield)
+                    fraction = descent_fraction(
+                        th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts, with_p=False
+                    )
             theta_dot = fraction * theta_dot
+        if recovery is not None and status == "unreachable":
+            detail = f"{detail}; {recovery.detail}"
         # ---- acceleration: a velocity command changes by at most a dt per joint
         accel = 1.0
-        if law.mode == "velocity" and status != "unreachable":
+        if mode_now == "velocity" and status != "unreachable":
             null_part = None
-            if not limited and prio is None:
+            if not limited and prio is None and mode_now == law.mode:
                 # The share time-scaled: all but the task correction gain E Q (the self-motion,
                 # and a moving setpoint's feed-forward).
                 speed_scale = max(1.0, float(np.max(np.abs(law.first) / bounds.speed)))
@@ -330,7 +370,7 @@ class Controller:
         # ---- command: stop, position θ + θ̇ h or velocity θ̇
         chord = PositionChord.of(at_base, T_goal, Q_base, opts)
         command, mode, theta_dot, fraction, chord_fraction = joint_command(
-            status, law.mode, base, theta_dot, fraction, horizon, bounds, chord
+            status, mode_now, base, theta_dot, fraction, horizon, bounds, chord
         )
         new_state = replace(
             state,
@@ -346,6 +386,7 @@ class Controller:
             ),
             pose_first=pose_first,
             escape_steps=escape_steps,
+            recovery=recovery,
         )
         info = StepInfo(
             **tracker_facts(tracker),
@@ -367,8 +408,64 @@ class Controller:
             null_task=prio.null_task if prio is not None else "",
             p_yield=prio.p_yield if prio is not None else "",
             p_deviation=p_deviation(status, dp, prio),
+            recovery=recovery.detail if recovery is not None else "",
         )
         return command, new_state, info
+
+    def _recovery(
+        self,
+        recovery: Recovery | None,
+        theta: FloatArray,
+        tracker: SelfMotionTracker,
+        T_goal: FloatArray,
+        p_goal: FloatArray,
+        pose_err: float,
+        stale: int,
+        dt: float,
+    ) -> Recovery | None:
+        """The recovery toward this goal after this step's search (:mod:`~.recovery`): a move
+        under way ends on arrival at θ* or past its step budget; a stuck pose-first step starts
+        a search (θ* nearest in time, or none found)."""
+        bounds = self.bounds
+        if recovery is not None and recovery.target is not None:
+            if arrived(theta, recovery.target):
+                return replace(recovery, target=None, detail=f"{recovery.detail} (arrived)")
+            if recovery.steps >= recovery.max_steps:
+                return replace(
+                    recovery,
+                    target=None,
+                    detail=f"{recovery.detail} (dropped after {recovery.steps} steps)",
+                )
+            return recovery
+        if not should_recover(pose_err, stale, self.options.stall_steps, recovery):
+            return recovery
+        attempts = (recovery.attempts if recovery is not None else 0) + 1
+        p_row = None
+        if self.options.self_motion_gain > 0.0 and tracker.k0:
+            p_row = SelfMotionRow(tracker.C, theta, tracker.p, p_goal, self.options.p_tolerance)
+        target, found, p_dev = find_target(
+            self.robot, T_goal, theta, bounds.lower, bounds.upper, bounds.speed, self.options, p_row
+        )
+        why = (
+            f"the pose-first step made no progress for {stale} steps ({pose_err:.3g} "
+            "tolerances off)"
+        )
+        if target is None:
+            # The search is deterministic but for the seed θ: it is not repeated.
+            return Recovery(
+                None, MAX_ATTEMPTS, detail=f"recovery: {why}; no IK solution from {SEEDS} seeds"
+            )
+        far = float(np.max(np.abs(target - theta)))
+        return Recovery(
+            target,
+            attempts,
+            max_steps=move_steps(theta, target, bounds.speed, bounds.acceleration, dt),
+            detail=(
+                f"recovery {attempts}: {why}; moving in joint space to an IK solution of the goal "
+                f"pose ({found} seeds converged; this one up to {far:.3g} rad away, p there "
+                f"{'at p^G' if p_dev == 0.0 else f'{p_dev:.3g} rad from p^G'})"
+            ),
+        )
 
     def _pose_first(
         self,

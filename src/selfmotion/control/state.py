@@ -17,6 +17,7 @@ from ..kinematics import Chain
 from .codes import StatusName
 from .options import ControllerOptions
 from .records import CommandMode
+from .recovery import Recovery
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,7 +33,9 @@ class ControllerState:
     the paper's step stalled toward this goal: the pose-first step
     (:mod:`selfmotion.control.priority`) then runs until the goal changes (no chatter between
     the two at the edge of a limit); ``escape_steps`` how many of its steps toward this goal
-    p yielded the null space to an objective (:func:`~.priority.may_escape` bounds them).
+    p yielded the null space to an objective (:func:`~.priority.may_escape` bounds them);
+    ``recovery`` the recovery toward this goal where the pose-first step got stuck
+    (:mod:`selfmotion.control.recovery`: the IK solution moved to, the searches made).
     """
 
     tracker: SelfMotionTracker
@@ -44,6 +47,7 @@ class ControllerState:
     last_rate: FloatArray | None = None
     pose_first: bool = False
     escape_steps: int = 0
+    recovery: Recovery | None = None
 
     @property
     def rate(self) -> FloatArray:
@@ -86,7 +90,8 @@ class StepInfo:
     Pose first (:mod:`selfmotion.control.priority`): ``null_task`` what the null space did in
     a pose-first step ("p", "joint_range", "manipulability"; "" for the paper's step),
     ``p_yield`` why p yields ("" when it does not), ``p_deviation`` max|p^G − p| [rad] where it
-    yields (0 otherwise).
+    yields (0 otherwise); ``recovery`` what the recovery stage did and why where the pose-first
+    step got stuck ("" where it did not run; :mod:`selfmotion.control.recovery`).
     """
 
     x: FloatArray
@@ -119,6 +124,7 @@ class StepInfo:
     null_task: str = ""
     p_yield: str = ""
     p_deviation: float = 0.0
+    recovery: str = ""
 
 
 def tracker_facts(tracker: SelfMotionTracker) -> dict[str, Any]:

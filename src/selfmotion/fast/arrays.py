@@ -11,6 +11,7 @@ from ..control import ArmGoal, ControllerState, StepInfo
 from ..control.codes import ModeName, StatusName
 from ..control.finish import step_status
 from ..control.progress import p_deviation, yield_status
+from ..control.recovery import Recovery
 from ..coordinates import AnchorChain
 from ..errors import InvalidGoalError
 from .convert import MODE_NAMES, STATUS_NAMES, CompiledStep, buffer_to_state
@@ -53,6 +54,8 @@ class StepArrays:
         #: ``escape_steps``): the reference steps.
         self.pose_first = False
         self.escape_steps = 0
+        #: Its recovery (``ControllerState.recovery``, control/recovery.py).
+        self.recovery: Recovery | None = None
         #: The state before the last kernel step (a PRIORITY step restarts from it).
         self.saved_state = np.zeros(lay.state_size)
         #: Steps the reference ran (PATH_REFERENCE), for benchmarks/bench_step.py.
@@ -233,7 +236,9 @@ class StepArrays:
         """The reference ``ControllerState`` of this workspace (for ``Controller.step``)."""
         state = buffer_to_state(self.compiled, self.state, self.chain)
         if self.pose_first:
-            return replace(state, pose_first=True, escape_steps=self.escape_steps)
+            return replace(
+                state, pose_first=True, escape_steps=self.escape_steps, recovery=self.recovery
+            )
         return state
 
     def step_info(self) -> StepInfo:

@@ -222,6 +222,7 @@ class FastController:
         ws.chain = state.tracker.chain
         ws.pose_first = state.pose_first
         ws.escape_steps = state.escape_steps
+        ws.recovery = state.recovery
         return ws
 
     def step_arrays(self, arrays: StepArrays, theta: FloatArray, dt: float) -> int:
@@ -311,12 +312,14 @@ class FastController:
             buffer_to_state(self.compiled, arrays.state, arrays.chain),
             pose_first=arrays.pose_first,
             escape_steps=arrays.escape_steps,
+            recovery=arrays.recovery,
         )
         command, new_state, info = self.reference.step(state, arrays.goal_object, theta, dt)
         state_to_buffer(self.compiled, new_state, arrays.state)
         arrays.chain = new_state.tracker.chain
         arrays.pose_first = new_state.pose_first
         arrays.escape_steps = new_state.escape_steps
+        arrays.recovery = new_state.recovery
         arrays.reference_steps += 1
         reference_to_out(self.compiled, command, new_state, info, arrays.out)
         arrays.reference_detail = info.detail

@@ -1,0 +1,126 @@
+"""The recovery stage (``selfmotion.control.recovery``): the bounded IK search for the goal pose
+(and p), the joint-space move within the speed and acceleration limits, and when it runs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import selfmotion as sm
+from selfmotion.control.recovery import (
+    IK_TOLERANCE,
+    MAX_ATTEMPTS,
+    Recovery,
+    SelfMotionRow,
+    arrived,
+    find_target,
+    move_rate,
+    move_steps,
+    should_recover,
+    solve_ik,
+)
+
+pytest.importorskip("daqp", reason="the IK search solves bounded least squares with DAQP")
+
+
+def _limits(robot: sm.Chain) -> tuple[np.ndarray, np.ndarray]:
+    lim = robot.position_limits
+    return lim[:, 0], lim[:, 1]
+
+
+def test_solve_ik_reaches_a_reachable_pose_within_the_limits() -> None:
+    """From a seed near a random θ_g inside the limits, the bounded Levenberg–Marquardt
+    iteration reaches FK(θ_g) to IK_TOLERANCE tolerance units (the hand within 1e-5 m of it)
+    and never leaves the limits, also from a seed beyond them."""
+    robot = sm.models.panda()
+    lower, upper = _limits(robot)
+    rng = np.random.default_rng(3)
+    opts = sm.ControllerOptions()
+    theta_g = robot.random_configurations(1, rng, margin=0.3)[0]
+    T = robot.fk(theta_g)
+    errors = []
+    for seed in (theta_g + 0.3, np.where(theta_g > 0, upper + 0.5, lower - 0.5)):
+        theta, err = solve_ik(robot, T, seed, lower, upper, opts)
+        errors.append(err)
+        assert np.all(theta >= lower) and np.all(theta <= upper)
+    print("IK pose errors [tolerance units]", errors)
+    assert errors[0] <= IK_TOLERANCE
+    assert (
+        np.max(np.abs(robot.fk(solve_ik(robot, T, theta_g + 0.3, lower, upper, opts)[0]) - T))
+        < 1e-5
+    )
+
+
+def test_find_target_meets_p_where_a_solution_with_p_exists() -> None:
+    """With the p row p̂(θ) = p₀ + C (θ − θ₀) and p^G = p̂(θ_g), θ_g solves pose and p: the
+    search returns a solution with p met (deviation 0) and the pose reached."""
+    robot = sm.models.iiwa14()
+    lower, upper = _limits(robot)
+    theta0 = np.zeros(robot.n) + 0.1
+    state = sm.Controller(robot).start(theta0)
+    C = state.tracker.C
+    theta_g = theta0 + np.array([0.4, -0.3, 0.5, 0.6, -0.2, 0.3, 0.1])
+    T = robot.fk(theta_g)
+    row = SelfMotionRow(C, theta0, np.zeros(1), C @ (theta_g - theta0), 1e-4)
+    opts = sm.ControllerOptions()
+    target, found, dev = find_target(robot, T, theta0, lower, upper, robot.speed_limits, opts, row)
+    print("found", found, "p deviation", dev)
+    assert target is not None and found >= 1 and dev == 0.0
+    assert np.max(np.abs(row.error(target))) <= IK_TOLERANCE * 1e-4
+    assert np.max(np.abs(robot.fk(target) - T)) < 1e-5
+
+
+def test_find_target_finds_nothing_for_a_pose_out_of_reach() -> None:
+    """A hand pose 3 m from the base: no seed converges, the search says so (None, 0)."""
+    robot = sm.models.panda()
+    lower, upper = _limits(robot)
+    T = np.eye(4)
+    T[:3, 3] = [3.0, 0.0, 0.5]
+    opts = sm.ControllerOptions()
+    target, found, dev = find_target(
+        robot, T, 0.5 * (lower + upper), lower, upper, robot.speed_limits, opts
+    )
+    print("found", found)
+    assert target is None and found == 0 and math.isinf(dev)
+
+
+def test_the_move_keeps_its_line_and_the_speed_and_acceleration_limits() -> None:
+    """An ideal arm commanded move_rate, with each change of rate cut to a dt (the
+    acceleration stage's rule), stays on the segment θ₀ → θ*, within the speed limits, and
+    arrives within move_steps."""
+    robot = sm.models.rrc_k1207()
+    speed, accel = robot.speed_limits, robot.acceleration_limits
+    theta = np.zeros(robot.n)
+    target = np.array([1.5, -0.8, 2.0, 0.3, -1.0, 0.5, 2.5])
+    dt, horizon = 1 / 60, 0.072
+    budget = move_steps(theta, target, speed, accel, dt)
+    rate = np.zeros(robot.n)
+    line = (target - theta) / np.linalg.norm(target - theta)
+    off_line, steps = 0.0, 0
+    while steps < budget and not arrived(theta, target):
+        steps += 1
+        want = move_rate(theta, target, speed, accel, horizon)
+        assert np.all(np.abs(want) <= speed * (1 + 1e-12))
+        change = want - rate
+        alpha = 1.0 / max(1.0, float(np.max(np.abs(change) / (accel * dt))))
+        rate = rate + alpha * change
+        theta = theta + rate * dt
+        rel = theta - (theta @ line) * line
+        off_line = max(off_line, float(np.linalg.norm(rel)))
+    print(f"arrived after {steps} of {budget} steps, off the line by {off_line:.2e} rad")
+    assert arrived(theta, target) and off_line < 1e-9
+
+
+def test_recovery_runs_only_when_stuck_short_of_the_pose() -> None:
+    """should_recover: not while the pose progresses or is reached, not during a move, not
+    after MAX_ATTEMPTS searches; yes after two shares of stall_steps without progress."""
+    assert should_recover(50.0, 120, 180, None)
+    assert not should_recover(50.0, 119, 180, None)
+    assert not should_recover(0.5, 170, 180, None)
+    moving = Recovery(np.zeros(7), 1)
+    assert not should_recover(50.0, 150, 180, moving)
+    spent = Recovery(None, MAX_ATTEMPTS)
+    assert not should_recover(50.0, 150, 180, spent)
+    assert should_recover(50.0, 150, 180, Recovery(None, MAX_ATTEMPTS - 1))
