@@ -782,12 +782,13 @@ def test_goal_outside_the_workspace_ends_unreachable_at_rest_near_the_closest_po
     assert phi_end <= 1.05 * best.fun
 
 
-def test_goal_behind_a_joint_limit_ends_unreachable_naming_the_joint() -> None:
+def test_goal_behind_a_joint_limit_is_reached_on_another_branch_naming_the_joint() -> None:
     """A goal whose configuration needs joint 4 at 0.6 rad while its range is [1.0, 1.3] rad:
-    on the way the status is "joint_limit" with joint 4 (index 3) in ``limited_joints``; at
-    the end "unreachable" with "joints [4]" in the detail; joint 4 rests on its limit; all
-    joints finite and inside the limits; the pose comes first, so the pose part of Φ is within
-    2 % of a local minimum (p yields to it)."""
+    on the way the status is "joint_limit" with joint 4 (index 3) in ``limited_joints``; the
+    pose-first step is stuck with joint 4 on its limit, the pose part of Φ within 2 % of a local
+    minimum (p yields to it); the pose has another IK solution inside the limits, so the
+    recovery stage (issue 11 §1, control/recovery.py) says so and moves there: the pose is
+    reached, all joints finite and inside the limits."""
     lim = k1207().position_limits.copy()
     lim[3] = [1.0, 1.3]
     robot = k1207().with_limits(position_limits=lim)
@@ -800,21 +801,24 @@ def test_goal_behind_a_joint_limit_ends_unreachable_naming_the_joint() -> None:
     ctrl = sm.Controller(robot)
     run = kinematic_approach(ctrl, K1207_THETA0, goal, max_time_s=10.0)
     assert any(i.status == "joint_limit" and 3 in i.limited_joints for i in run.infos)
-    result = run_lockstep(robot, K1207_THETA0, [GoalEvent(0.0, goal)], 10.0)
-    assert result.info.status == "unreachable" and "joints [4]" in result.info.detail
-    assert result.theta[3] == pytest.approx(1.0, abs=1e-9)
-    assert np.all(np.isfinite(result.theta)) and robot.within_position_limits(result.theta)
-    assert np.all(np.isfinite(result.samples.data))
-
-    phi_end = merit(robot, T_goal, result.theta)
+    stuck = next(j for j, i in enumerate(run.infos) if i.recovery)
+    assert "joints [4]" in run.infos[stuck - 1].detail
+    assert run.thetas[stuck][3] == pytest.approx(1.0, abs=1e-9)
+    phi_stuck = merit(robot, T_goal, run.thetas[stuck])
     best = minimize(
         lambda th: merit(robot, T_goal, th),
-        result.theta,
+        run.thetas[stuck],
         method="L-BFGS-B",
         bounds=list(map(tuple, lim)),
     )
-    print(f"goal behind a limit: pose Φ end {phi_end:.6g}, local minimum {best.fun:.6g}")
-    assert phi_end <= 1.02 * best.fun
+    print(f"goal behind a limit: pose Φ stuck {phi_stuck:.6g}, local minimum {best.fun:.6g}")
+    assert phi_stuck <= 1.02 * best.fun
+    result = run_lockstep(robot, K1207_THETA0, [GoalEvent(0.0, goal)], 30.0)
+    print(result.info.status, result.info.recovery)
+    assert result.info.translation_error < 1e-4 and result.info.orientation_error < 1e-4
+    assert "IK solution" in result.info.recovery
+    assert np.all(np.isfinite(result.theta)) and robot.within_position_limits(result.theta)
+    assert np.all(np.isfinite(result.samples.data))
 
 
 def test_near_singular_rates_are_damped_and_finite() -> None:

@@ -44,7 +44,8 @@ def _fast(robot: sm.Chain):
 
 def _mid_range(robot: sm.Chain) -> np.ndarray:
     lim = robot.position_limits
-    return np.where(np.isfinite(lim).all(axis=1), lim.mean(axis=1), 0.0)
+    finite = np.isfinite(lim).all(axis=1)
+    return np.where(finite, np.where(finite[:, None], lim, 0.0).mean(axis=1), 0.0)
 
 
 def _run(ctrl, state, goal, theta, steps: int, stop_when_reached: bool = True):
@@ -164,13 +165,15 @@ def test_pose_weight_measures_the_hand_point_velocity() -> None:
 
 
 # ------------------------------------------------------------------------------ goals
-#: Goals of the seeded sequence (:func:`_goals`) the suite runs per arm (all 100 per arm:
-#: benchmarks/bench_priority.py): every goal of the first 100 whose pose main missed before the
-#: recovery stage (issue 11 §1) that fits the suite's time, then the first goals.
+#: Goals of the seeded sequence (:func:`_goals`) the suite runs per arm; benchmarks/
+#: bench_priority.py runs the issue's 100 per arm.  Each arm's goals on which main ended
+#: "unreachable" before the recovery stage (issue 11 §1; all those of the first ten on the
+#: K-1207: 1, 3, 7 and 6, the slowest, left to the benchmark), then goals main reached
+#: (Gen3 0; Gen3 1 ends p_yielded).
 GOALS_IN_SUITE: dict[str, tuple[int, ...]] = {
-    "rrc_k1207": (0, 1, 3, 6, 7),
-    "panda": (0, 1),
-    "iiwa14": (0, 1),
+    "rrc_k1207": (1, 3, 7),
+    "panda": (11, 22),
+    "iiwa14": (4, 11),
     "gen3": (0, 1),
 }
 
@@ -277,24 +280,32 @@ def _path_outcome(ctrl, theta: np.ndarray, poses: list) -> tuple[bool, float, fl
     return stalled, worst, final
 
 
+#: Paths of each kind per arm in the suite: the first of the seeded sequence of
+#: benchmarks/bench_priority.py, which runs the issue's 20 circles and 20 lines per arm (a path
+#: costs about a second: every step near its goal is a position step whose chord the reference
+#: bounds).
+PATHS_IN_SUITE = 5
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
 def test_circles_and_lines_at_constant_p_do_not_stall(arm: str) -> None:
-    """20 random 8 cm circles and 20 random 20 cm lines per arm from random well-conditioned
-    starts (ε ≥ 0.15), goals every 0.5 s, p^G = 0 held, the model's speed and acceleration
-    limits: none stalls ("unreachable"), every goal pose is reached to 1 mm before the next,
-    the last to 1e-4 m / 1e-4 rad."""
+    """Random 8 cm circles and random 20 cm lines per arm (:data:`PATHS_IN_SUITE` of each; the
+    issue's 20 + 20 in benchmarks/bench_priority.py) from random well-conditioned starts
+    (ε ≥ 0.15), goals every 0.5 s, p^G = 0 held, the model's speed and acceleration limits:
+    none stalls ("unreachable"), every goal pose is reached to 1 mm before the next, the last
+    to 1e-4 m / 1e-4 rad."""
     robot = _robot(arm)
     ctrl = _fast(robot)
     for kind in ("circle", "line"):
         rng = np.random.default_rng(5)
         stalls, worst, final = 0, 0.0, 0.0
-        for _ in range(20):
+        for _ in range(PATHS_IN_SUITE):
             stalled, w, f = _path_outcome(ctrl, *_path(robot, rng, kind))
             stalls += stalled
             worst, final = max(worst, w), max(final, f)
         print(
-            f"{arm} {kind}s 20: stalled {stalls}, worst intermediate {worst:.2e} m, "
+            f"{arm} {kind}s {PATHS_IN_SUITE}: stalled {stalls}, worst intermediate {worst:.2e} m, "
             f"worst final {final:.2e}"
         )
         assert stalls == 0 and worst < 1e-3 and final < 1e-4

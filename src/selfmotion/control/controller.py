@@ -100,6 +100,11 @@ priority    :func:`~.priority.needs_priority`,              where the paper's st
             :func:`~.priority.pose_first_rates`             limit is in the way: the pose
                                                             first, p yields (a bounded QP),
                                                             status and descent again
+recovery    :func:`~.recovery.should_recover`,              where the pose-first step is stuck
+            :func:`~.recovery.find_target`,                 short of the pose: an IK solution
+            :func:`~.recovery.move_rate`                    of the goal and a joint-space move
+                                                            there (reference only: the kernel
+                                                            hands pose-first steps over)
 accel.      :func:`~.limits.limit_acceleration`             |θ̇ − θ̇_prev| ≤ a dt (velocity mode)
 command     :func:`~.finish.joint_command`                  the joint command (position steps
                                                             bounded by their chord)
@@ -110,9 +115,19 @@ third of ``stall_steps``) or a limit is in the way (a joint stopped at a positio
 far from the pose, driven into the last tenth of its range), the step becomes pose-first for
 the rest of that goal (:mod:`selfmotion.control.priority`): the pose by a bounded least squares
 within the speed and position limits, p (or, where the pose is stuck, the joint range or the
-manipulability) in its null space; the descent check then judges the pose alone and the stall
+manipulability) in its null space; the descent check then judges the pose alone (cutting the
+null space's share of the step first, :func:`~.descent.pose_first_fractions`) and the stall
 rule follows the pose error until the pose is reached.  ``p_yielded``: the pose is reached, p
-is as close as the limits allow (``StepInfo.p_yield``, ``p_deviation``).  A θ change no
+is as close as the limits allow (``StepInfo.p_yield``, ``p_deviation``).
+
+**Recovery.**  Where the pose-first step itself is stuck short of the pose (no progress for
+two thirds of ``stall_steps``: a local minimum held by the joint limits, the goal on another
+IK branch), the step searches an IK solution θ* of the goal pose (p at p^G where the limits
+allow) and moves there in joint space — a straight line within the position, speed and
+acceleration limits, velocity commands, status ``moving``, ``StepInfo.recovery`` saying what
+and why, ``branch_kept`` false — then resumes the pose-first step
+(:mod:`selfmotion.control.recovery`).  At most two searches per goal; where none converges
+the stall rule decides as before (its detail names the search).  A θ change no
 command explains (more than the speed limit × max(dt, ``command_hold_s``, 1/gain)) is reported
 as a possible branch jump (``branch_kept`` false, :func:`~.progress.joint_jump`).
 """
@@ -130,7 +145,7 @@ from ..coordinates import SelfMotionTracker
 from ..errors import InvalidGoalError, InvalidInputError, OptionsError
 from ..kinematics import Chain
 from .codes import StatusName
-from .descent import descent_fraction
+from .descent import descent_fraction, pose_first_fractions
 from .finish import PositionChord, idle_step, joint_command, step_status
 from .law import Law, control_law, damped_detail
 from .limits import JointBounds, limit_acceleration, measured_rate, resolve_with_limits
@@ -346,9 +361,19 @@ class Controller:
                     theta_dot = prio.theta_dot
                     status, detail = step_status(err, stale, limited, law.damped, tracker, opts)
                     status, detail = yield_status(status, detail, pose_err, dp, prio.p_yield)
-                    fraction = descent_fraction(
-                        th, theta_dot * horizon, T_goal, goal.p, tracker, Q, dp, opts, with_p=False
+                    null_rate = theta_dot - prio.pose_rate
+                    fraction, null_share = pose_first_fractions(
+                        th,
+                        prio.pose_rate * horizon,
+                        null_rate * horizon,
+                        T_goal,
+                        goal.p,
+                        tracker,
+                        Q,
+                        dp,
+                        opts,
                     )
+                    theta_dot = prio.pose_rate + null_share * null_rate
             theta_dot = fraction * theta_dot
         if recovery is not None and status == "unreachable":
             detail = f"{detail}; {recovery.detail}"
@@ -462,8 +487,10 @@ class Controller:
             max_steps=move_steps(theta, target, bounds.speed, bounds.acceleration, dt),
             detail=(
                 f"recovery {attempts}: {why}; moving in joint space to an IK solution of the goal "
-                f"pose ({found} seeds converged; this one up to {far:.3g} rad away, p there "
-                f"{'at p^G' if p_dev == 0.0 else f'{p_dev:.3g} rad from p^G'})"
+                f"pose ({found} seeds converged; this one up to {far:.3g} rad away, p there by "
+                "the active anchor's map "
+                f"{'at p^G' if p_dev == 0.0 else f'{p_dev:.3g} rad from p^G'}; a re-anchoring on "
+                "the way moves p off that map)"
             ),
         )
 

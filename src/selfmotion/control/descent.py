@@ -9,7 +9,8 @@ with |Δd| [m] and |Δφ| [rad] the pose errors of :func:`~.progress.pose_errors
 translation and the rotation angle |w| of Q, Eqs. 61–64) and the p term only when p is
 controlled (``self_motion_gain`` > 0).  Φ ≤ 3 wherever the goal error of
 :func:`~.progress.goal_error` is ≤ 1.  The pose-first step of :mod:`~.control.priority` judges
-its steps by the pose terms alone (p may yield).
+its steps by the pose terms alone (p may yield), and cuts its null space's share of the step
+before its pose share (:func:`pose_first_fractions`).
 
 **Line search.**  E Q + F q̇ is a descent direction of Φ to first order where dQ ≈ −J dθ and
 C ≈ B (J E ⪰ 0, B F = I).  Where the linearisation fails (a fold of the workspace boundary, a
@@ -29,6 +30,10 @@ from .progress import pose_errors
 
 #: Halvings of a step that would not lower the goal error Φ before the step is dropped.
 MAX_HALVINGS = 10
+
+#: The pose merit Φ_x (pose terms of Φ) below which the pose-first step's null share may raise
+#: it (up to this): the hand within half its tolerances, (½)² + (½)² (:func:`pose_first_fractions`).
+POSE_BALL = 0.5
 
 #: Relative tolerance of "Φ does not rise": far above the rounding of Φ (~1e-15 relative),
 #: far below any progress the stall rule counts (1 % per step).
@@ -86,4 +91,45 @@ def descent_fraction(
     return 0.0
 
 
-__all__ = ["DESCENT_RTOL", "MAX_HALVINGS", "descent_fraction", "merit"]
+def pose_first_fractions(
+    theta: FloatArray,
+    pose_step: FloatArray,
+    null_step: FloatArray,
+    T_goal: FloatArray,
+    p_goal: FloatArray,
+    tracker: SelfMotionTracker,
+    Q: FloatArray,
+    dp: FloatArray,
+    options: ControllerOptions,
+) -> tuple[float, float]:
+    """The pose-first step's line search (:mod:`~.priority`): (f, g) for the step
+    θ + f (``pose_step`` + g ``null_step``), the pose step θ̇₁ h of level 1 and the null
+    space's share (θ̇ − θ̇₁) h.  The null share moves the hand at second order only, so it is
+    cut first: g the largest 2⁻ʲ (j ≤ :data:`MAX_HALVINGS`) with f = 1 for which the pose merit
+    Φ_x (Φ without p) stays ≤ max(Φ_x,0, :data:`POSE_BALL`) (1 + :data:`DESCENT_RTOL`) — it does
+    not rise, or stays within half the tolerances, where p may trade the last bits of the pose
+    for its own progress; else g = 0 and f = :func:`descent_fraction` of the pose step alone."""
+    robot = tracker.robot
+    task = robot.task
+    phi0 = merit(*pose_errors(T_goal, tracker.T, Q, task), dp, options, False)
+    bound = max(phi0, POSE_BALL) * (1.0 + DESCENT_RTOL)
+    g = 1.0
+    for _ in range(MAX_HALVINGS + 1):
+        trial = theta + pose_step + g * null_step
+        T1 = robot.partial_products(trial)[-1] @ robot.tool
+        Q1 = task.error(T_goal, T1)
+        if merit(*pose_errors(T_goal, T1, Q1, task), dp, options, False) <= bound:
+            return 1.0, g
+        g *= 0.5
+    f = descent_fraction(theta, pose_step, T_goal, p_goal, tracker, Q, dp, options, False)
+    return f, 0.0
+
+
+__all__ = [
+    "DESCENT_RTOL",
+    "MAX_HALVINGS",
+    "POSE_BALL",
+    "descent_fraction",
+    "merit",
+    "pose_first_fractions",
+]

@@ -59,6 +59,10 @@ n = 7, no tuning; the ``qp`` extra); the result is checked against the box to
 
 The fast kernel has no QP: it returns ``PRIORITY`` where :func:`needs_priority` holds and the
 reference runs the whole step (``benchmarks/bench_step.py`` prints how often).
+
+Where this stage is stuck short of the pose (a local minimum held by the limits, the goal on
+another IK branch) the controller's next stage, :mod:`~.recovery`, moves the arm to an IK
+solution of the goal in joint space; this stage's rules are the same before and after.
 """
 
 from __future__ import annotations
@@ -112,13 +116,16 @@ class PriorityStep:
 
     ``theta_dot`` (n,) [rad/s] within the box; ``null_task`` what the null space did: "p",
     "joint_range", "manipulability" or "" (no null space); ``p_yield`` why p yields ("" when
-    it does not); ``bound_joints`` the joints (0-based) at a bound of the box.
+    it does not); ``bound_joints`` the joints (0-based) at a bound of the box; ``pose_rate``
+    θ̇₁ (n,) [rad/s] level 1's rate (``theta_dot`` − ``pose_rate`` is the null space's share,
+    which the descent check cuts first: :func:`~.descent.pose_first_fractions`).
     """
 
     theta_dot: FloatArray
     null_task: str
     p_yield: str
     bound_joints: tuple[int, ...]
+    pose_rate: FloatArray
 
 
 def limit_zone(theta: FloatArray, lower: FloatArray, upper: FloatArray) -> FloatArray:
@@ -327,7 +334,7 @@ def pose_first_rates(
     N = ns.V
     k = N.shape[1]
     if k == 0:
-        return PriorityStep(rate1, "", "", _bound_joints(rate1, lo, hi))
+        return PriorityStep(rate1, "", "", _bound_joints(rate1, lo, hi), rate1)
     v_norm = float(np.linalg.norm(task_rate))
     short = float(np.linalg.norm(J @ rate1 - task_rate)) > SHORTFALL * v_norm
     held = _bound_joints(rate1, lo, hi)
@@ -388,7 +395,7 @@ def pose_first_rates(
     except PrioritySolveError:
         # The equalities hold at θ̇₁ only to rounding where the box pins it (a joint beyond a
         # limit): the pose's rate stands alone.
-        return PriorityStep(rate1, "", "", _bound_joints(rate1, lo, hi))
+        return PriorityStep(rate1, "", "", _bound_joints(rate1, lo, hi), rate1)
     over = float(np.max(np.maximum(rate - hi, lo - rate)))
     if over > BOX_TOLERANCE:
         raise PrioritySolveError(f"DAQP left the box by {over:.3g} rad/s")
@@ -399,7 +406,7 @@ def pose_first_rates(
         got = float(np.linalg.norm(B @ rate - p_rate))
         if want > 0.0 and got > SHORTFALL * want and bound:
             p_yield = f"limits on joints {[i + 1 for i in bound]} hold p back"
-    return PriorityStep(rate, null_task, p_yield, bound)
+    return PriorityStep(rate, null_task, p_yield, bound, rate1)
 
 
 __all__ = [

@@ -22,12 +22,17 @@ the bounded problem
 
 (W the pose metric of :func:`~.priority.pose_weight`, Q = vee(log T^G T⁻¹) Eq. 64, the same
 bounded QP as the pose-first step's level 1), from up to :data:`SEEDS` seeds (until
-:data:`ENOUGH` converged): the measured θ, the middle of the range and fixed pseudo-random
-configurations inside the limits (seeded, so a run is reproducible).  A seed counts when its
-pose error is within :data:`IK_TOLERANCE` tolerance units; θ* is the converged solution
-nearest to the measured θ in the speed-limit metric max_i |θ*_i − θ_i| / θ̇_max,i (the least
-time to get there).  p is left to the resumed pose-first step: on the new branch it moves p
-toward p^G in the null space as far as the limits allow (else ``p_yielded`` with the
+:data:`ENOUGH` of them met p as well): the measured θ, the middle of the range and fixed
+pseudo-random configurations inside the limits (seeded, so a run is reproducible).  Each seed
+first solves pose and p together, K = [J; C] (Eq. 17) with the row p^G − p̂(θ), p̂(θ) = p +
+C (θ − θ_now) the active anchor's map (Eq. 28), in units of p's tolerance; where that does not
+converge (p^G beyond the limits on that branch) the pose alone, from where that ended and then
+from the seed.  A seed counts when its pose error is within :data:`IK_TOLERANCE` tolerance
+units; θ* is, among those that meet p, the one nearest to the measured θ in the speed-limit
+metric max_i |θ*_i − θ_i| / θ̇_max,i (the least time to get there), else the one of least p
+deviation.  p̂ is exact only while the tracker keeps its anchor: a re-anchoring on a long move
+(:mod:`selfmotion.coordinates`) moves p off that map, and the resumed pose-first step then
+moves p toward p^G in the null space as far as the limits allow (else ``p_yielded`` with the
 deviation and the reason).
 
 **The move.**  A straight line in joint space from θ to θ* (inside the box of the limits, which
