@@ -165,11 +165,11 @@ def test_pose_weight_measures_the_hand_point_velocity() -> None:
 
 
 # ------------------------------------------------------------------------------ goals
-#: Goals of the seeded sequence (:func:`_goals`) the suite runs per arm; benchmarks/
-#: bench_priority.py runs the issue's 100 per arm.  Each arm's goals on which main ended
-#: "unreachable" before the recovery stage (issue 11 §1; all those of the first ten on the
-#: K-1207: 1, 3, 7 and 6, the slowest, left to the benchmark), then goals main reached
-#: (Gen3 0; Gen3 1 ends p_yielded).
+#: Goals of the seeded sequence (:func:`_goals`) the suite runs per arm (benchmarks/
+#: bench_priority.py runs the issue's 100 per arm and lists those the recovery ran on).  Goals
+#: main ended "unreachable" on before the recovery stage (measured on main): K-1207 1, 3, 7
+#: (of its first ten; 6 too, the slowest, left to the benchmark), Panda 11 and 22, iiwa14 4
+#: and 11; and on the Gen3, which main reached on all 100, goal 0 (reached) and 1 (p_yielded).
 GOALS_IN_SUITE: dict[str, tuple[int, ...]] = {
     "rrc_k1207": (1, 3, 7),
     "panda": (11, 22),
@@ -280,21 +280,18 @@ def _path_outcome(ctrl, theta: np.ndarray, poses: list) -> tuple[bool, float, fl
     return stalled, worst, final
 
 
-#: Paths of each kind per arm in the suite: the first of the seeded sequence of
-#: benchmarks/bench_priority.py, which runs the issue's 20 circles and 20 lines per arm (a path
-#: costs about a second: every step near its goal is a position step whose chord the reference
-#: bounds).
-PATHS_IN_SUITE = 5
+#: Paths of each kind per arm: the issue's 20 (the first of the seeded sequence
+#: benchmarks/bench_priority.py runs; about 0.4 s of CPU a path on FastController).
+PATHS_IN_SUITE = 20
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
 def test_circles_and_lines_at_constant_p_do_not_stall(arm: str) -> None:
-    """Random 8 cm circles and random 20 cm lines per arm (:data:`PATHS_IN_SUITE` of each; the
-    issue's 20 + 20 in benchmarks/bench_priority.py) from random well-conditioned starts
-    (ε ≥ 0.15), goals every 0.5 s, p^G = 0 held, the model's speed and acceleration limits:
-    none stalls ("unreachable"), every goal pose is reached to 1 mm before the next, the last
-    to 1e-4 m / 1e-4 rad."""
+    """20 random 8 cm circles and 20 random 20 cm lines per arm (:data:`PATHS_IN_SUITE`) from
+    random well-conditioned starts (ε ≥ 0.15), goals every 0.5 s, p^G = 0 held, the model's
+    speed and acceleration limits: none stalls ("unreachable"), every goal pose is reached to
+    1 mm before the next, the last to 1e-4 m / 1e-4 rad."""
     robot = _robot(arm)
     ctrl = _fast(robot)
     for kind in ("circle", "line"):
