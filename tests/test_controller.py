@@ -854,18 +854,22 @@ def test_near_singular_rates_are_damped_and_finite() -> None:
 
 def test_a_new_goal_after_an_unreachable_one_is_reached() -> None:
     """Giving up on an unreachable goal (stop commands) holds only for that goal: a reachable
-    goal written after it (the start pose, p = 0, at 8 s) is reached by 20 s (the pose-first
-    step may leave the arm off its start branch at the boundary: p comes back after the pose)."""
+    goal written after it (the start pose, p = 0, at 14 s) has its pose reached by 26 s (the
+    pose-first step may leave the arm off its start branch at the boundary: p comes back after
+    the pose where the limits allow, else the status says p_yielded).
+    The far goal is given up on by 12.1 s (its pose-first steps creep along the boundary, the
+    null space's share cut first: control/descent.py pose_first_fractions)."""
     robot = k1207()
     far = robot.fk(K1207_THETA0)
     far[:3, 3] = [3.0, 0.0, 0.0]
     home = sm.ArmGoal(pose=robot.fk(K1207_THETA0), p=[0.0])
-    schedule = [GoalEvent(0.0, sm.ArmGoal(pose=far, p=[0.0])), GoalEvent(8.0, home)]
-    result = run_lockstep(robot, K1207_THETA0, schedule, 20.0)
+    schedule = [GoalEvent(0.0, sm.ArmGoal(pose=far, p=[0.0])), GoalEvent(14.0, home)]
+    result = run_lockstep(robot, K1207_THETA0, schedule, 26.0)
     samples = result.samples
-    before = samples.at(7.95)
+    before = samples.at(13.95)
     assert before["status"] == StatusCode.UNREACHABLE
-    assert result.info.status == "reached"
+    print(result.info.status, result.info.detail)
+    assert result.info.status in ("reached", "p_yielded")
     trans, angle = oracle_pose_errors(home.pose, robot.fk(result.theta))
     assert trans < 1e-4 and angle < 1e-4
 
