@@ -53,18 +53,19 @@ Objectives move the hand at second order, so their rates fade out linearly below
 The rates θ̇_o are :data:`NULL_GAIN` · ∇g [rad/s] and a step of :data:`ESCAPE_SPEED` · min θ̇_max
 along ∇h.  Where level 2 keeps the p task but the box cuts its rate by more than
 :data:`SHORTFALL`, p yields to the limits as well (the joints are reported).  Both levels are
-small dense QPs solved by DAQP (a dual active-set solver: exact active sets, microseconds for
-n = 7, no tuning; the ``qp`` extra); the result is checked against the box to
-:data:`BOX_TOLERANCE` and clipped only against the solver's last bits.
-
-The fast kernel has no QP: it returns ``PRIORITY`` where :func:`needs_priority` holds and the
-reference runs the whole step (``benchmarks/bench_step.py`` prints how often).
+solved in least-squares form by the exact active-set method of :mod:`~.bounded_ls` (level 1
+on M₁ = [W J; Λ V_rᵀ; √μ I], never the normal matrix, whose condition μ squares; level 2 over
+θ̇ = θ̇₁ + N z, so the level-1 row-space part holds exactly); the result is checked against the
+box to :data:`BOX_TOLERANCE` and clipped only against the solver's last bits.  The fast
+kernel's ``_pose_first_rates`` runs the same (``_pose_level``, ``_null_level``,
+``_bounded_lsq``); it returns ``PRIORITY`` (the reference runs the step) where the null space
+climbs the manipulability (its central differences of J agree only to ~1e-9 between the two
+paths; ``benchmarks/bench_step.py`` prints how often).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -72,6 +73,7 @@ from .._validate import FloatArray
 from ..errors import SelfMotionError
 from ..kinematics import Chain
 from ..nullspace import NullSpace
+from .bounded_ls import null_level, pose_level
 from .objectives import JointRangeObjective, manipulability_gradient
 
 #: μ / σ_max² of level 1 and 2's regularisation (uniqueness only).
@@ -89,11 +91,6 @@ FAR_POSE = 100.0
 LIMIT_ZONE = 0.1
 #: Fraction of the smallest speed limit at which the null space climbs the manipulability.
 ESCAPE_SPEED = 0.1
-#: DAQP's primal feasibility tolerance [rad/s] (its default, 1e-6, is looser than we clip).
-SOLVER_TOLERANCE = 1e-11
-#: Level 2 keeps level 1's row-space part V_rᵀ θ̇₁ to this relative tolerance (an exact
-#: equality can be infeasible by rounding where the box pins θ̇₁).
-PIN_TOLERANCE = 1e-9
 #: Largest violation of the box [rad/s] accepted from the solver (clipped below it).
 BOX_TOLERANCE = 1e-6
 #: The paper's step hands over to this stage once it has made no progress for this fraction of
@@ -226,40 +223,6 @@ def pose_weight(
     return W
 
 
-def _solve_qp(
-    H: FloatArray,
-    f: FloatArray,
-    A: FloatArray,
-    lo: FloatArray,
-    hi: FloatArray,
-    equalities: int = 0,
-) -> Any:
-    """argmin ½ xᵀ H x + fᵀ x subject to lo ≤ [x; A x] ≤ hi (DAQP: the first n bounds are
-    simple bounds on x; the last ``equalities`` rows are equalities)."""
-    try:
-        import daqp
-    except ImportError as exc:  # pragma: no cover - the extra is installed in CI
-        raise PrioritySolveError(
-            "the pose-first step needs DAQP: pip install 'selfmotion[qp]'"
-        ) from exc
-    n = H.shape[0]
-    sense = np.zeros(lo.size, dtype=np.int32)
-    if equalities:
-        sense[lo.size - equalities :] = 5
-    x, _, flag, _ = daqp.solve(
-        np.ascontiguousarray(H),
-        np.ascontiguousarray(f),
-        np.ascontiguousarray(A.reshape(-1, n)),
-        np.ascontiguousarray(hi),
-        np.ascontiguousarray(lo),
-        sense,
-        primal_tol=SOLVER_TOLERANCE,
-    )
-    if flag < 1:
-        raise PrioritySolveError(f"DAQP exit flag {flag} on a feasible problem")
-    return np.asarray(x, dtype=np.float64)
-
-
 def _p_lowers(
     robot: Chain, theta: FloatArray, N: FloatArray, B: FloatArray, p_rate: FloatArray
 ) -> bool:
@@ -303,7 +266,6 @@ def pose_first_rates(
     command than in velocity mode.  ``weight`` (m, m) W measures level 1's task residual as
     ‖W (J θ̇ − v)‖ (:func:`pose_weight`: the descent check's metric); ``escape`` false keeps
     p in the null space (:func:`may_escape`)."""
-    n = theta.size
     s = ns.singular_values
     r = ns.rank
     s_max = float(s[0]) if s.size and s[0] > 0.0 else 1.0
@@ -321,9 +283,7 @@ def pose_first_rates(
         _, sw, Vwt = np.linalg.svd(WJ, full_matrices=False)
         Vr = Vwt[:r].T
         lam2 = np.maximum(0.0, (singular_threshold * sw[0]) ** 2 - sw[:r] ** 2)
-    H1 = WJ.T @ WJ + (Vr * lam2) @ Vr.T + mu * np.eye(n)
-    rate1 = _solve_qp(H1, -(WJ.T @ Wv), np.zeros((0, n)), lo, hi)
-    rate1 = np.clip(rate1, lo, hi)
+    rate1 = pose_level(WJ, Wv, Vr, lam2, mu, lo, hi)
     N = ns.V
     k = N.shape[1]
     if k == 0:
@@ -355,14 +315,12 @@ def pose_first_rates(
     # An objective's null motion moves the hand at second order: it fades out on the
     # approach (else it would hold the hand off its pose by about that drift / gain).
     objective_scale *= min(1.0, max(0.0, pose_err - 1.0) / FAR_POSE)
-    # ---- level 2: the null space, within the box left by level 1.  Posed on θ̇ itself (the
-    # box as simple bounds, the level-1 row-space part as equalities V_rᵀ θ̇ = V_rᵀ θ̇₁): the
-    # same problem as over z, better conditioned for the solver.
+    # ---- level 2: the null space, within the box left by level 1, over θ̇ = θ̇₁ + N z (the
+    # level-1 row-space part V_rᵀ θ̇₁ held exactly).
     if null_task == "p":
-        # + ‖V_rᵀ (θ̇ − θ̇₁)‖², constant where the row-space part is pinned: it only keeps
-        # the Hessian well conditioned for the solver.
-        H2 = B.T @ B + Vr @ Vr.T + mu * np.eye(n)
-        f2 = -(B.T @ p_rate) - Vr @ (Vr.T @ rate1) - mu * rate1
+        # ‖B θ̇ − ṗ‖² + μ ‖θ̇ − θ̇₁‖² (μ only for uniqueness).
+        M2 = np.vstack([B @ N, np.sqrt(mu) * np.eye(k)])
+        d2 = np.concatenate([p_rate - B @ rate1, np.zeros(k)])
     else:
         if null_task == "joint_range":
             target = NULL_GAIN * jr.gradient(theta)
@@ -373,25 +331,13 @@ def pose_first_rates(
             # Up the manipulability, and away from the limits as in joint_range (else the
             # climb can end with joints on their limits).
             target = grad * (speed / peak if peak else 0.0) + NULL_GAIN * jr.gradient(theta)
-        H2 = np.eye(n)
-        f2 = -(rate1 + objective_scale * target)
-    pinned = Vr.T @ rate1
-    slack = PIN_TOLERANCE * (1.0 + np.abs(pinned))
-    try:
-        rate = _solve_qp(
-            H2,
-            f2,
-            Vr.T,
-            np.concatenate([lo, pinned - slack]),
-            np.concatenate([hi, pinned + slack]),
-        )
-    except PrioritySolveError:
-        # The equalities hold at θ̇₁ only to rounding where the box pins it (a joint beyond a
-        # limit): the pose's rate stands alone.
-        return PriorityStep(rate1, "", "", _bound_joints(rate1, lo, hi))
+        # ‖θ̇ − θ̇₁ − θ̇_o‖² = ‖N z − θ̇_o‖² on the affine set.
+        M2 = N
+        d2 = objective_scale * target
+    rate = null_level(M2, d2, N, rate1, lo, hi)
     over = float(np.max(np.maximum(rate - hi, lo - rate)))
     if over > BOX_TOLERANCE:
-        raise PrioritySolveError(f"DAQP left the box by {over:.3g} rad/s")
+        raise PrioritySolveError(f"the bounded solve left the box by {over:.3g} rad/s")
     rate = np.clip(rate, lo, hi)
     bound = _bound_joints(rate, lo, hi)
     if null_task == "p" and p_rate.size:
@@ -408,10 +354,8 @@ __all__ = [
     "FAR_POSE",
     "LIMIT_ZONE",
     "NULL_GAIN",
-    "PIN_TOLERANCE",
     "REGULARISATION",
     "SHORTFALL",
-    "SOLVER_TOLERANCE",
     "STALL_SHARE",
     "PrioritySolveError",
     "PriorityStep",
