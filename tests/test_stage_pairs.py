@@ -301,9 +301,9 @@ def test_goal_error_equals_the_reference(options_name: str) -> None:
 
 def test_track_progress_equals_the_stall_rule() -> None:
     """_track_progress keeps the best error and the steps without progress as track_progress
-    does on progress_error outside the pose-first mode (the goal error, phase 0: the kernel
-    never runs in that mode), for the same goal (a key bit for bit equal), a new goal and no
-    record, with errors on both sides of the 1 % improvement rule."""
+    does on progress_error (_progress_error: the goal error, or in the pose-first mode away
+    from the pose the root of the pose merit, phase 1), for the same goal (a key bit for bit
+    equal), a new goal or phase and no record, with errors on both sides of the 1 % rule."""
     robot = ROBOTS["rrc_k1207"]
     options = OPTIONS["default"]
     cs = compiled(robot, options)
@@ -325,13 +325,16 @@ def test_track_progress_equals_the_stall_rule() -> None:
             err = best * float(rng.uniform(0.985, 0.995))  # about the 1 % rule's edge
             trans, rot = err * 1e-4 / math.sqrt(2.0), err * 1e-4 / math.sqrt(2.0)
             pose_err = pose_error(trans, rot, options)
-        new_key = goal_key(T_goal, p_goal)
+        pose_first = bool(rng.random() < 0.3)
+        phase = pose_first and pose_err > 1.0
+        new_key = goal_key(T_goal, p_goal, phase)
         phases.add(pose_err > 1.0)
-        best, stale = track_progress(
-            new_key, progress_error(err, trans, rot, options, False), key, best, stale
-        )
+        want = progress_error(err, trans, rot, options, pose_first)
+        best, stale = track_progress(new_key, want, key, best, stale)
         key = new_key
-        K._track_progress(cs.model, state, goal, err)
+        got = K._progress_error(cs.model, err, trans, rot, pose_first)
+        assert got == pytest.approx(want, rel=1e-12)
+        K._track_progress(cs.model, state, goal, got, 1.0 if phase else 0.0)
         assert state[cs.index(k.S_BEST)] == pytest.approx(best, rel=1e-12)
         assert state[cs.index(k.S_STALE)] == stale
         assert state[cs.slot(k.S_KEY)].tobytes() == key
@@ -452,8 +455,11 @@ def test_descent_fraction_equals_the_line_search(options_name: str) -> None:
         out[cs.slot(k.O_THETA_DOT)] = rate
         out[cs.index(k.O_HORIZON)] = horizon
         out[cs.slot(k.O_T)] = tracker.T.ravel()
-        got = K._descent_fraction(cs.model, st, gl, theta.copy(), out)
-        ref = descent_fraction(theta, rate * horizon, T_goal, goal.p, tracker, Q, dp, options)
+        with_p = bool(rng.random() < 0.7)
+        got = K._descent_fraction(cs.model, st, gl, theta.copy(), out, with_p)
+        ref = descent_fraction(
+            theta, rate * horizon, T_goal, goal.p, tracker, Q, dp, options, with_p
+        )
         assert got == ref
         fractions.add(ref)
     assert 1.0 in fractions and min(fractions) < 0.5
@@ -515,6 +521,7 @@ def test_acceleration_equals_limit_acceleration() -> None:
         fraction = float(rng.choice([1.0, 0.5]))
         rate = fraction * first / scale
         locked = bool(rng.random() < 0.2)
+        prio = bool(rng.random() < 0.1)  # after the priority stage: no self-motion share
         dt = float(rng.choice([1e-3, 1 / 60, 0.05]))
         horizon = max(dt, options.command_hold_s)
         measured = rng.normal(size=robot.n)
@@ -531,17 +538,162 @@ def test_acceleration_equals_limit_acceleration() -> None:
         out[cs.index(k.O_NEAR)] = 0.0 if velocity else 1.0
         if locked:
             out[cs.slot(k.O_LIMITED)][0] = 1.0
-        K._acceleration(cs.model, state, theta.copy(), out, 1, fraction)
+        K._acceleration(cs.model, state, theta.copy(), out, 1, fraction, prio)
         if not velocity:
             assert_close(state[cs.slot(k.S_RATE)], measured, "last rate (position)")
             assert out[cs.index(k.O_ACCEL_SCALE)] == 1.0
             continue
-        null_part = None if locked else (fraction / scale) * null
+        null_part = None if locked or prio else (fraction / scale) * null
         v, factor, _ = limit_acceleration(theta, rate, null_part, last, bounds, horizon, dt)
         assert_close(out[cs.slot(k.O_THETA_DOT)], v, "θ̇")
         assert_close(out[cs.index(k.O_ACCEL_SCALE)], factor, "acceleration_scale")
         assert_close(state[cs.slot(k.S_RATE)], v, "last rate")
         if factor != 1.0:
-            kinds.add("locked (uniform α)" if locked else "self-motion share given")
+            kinds.add("locked (uniform α)" if locked or prio else "self-motion share given")
     print(f"acceleration stage kinds: {sorted(kinds)}")
     assert kinds == {"locked (uniform α)", "self-motion share given"}
+
+
+# ------------------------------------------------------------------------------ priority
+def test_priority_constants_are_the_kernels_literals() -> None:
+    """The kernel's priority section copies control.priority's and control.bounded_ls's
+    constants as literals (numba caches compiled code by value)."""
+    from selfmotion.control import bounded_ls, priority
+
+    pairs = {
+        "_REGULARISATION": priority.REGULARISATION,
+        "_SHORTFALL": priority.SHORTFALL,
+        "_NULL_GAIN": priority.NULL_GAIN,
+        "_FAR_POSE": priority.FAR_POSE,
+        "_LIMIT_ZONE": priority.LIMIT_ZONE,
+        "_BOX_TOLERANCE": priority.BOX_TOLERANCE,
+        "_STALL_SHARE": priority.STALL_SHARE,
+        "_MULTIPLIER_RTOL": bounded_ls.MULTIPLIER_RTOL,
+        "_MAX_ITERATIONS_PER_ROW": bounded_ls.MAX_ITERATIONS_PER_ROW,
+    }
+    for name, value in pairs.items():
+        assert getattr(K, name) == value, name
+
+
+def test_priority_helpers_equal_the_reference() -> None:
+    """_rate_box, _limit_zone, _may_escape, _pose_weight and _bound_joints give rate_box,
+    limit_zone, may_escape, pose_weight and _bound_joints on random joints near and beyond
+    the limits, with and without the acceleration box."""
+    from selfmotion.control import priority as P
+
+    robot = ROBOTS["panda"]
+    bounds = JointBounds.of(robot, 0.0)
+    lim = robot.position_limits
+    rng = np.random.default_rng(41)
+    zones = 0
+    for _ in range(300):
+        theta = rng.uniform(lim[:, 0] - 0.05, lim[:, 1] + 0.05)
+        h = float(rng.choice([1 / 60, 0.072, 1.0]))
+        last = rng.uniform(-1, 1, robot.n) * bounds.speed
+        budget = rng.uniform(0.0, 0.5, robot.n)
+        boxed = bool(rng.random() < 0.6)
+        box = (last - budget, last + budget) if boxed else None
+        lo, hi = P.rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h, box)
+        klo, khi = K._rate_box(
+            theta, bounds.lower, bounds.upper, bounds.speed, h, boxed, last - budget, last + budget
+        )
+        assert np.array_equal(klo, lo) and np.array_equal(khi, hi)
+        zone = P.limit_zone(theta, lim[:, 0], lim[:, 1])
+        assert np.array_equal(K._limit_zone(theta, lim[:, 0], lim[:, 1]), zone)
+        zones += int(np.any(zone))
+        rate = np.where(rng.random(robot.n) < 0.3, np.where(rng.random(robot.n) < 0.5, lo, hi), 0)
+        mask = np.zeros(robot.n)
+        mask[list(P._bound_joints(rate, lo, hi))] = 1.0
+        assert np.array_equal(K._bound_joints(rate, lo, hi), mask)
+        stale, stall, escape = (int(v) for v in rng.integers(0, 70, 3))
+        assert K._may_escape(stale, stall, escape) == P.may_escape(stale, stall, escape)
+        T = robot.fk(theta)
+        W = P.pose_weight("spatial", T, 1e-4, 1e-3)
+        assert_close(K._pose_weight(T.ravel(), 1e-4, 1e-3), W, "W")
+    print(f"priority helpers: {zones} of 300 states with a joint in its limit zone")
+    assert zones > 30
+
+
+def test_bounded_lsq_kernel_equals_the_reference_solver() -> None:
+    """_bounded_lsq is control.bounded_ls.bounded_lsq: the same z* to 1e-12 on 400 random
+    box and general-bound problems (degenerate ones included)."""
+    from selfmotion.control.bounded_ls import bounded_lsq
+
+    rng = np.random.default_rng(43)
+    worst = 0.0
+    for t in range(400):
+        k = int(rng.integers(1, 8))
+        M = rng.normal(size=(k + int(rng.integers(0, 6)), k))
+        d = 3 * rng.normal(size=M.shape[0])
+        G = np.eye(k) if t % 2 else rng.normal(size=(int(rng.integers(1, 2 * k + 2)), k))
+        lo = -rng.random(G.shape[0])
+        hi = rng.random(G.shape[0])
+        lo[rng.random(lo.size) < 0.2] = 0.0
+        ref = bounded_lsq(M, d, G, lo, hi, np.zeros(k)).z
+        z, ok = K._bounded_lsq(M, d, np.ascontiguousarray(G), lo, hi, np.zeros(k))
+        assert ok
+        worst = max(worst, float(np.max(np.abs(z - ref))))
+    print(f"_bounded_lsq vs bounded_lsq: max |Δz| {worst:.2e}")
+    assert worst < 1e-12
+
+
+@pytest.mark.parametrize("options_name", ["default", "damped", "whitney"])
+def test_pose_first_rates_equals_the_reference(options_name: str) -> None:
+    """_pose_first_rates gives pose_first_rates's θ̇ (1e-10), null task, p yield and joints
+    on random states and boxes (limits in the way, far and near poses, escapes allowed or
+    not), and hands to the reference (ok false) exactly where the null space would climb the
+    manipulability (J damped and p free, or p controlled and allowed to escape)."""
+    from selfmotion.control import priority as P
+
+    options = OPTIONS[options_name]
+    robot = ROBOTS["panda"]
+    cs = compiled(robot, options)
+    bounds = JointBounds.of(robot, 0.0)
+    rng = np.random.default_rng(47)
+    ctrl = sm.Controller(robot, options)
+    seen: dict[str, int] = {}
+    for state, theta, goal in random_states(robot, options, 150, 48):
+        tracker = state.tracker.update(theta)
+        T_goal = goal.target_pose(robot)
+        Q = robot.task.error(T_goal, tracker.T)
+        B = tracker.F[:, : tracker.k0].T
+        task_rate = options.gain * Q * float(rng.uniform(0.2, 1.0))
+        p_rate = options.self_motion_gain * (goal.p - tracker.p)
+        h = float(rng.choice([1 / 60, 0.072, 1.0]))
+        box = (state.rate - 0.3, state.rate + 0.3) if rng.random() < 0.5 else None
+        lo, hi = P.rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h, box)
+        pose_err = float(10.0 ** rng.uniform(-1, 4))
+        escape = bool(rng.random() < 0.5)
+        scale = float(rng.choice([1.0, 0.072]))
+        weight = P.pose_weight(
+            "spatial", tracker.T, options.position_tolerance, options.orientation_tolerance
+        )
+        s = tracker.null.singular_values
+        damped = bool(np.any(s < options.singular_threshold * s[0]))
+        controlled = options.self_motion_gain > 0.0
+        ref = P.pose_first_rates(
+            robot, theta, tracker.J, tracker.null, B, task_rate, p_rate, lo, hi,
+            options.singular_threshold, controlled, pose_err, scale, escape, weight,
+        )  # fmt: skip
+        rate, null_task, p_yield, which, bound, ok = K._pose_first_rates(
+            cs.model, theta, tracker.J.copy(), tracker.null.V.copy(), B.copy(), task_rate,
+            p_rate, lo, hi, pose_err, scale, escape, tracker.T.ravel().copy(),
+        )  # fmt: skip
+        falls_back = damped and (not controlled or (pose_err > 1.0 and escape))
+        assert ok == (not falls_back)
+        if not ok:
+            seen["reference (manipulability)"] = seen.get("reference (manipulability)", 0) + 1
+            continue
+        assert_close(rate, ref.theta_dot, "θ̇")
+        names = {K.NULL_EMPTY: "", K.NULL_P: "p", K.NULL_JOINT_RANGE: "joint_range"}
+        assert names[null_task] == ref.null_task
+        assert tuple(np.flatnonzero(bound)) == ref.bound_joints
+        joints = [int(i) + 1 for i in np.flatnonzero(which)]
+        assert (p_yield != K.YIELD_NONE) == bool(ref.p_yield)
+        if p_yield:
+            assert str(joints) in ref.p_yield
+        label = f"{ref.null_task or 'none'}{' / p yields' if ref.p_yield else ''}"
+        seen[label] = seen.get(label, 0) + 1
+    print(options_name, seen)
+    assert sum(v for key, v in seen.items() if "reference" not in key) > 50
+    del ctrl

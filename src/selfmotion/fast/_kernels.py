@@ -77,9 +77,9 @@ LIMITS_BIND = 10
 OUTSIDE = 11
 #: θ has the wrong size or a non-finite value.
 BAD_THETA = 12
-#: The paper's step stalls or a limit is in the way (``control.priority.needs_priority``):
-#: the state is advanced, but Python runs the reference step (its pose-first QP) from the
-#: state as it was before this step.
+#: The pose-first step needs a rule the kernel does not port (the manipulability objective,
+#: ``control.priority.pose_first_rates``) or its solve fails: the state is advanced, but
+#: Python runs the reference step from the state as it was before this step.
 PRIORITY = 14
 #: dt is not a finite period > 0.
 BAD_DT = 13
@@ -130,7 +130,12 @@ G_ACTIVE, G_T, G_P = 44, 45, 46
 H_ACCEL, S_RATE, O_RATE, O_ACCEL_SCALE, O_DT = 82, 83, 84, 85, 86
 # Where state, goal and out sit in the one buffer a step takes (and its size).
 H_BUF_STATE, H_BUF_GOAL, H_BUF_OUT, H_BUF_SIZE = 87, 88, 89, 90
-HEADER_SIZE = 91
+# The priority stage: command_hold_s [s], the joint-range objective's c_i and r_i and the raw
+# position limits of the limit zone (model); the pose-first mode and its escape steps (state);
+# what the null space did, why p yields and the joints it names (out; codes NULL_*, YIELD_*).
+H_HOLD, H_JR_CENTRE, H_JR_HALF, H_ZONE_LO, H_ZONE_HI = 91, 92, 93, 94, 95
+S_POSE_FIRST, S_ESCAPE, O_NULL_TASK, O_P_YIELD, O_YIELD_JOINTS = 96, 97, 98, 99, 100
+HEADER_SIZE = 101
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -177,13 +182,14 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
     # fmt: off
     model_size = carve(
         [(H_ORIGINS, 16 * n), (H_TOOL, 16), (H_AXES, 3 * n), (H_OFFSETS, n), (H_REVOLUTE, n),
-         (H_SPEED, n), (H_LOWER, n), (H_UPPER, n), (H_AXIS_KIND, n), (H_ACCEL, n)],
+         (H_SPEED, n), (H_LOWER, n), (H_UPPER, n), (H_AXIS_KIND, n), (H_ACCEL, n),
+         (H_HOLD, 1), (H_JR_CENTRE, n), (H_JR_HALF, n), (H_ZONE_LO, n), (H_ZONE_HI, n)],
         HEADER_SIZE,
     )
     state_size = carve(
         [(S_THETA, n), (S_B0, k0 * n), (S_C, k0 * n), (S_THETA_ANCHOR, n), (S_P_ANCHOR, k0),
          (S_P, k0), (S_Q, k0), (S_ANCHORS, 1), (S_STEPS, 1), (S_BEST, 1), (S_STALE, 1),
-         (S_HAS_KEY, 1), (S_KEY, 17 + k0), (S_RATE, n)],
+         (S_HAS_KEY, 1), (S_KEY, 17 + k0), (S_RATE, n), (S_POSE_FIRST, 1), (S_ESCAPE, 1)],
         0,
     )
     goal_size = carve([(G_ACTIVE, 1), (G_T, 16), (G_P, k0)], 0)
@@ -196,7 +202,7 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
          (O_SCALE, 1), (O_TRANS_ERR, 1), (O_ROT_ERR, 1), (O_ERR, 1), (O_HORIZON, 1),
          (O_NEAR, 1), (O_MODE, 1), (O_STATUS, 1), (O_FRACTION, 1), (O_DAMPED, 1), (O_PATH, 1),
          (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work), (O_RATE, n), (O_ACCEL_SCALE, 1),
-         (O_DT, 1)],
+         (O_DT, 1), (O_NULL_TASK, 1), (O_P_YIELD, 1), (O_YIELD_JOINTS, n)],
         0,
     )
     # fmt: on
@@ -850,10 +856,16 @@ def _merit(
 
 @njit(**_JIT)
 def _descent_fraction(
-    model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
+    model: FloatArray,
+    state: FloatArray,
+    goal: FloatArray,
+    theta: FloatArray,
+    out: FloatArray,
+    with_p: bool,
 ) -> float:
     """The largest 2⁻ʲ (j ≤ MAX_HALVINGS) for which θ + 2⁻ʲ θ̇ h keeps Φ ≤ Φ₀ (1 + rtol),
-    else 0 (``control.descent.descent_fraction``); p(θ') = p + C (θ' − θ) exactly (Eq. 28)."""
+    else 0 (``control.descent.descent_fraction``); p(θ') = p + C (θ' − θ) exactly (Eq. 28);
+    ``with_p`` false judges the pose alone (pose first)."""
     n = int(model[H_N])
     m = int(model[H_M])
     k0 = int(model[H_K0])
@@ -874,7 +886,7 @@ def _descent_fraction(
     dp1 = out[o_w + n + 32 + m : o_w + n + 32 + m + k0]
     trans0, rot0 = _pose_errors(model, T_goal, T, Q)
     # control.descent.DESCENT_RTOL (tests/test_stage_pairs.py)
-    bound = _merit(model, trans0, rot0, dp, k0, True) * (1.0 + 1e-9)
+    bound = _merit(model, trans0, rot0, dp, k0, with_p) * (1.0 + 1e-9)
     fraction = 1.0
     for _ in range(int(model[H_HALVINGS]) + 1):
         for i in range(n):
@@ -887,7 +899,7 @@ def _descent_fraction(
                 acc += state[sc + a * n + i] * (trial[i] - theta[i])
             dp1[a] = p_goal[a] - (p[a] + acc)
         trans1, rot1 = _pose_errors(model, T_goal, T1, Q1)
-        if _merit(model, trans1, rot1, dp1, k0, True) <= bound:
+        if _merit(model, trans1, rot1, dp1, k0, with_p) <= bound:
             return fraction
         fraction *= 0.5
     return 0.0
@@ -987,28 +999,482 @@ def _needs_priority(
     return fraction < 1.0 or state[int(model[S_STALE])] >= share
 
 
+# ============================================================================ priority
+# The pose-first stage (``control.priority`` and ``Controller._pose_first``), one helper per
+# reference function, in the same order.  Literal copies of control.priority's and
+# control.bounded_ls's constants (tests/test_stage_pairs.py holds them to the reference's).
+_REGULARISATION = 1e-10
+_SHORTFALL = 0.05
+_NULL_GAIN = 1.0
+_FAR_POSE = 100.0
+_LIMIT_ZONE = 0.1
+_BOX_TOLERANCE = 1e-6
+_STALL_SHARE = 3
+_MULTIPLIER_RTOL = 1e-12
+_MAX_ITERATIONS_PER_ROW = 4
+#: O_NULL_TASK: no priority stage in this step; the stage ran with "" (no null space), "p",
+#: "joint_range" (the kernel hands "manipulability" steps to the reference).
+NULL_NONE, NULL_EMPTY, NULL_P, NULL_JOINT_RANGE = -1, 0, 1, 2
+#: O_P_YIELD: p keeps the null space; yields to the joint range (joints at or near their
+#: limits, O_YIELD_JOINTS); the limits hold p back (the bound joints, O_YIELD_JOINTS).
+YIELD_NONE, YIELD_JOINT_RANGE, YIELD_LIMITS = 0, 1, 2
+
+
+@njit(**_JIT)
+def _bl_null_basis(G: FloatArray, rows: FloatArray, w: int, k: int) -> FloatArray:
+    """``bounded_ls._null_basis`` of the rows ``rows[:w]`` of G."""
+    if w == 0:
+        return np.eye(k)
+    Gw = np.empty((w, k))
+    for a in range(w):
+        Gw[a, :] = G[int(rows[a]), :]
+    _, _, Vt = np.linalg.svd(Gw, full_matrices=True)
+    return np.ascontiguousarray(Vt[w:].T)
+
+
+@njit(**_JIT)
+def _bounded_lsq(
+    M: FloatArray,
+    d: FloatArray,
+    G: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    start: FloatArray,
+) -> tuple[FloatArray, bool]:
+    """``control.bounded_ls.bounded_lsq`` line for line: (z*, True), or (start, False) where the
+    reference raises (an infeasible start, no end)."""
+    k = M.shape[1]
+    c = G.shape[0]
+    z = start.copy()
+    Gz = G @ z
+    for i in range(c):
+        slack = 1e-9 * (1.0 + abs(Gz[i]))
+        if Gz[i] < lower[i] - slack or Gz[i] > upper[i] + slack:
+            return z, False
+    rows = np.empty(c + 1)
+    sides = np.empty(c + 1)
+    w = 0
+    scale_m = math.sqrt(np.sum(M * M))
+    norm_d = math.sqrt(np.sum(d * d))
+    limit = _MAX_ITERATIONS_PER_ROW * (c + k) + 10
+    for _ in range(limit):
+        Z = _bl_null_basis(G, rows, w, k)
+        if Z.shape[1] > 0:
+            y = np.linalg.lstsq(np.ascontiguousarray(M @ Z), d - M @ z, rcond=-1.0)[0]
+            p = Z @ y
+        else:
+            p = np.zeros(k)
+        alpha = 1.0
+        block = -1
+        block_side = 0
+        Gp = G @ p
+        for i in range(c):
+            held = False
+            for a in range(w):
+                if int(rows[a]) == i:
+                    held = True
+            if held:
+                continue
+            if Gp[i] < 0.0 and math.isfinite(lower[i]):
+                ratio = (lower[i] - Gz[i]) / Gp[i]
+                side = -1
+            elif Gp[i] > 0.0 and math.isfinite(upper[i]):
+                ratio = (upper[i] - Gz[i]) / Gp[i]
+                side = 1
+            else:
+                continue
+            ratio = max(ratio, 0.0)
+            if ratio < alpha:
+                alpha, block, block_side = ratio, i, side
+        z = z + alpha * p
+        Gz = G @ z
+        if block >= 0:
+            rows[w] = block
+            sides[w] = block_side
+            w += 1
+            continue
+        if w == 0:
+            return z, True
+        grad = M.T @ (M @ z - d)
+        Gw = np.empty((k, w))
+        for a in range(w):
+            Gw[:, a] = G[int(rows[a]), :]
+        lam = np.linalg.lstsq(Gw, grad, rcond=-1.0)[0]
+        tol = _MULTIPLIER_RTOL * scale_m * (scale_m * math.sqrt(np.sum(z * z)) + norm_d)
+        worst = -tol
+        leave = -1
+        for j in range(w):
+            signed = lam[j] if sides[j] < 0 else -lam[j]
+            if signed < worst:
+                worst, leave = signed, j
+        if leave < 0:
+            return z, True
+        for j in range(leave, w - 1):
+            rows[j] = rows[j + 1]
+            sides[j] = sides[j + 1]
+        w -= 1
+    return z, False
+
+
+@njit(**_JIT)
+def _pose_level(
+    WJ: FloatArray,
+    Wv: FloatArray,
+    Vr: FloatArray,
+    lam2: FloatArray,
+    mu: float,
+    lo: FloatArray,
+    hi: FloatArray,
+) -> tuple[FloatArray, bool]:
+    """``control.bounded_ls.pose_level``: level 1 on M₁ = [W J; Λ V_rᵀ; √μ I]."""
+    m, n = WJ.shape
+    r = lam2.size
+    M = np.zeros((m + r + n, n))
+    M[:m, :] = WJ
+    for a in range(r):
+        M[m + a, :] = math.sqrt(lam2[a]) * Vr[:, a]
+    for i in range(n):
+        M[m + r + i, i] = math.sqrt(mu)
+    d = np.zeros(m + r + n)
+    d[:m] = Wv
+    start = np.minimum(np.maximum(0.0, lo), hi)
+    z, ok = _bounded_lsq(M, d, np.eye(n), lo, hi, start)
+    return np.minimum(np.maximum(z, lo), hi), ok
+
+
+@njit(**_JIT)
+def _null_level(
+    M: FloatArray, d: FloatArray, N: FloatArray, rate1: FloatArray, lo: FloatArray, hi: FloatArray
+) -> tuple[FloatArray, bool]:
+    """``control.bounded_ls.null_level``: θ̇₁ + N z*, lo ≤ θ̇₁ + N z ≤ hi."""
+    z, ok = _bounded_lsq(M, d, N, lo - rate1, hi - rate1, np.zeros(N.shape[1]))
+    return rate1 + N @ z, ok
+
+
+@njit(**_JIT)
+def _limit_zone(theta: FloatArray, lower: FloatArray, upper: FloatArray) -> FloatArray:
+    """``control.priority.limit_zone``: the sign of the limit a joint is within LIMIT_ZONE
+    of its half-range from, else 0."""
+    n = theta.size
+    zone = np.zeros(n)
+    for i in range(n):
+        if not (math.isfinite(lower[i]) and math.isfinite(upper[i])):
+            continue
+        z = (theta[i] - 0.5 * (lower[i] + upper[i])) / (0.5 * (upper[i] - lower[i]))
+        if abs(z) > 1.0 - _LIMIT_ZONE:
+            zone[i] = 1.0 if z > 0.0 else -1.0
+    return zone
+
+
+@njit(**_JIT)
+def _may_escape(steps_without_progress: float, stall_steps: float, escape_steps: float) -> bool:
+    """``control.priority.may_escape``."""
+    share = max(1.0, float(int(stall_steps) // _STALL_SHARE))
+    return escape_steps < share and share <= steps_without_progress < 2.0 * share
+
+
+@njit(**_JIT)
+def _rate_box(
+    theta: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    speed: FloatArray,
+    horizon: float,
+    has_box: bool,
+    box_lo: FloatArray,
+    box_hi: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """``control.priority.rate_box``: the rates within the speed limits that keep θ within
+    [lower, upper] over the horizon, intersected with the box where given."""
+    n = theta.size
+    lo = np.empty(n)
+    hi = np.empty(n)
+    for i in range(n):
+        a = max(-speed[i], (lower[i] - theta[i]) / horizon)
+        b = min(speed[i], (upper[i] - theta[i]) / horizon)
+        a = min(a, speed[i])
+        b = max(b, -speed[i])
+        if a > b:
+            a = b
+        if has_box:
+            ba = max(a, box_lo[i])
+            bb = min(b, box_hi[i])
+            if ba <= bb:
+                a, b = ba, bb
+        lo[i] = a
+        hi[i] = b
+    return lo, hi
+
+
+@njit(**_JIT)
+def _pose_weight(
+    T: FloatArray, position_tolerance: float, orientation_tolerance: float
+) -> FloatArray:
+    """``control.priority.pose_weight`` for a spatial task: W = diag((tol_d / tol_φ) I₃, I₃)
+    · [[I₃, 0], [−hat(d), I₃]] (T row-major 4×4)."""
+    d0, d1, d2 = T[3], T[7], T[11]
+    W = np.eye(6)
+    W[3, 1], W[3, 2] = d2, -d1
+    W[4, 0], W[4, 2] = -d2, d0
+    W[5, 0], W[5, 1] = d1, -d0
+    ratio = position_tolerance / orientation_tolerance
+    for a in range(3):
+        for b in range(6):
+            W[a, b] *= ratio
+    return W
+
+
+@njit(**_JIT)
+def _bound_joints(rate: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """``control.priority._bound_joints`` as a mask (1: at a bound of the box)."""
+    n = rate.size
+    at = np.zeros(n)
+    for i in range(n):
+        tol = 1e-9 * max(1.0, abs(hi[i]) + abs(lo[i]))
+        if rate[i] >= hi[i] - tol or rate[i] <= lo[i] + tol:
+            at[i] = 1.0
+    return at
+
+
+@njit(**_JIT)
+def _pose_first_rates(
+    model: FloatArray,
+    theta: FloatArray,
+    J: FloatArray,
+    N: FloatArray,
+    B: FloatArray,
+    task_rate: FloatArray,
+    p_rate: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    pose_err: float,
+    objective_scale: float,
+    escape: bool,
+    T: FloatArray,
+) -> tuple[FloatArray, int, int, FloatArray, FloatArray, bool]:
+    """``control.priority.pose_first_rates``: (θ̇, null-task code, p-yield code, the joints the
+    yield names, the bound joints, ok).  ok false: the reference runs the step — where the
+    null space would climb the manipulability (``_p_lowers`` and that objective are not
+    ported: their central differences of J agree between the paths only to ~1e-9) or where the
+    reference raises."""
+    m, n = J.shape
+    _, s, Vt = np.linalg.svd(J, full_matrices=False)
+    r = m
+    s_max = s[0] if s[0] > 0.0 else 1.0
+    mu = _REGULARISATION * s_max * s_max
+    singular_threshold = model[H_SING]
+    s0 = singular_threshold * s_max
+    Vr = np.ascontiguousarray(Vt[:r].T)
+    lam2 = np.maximum(0.0, s0 * s0 - s[:r] ** 2)
+    damped = False
+    for a in range(r):
+        if lam2[a] > 0.0:
+            damped = True
+    # ---- level 1: the pose
+    if int(model[H_KIND]) == TASK_SPATIAL:
+        W = _pose_weight(T, model[H_POS_TOL], model[H_ROT_TOL])
+        WJ = W @ J
+        Wv = W @ task_rate
+        _, sw, Vwt = np.linalg.svd(WJ, full_matrices=False)
+        Vr = np.ascontiguousarray(Vwt[:r].T)
+        lam2 = np.maximum(0.0, (singular_threshold * sw[0]) ** 2 - sw[:r] ** 2)
+    else:
+        WJ = J.copy()
+        Wv = task_rate.copy()
+    rate1, ok = _pose_level(WJ, Wv, Vr, lam2, mu, lo, hi)
+    none = np.zeros(n)
+    if not ok:
+        return rate1, NULL_EMPTY, YIELD_NONE, none, none, False
+    k = N.shape[1]
+    if k == 0:
+        return rate1, NULL_EMPTY, YIELD_NONE, none, _bound_joints(rate1, lo, hi), True
+    v_norm = math.sqrt(np.sum(task_rate * task_rate))
+    res = J @ rate1 - task_rate
+    short = math.sqrt(np.sum(res * res)) > _SHORTFALL * v_norm
+    held = _bound_joints(rate1, lo, hi)
+    any_held = np.sum(held) > 0.0
+    zlo = int(model[H_ZONE_LO])
+    zhi = int(model[H_ZONE_HI])
+    zone = _limit_zone(theta, model[zlo : zlo + n], model[zhi : zhi + n])
+    any_near = False
+    for i in range(n):
+        if zone[i] != 0.0:
+            any_near = True
+    p_controlled = model[H_SMG] > 0.0
+    null_task = NULL_P
+    p_yield = YIELD_NONE
+    which = none
+    far = pose_err > _FAR_POSE
+    if damped and (not p_controlled or (pose_err > 1.0 and escape)):
+        # The manipulability rules (the objective, or _p_lowers deciding it): the reference.
+        return rate1, NULL_EMPTY, YIELD_NONE, none, none, False
+    if not p_controlled:
+        null_task = NULL_JOINT_RANGE
+    elif far and escape and ((short and any_held) or any_near):
+        null_task = NULL_JOINT_RANGE
+        p_yield = YIELD_JOINT_RANGE
+        if short and any_held:
+            which = held
+        else:
+            which = np.zeros(n)
+            for i in range(n):
+                if zone[i] != 0.0:
+                    which[i] = 1.0
+    objective_scale *= min(1.0, max(0.0, pose_err - 1.0) / _FAR_POSE)
+    # ---- level 2: the null space, over θ̇ = θ̇₁ + N z
+    if null_task == NULL_P:
+        k0 = B.shape[0]
+        M2 = np.zeros((k0 + k, k))
+        M2[:k0, :] = B @ N
+        for a in range(k):
+            M2[k0 + a, a] = math.sqrt(mu)
+        d2 = np.zeros(k0 + k)
+        d2[:k0] = p_rate - B @ rate1
+    else:
+        jc = int(model[H_JR_CENTRE])
+        jh = int(model[H_JR_HALF])
+        target = np.empty(n)
+        for i in range(n):
+            half = model[jh + i]
+            target[i] = _NULL_GAIN * (-(theta[i] - model[jc + i]) / (half * half))
+        M2 = N.copy()
+        d2 = objective_scale * target
+    rate, ok = _null_level(M2, d2, N, rate1, lo, hi)
+    if not ok:
+        return rate, NULL_EMPTY, YIELD_NONE, none, none, False
+    over = -math.inf
+    for i in range(n):
+        over = max(over, max(rate[i] - hi[i], lo[i] - rate[i]))
+    if over > _BOX_TOLERANCE:
+        return rate, NULL_EMPTY, YIELD_NONE, none, none, False
+    rate = np.minimum(np.maximum(rate, lo), hi)
+    bound = _bound_joints(rate, lo, hi)
+    if null_task == NULL_P and p_rate.size > 0:
+        want = math.sqrt(np.sum(p_rate * p_rate))
+        miss = B @ rate - p_rate
+        got = math.sqrt(np.sum(miss * miss))
+        if want > 0.0 and got > _SHORTFALL * want and np.sum(bound) > 0.0:
+            p_yield = YIELD_LIMITS
+            which = bound
+    return rate, null_task, p_yield, which, bound, True
+
+
+@njit(**_JIT)
+def _pose_first(
+    model: FloatArray, state: FloatArray, theta: FloatArray, out: FloatArray, escape: bool
+) -> bool:
+    """``Controller._pose_first``: the priority stage's rate into O_THETA_DOT, the joints its
+    box holds at a position limit into O_LIMITED, its codes into O_NULL_TASK, O_P_YIELD and
+    O_YIELD_JOINTS; false where the reference runs the step."""
+    n = int(model[H_N])
+    m = int(model[H_M])
+    k0 = int(model[H_K0])
+    h = out[int(model[O_HORIZON])]
+    dt = out[int(model[O_DT])]
+    lo_b = model[int(model[H_LOWER]) : int(model[H_LOWER]) + n]
+    up_b = model[int(model[H_UPPER]) : int(model[H_UPPER]) + n]
+    speed = model[int(model[H_SPEED]) : int(model[H_SPEED]) + n]
+    accel = model[int(model[H_ACCEL]) : int(model[H_ACCEL]) + n]
+    last = state[int(model[S_RATE]) : int(model[S_RATE]) + n]
+    velocity = out[int(model[O_NEAR])] == 0.0
+    budget = accel * dt
+    lo, hi = _rate_box(theta, lo_b, up_b, speed, h, velocity, last - budget, last + budget)
+    o_j = int(model[O_J])
+    J = out[o_j : o_j + m * n].copy().reshape((m, n))
+    o_v = int(model[O_V])
+    N = out[o_v : o_v + n * k0].copy().reshape((n, k0))
+    o_b = int(model[O_B])
+    B = out[o_b : o_b + k0 * n].copy().reshape((k0, n))
+    scale = out[int(model[O_SCALE])]
+    o_q = int(model[O_Q])
+    task_rate = (model[H_GAIN] * out[o_q : o_q + m]) / scale
+    o_nm = int(model[O_NULL_MOTION])
+    p_rate = (B @ out[o_nm : o_nm + n]) / scale
+    pose_err = max(
+        out[int(model[O_TRANS_ERR])] / model[H_POS_TOL],
+        out[int(model[O_ROT_ERR])] / model[H_ROT_TOL],
+    )
+    o_t = int(model[O_T])
+    rate, null_task, p_yield, which, bound, ok = _pose_first_rates(
+        model,
+        theta,
+        J,
+        N,
+        B,
+        task_rate,
+        p_rate,
+        lo,
+        hi,
+        pose_err,
+        min(1.0, max(dt, model[H_HOLD]) / h),
+        escape,
+        out[o_t : o_t + 16],
+    )
+    if not ok:
+        return False
+    o_td = int(model[O_THETA_DOT])
+    o_lim = int(model[O_LIMITED])
+    o_yj = int(model[O_YIELD_JOINTS])
+    for i in range(n):
+        out[o_td + i] = rate[i]
+        reach = theta[i] + rate[i] * h
+        at_limit = reach >= up_b[i] - 1e-9 or reach <= lo_b[i] + 1e-9
+        out[o_lim + i] = 1.0 if (bound[i] != 0.0 and at_limit) else 0.0
+        out[o_yj + i] = which[i]
+    out[int(model[O_NULL_TASK])] = null_task
+    out[int(model[O_P_YIELD])] = p_yield
+    return True
+
+
+@njit(**_JIT)
+def _yield_status(model: FloatArray, out: FloatArray, status: int) -> int:
+    """``control.progress.yield_status`` after the priority stage: p_yielded where the hand
+    is at its pose but p yields in this step (O_P_YIELD); the stall case is ``_status``'s."""
+    pose_err = max(
+        out[int(model[O_TRANS_ERR])] / model[H_POS_TOL],
+        out[int(model[O_ROT_ERR])] / model[H_ROT_TOL],
+    )
+    if status != STATUS_REACHED and pose_err <= 1.0 and out[int(model[O_P_YIELD])] != 0.0:
+        return STATUS_P_YIELDED
+    return status
+
+
 @njit(**_JIT)
 def _finish(
     model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
 ) -> int:
-    """After θ̇ is known: the status (returned), the descent fraction and the command."""
+    """After θ̇ is known: the status (returned), the descent fraction, the priority stage
+    where the paper's step stalls (PRIORITY where the reference must run it) and the command."""
     # ---- status: reached, unreachable, joint_limit, singular or moving
     status = int(_status(model, state, out))
     out[int(model[O_STATUS])] = status
+    out[int(model[O_NULL_TASK])] = NULL_NONE
+    out[int(model[O_P_YIELD])] = YIELD_NONE
     # ---- descent: halve θ̇ until Φ does not rise (skipped once reached or given up)
     fraction = 1.0
+    prio = False
     if status != STATUS_REACHED and status != STATUS_UNREACHABLE:
-        if status == STATUS_P_YIELDED:
-            return PRIORITY
-        fraction = _descent_fraction(model, state, goal, theta, out)
-        # ---- priority: where the paper's step stalls, Python runs the reference's pose-first step
-        if _needs_priority(model, state, theta, out, fraction):
-            return PRIORITY
+        pose_first = state[int(model[S_POSE_FIRST])] != 0.0
+        if not pose_first and status != STATUS_P_YIELDED:
+            fraction = _descent_fraction(model, state, goal, theta, out, True)
+        if pose_first or _needs_priority(model, state, theta, out, fraction):
+            # ---- priority: the paper's step stalls; the pose first, p yields (priority.py)
+            stale = state[int(model[S_STALE])]
+            escape = _may_escape(stale, model[H_STALL], state[int(model[S_ESCAPE])])
+            if not _pose_first(model, state, theta, out, escape):
+                return PRIORITY
+            prio = True
+            state[int(model[S_POSE_FIRST])] = 1.0
+            if out[int(model[O_NULL_TASK])] == NULL_JOINT_RANGE:
+                state[int(model[S_ESCAPE])] += 1.0
+            status = _yield_status(model, out, int(_status(model, state, out)))
+            out[int(model[O_STATUS])] = status
+            fraction = _descent_fraction(model, state, goal, theta, out, False)
     o_td = int(model[O_THETA_DOT])
     for i in range(int(model[H_N])):
         out[o_td + i] *= fraction
     # ---- acceleration: a velocity command changes by at most a dt per joint
-    _acceleration(model, state, theta, out, status, fraction)
+    _acceleration(model, state, theta, out, status, fraction, prio)
     # ---- command: stop, position θ + θ̇ h or velocity θ̇
     _command(model, theta, out, status, fraction)
     return status
@@ -1034,10 +1500,12 @@ def _acceleration(
     out: FloatArray,
     status: int,
     fraction: float,
+    prio: bool,
 ) -> None:
     """The acceleration stage (``control.limits.limit_acceleration``) on a velocity command's
     θ̇ in O_THETA_DOT; its factor into O_ACCEL_SCALE and the next step's last rate (θ̇, or the
-    measured rate) into S_RATE."""
+    measured rate) into S_RATE.  After the priority stage (``prio``) the whole rate scales
+    (no self-motion share: its box already keeps the acceleration bound)."""
     n = int(model[H_N])
     o_td = int(model[O_THETA_DOT])
     o_rate = int(model[O_RATE])
@@ -1064,7 +1532,7 @@ def _acceleration(
             if out[o_lim + i] != 0.0:
                 limited = True
         beta = math.nan
-        if not limited:
+        if not limited and not prio:
             o_first = int(model[O_FIRST])
             o_nm = int(model[O_NULL_MOTION])
             vscale = 1.0
@@ -1165,16 +1633,43 @@ def _goal_error(
 
 
 @njit(**_JIT)
-def _track_progress(model: FloatArray, state: FloatArray, goal: FloatArray, err: float) -> None:
+def _same_goal(model: FloatArray, state: FloatArray, goal: FloatArray) -> bool:
+    """``control.progress.same_goal``: the last step's key names this goal, whatever its
+    phase."""
+    if state[int(model[S_HAS_KEY])] == 0.0:
+        return False
+    k0 = int(model[H_K0])
+    sk = int(model[S_KEY])
+    phase = state[sk + 16 + k0]
+    return bool(_key_matches(state, goal, k0, sk, int(model[G_T]), int(model[G_P]), phase))
+
+
+@njit(**_JIT)
+def _progress_error(
+    model: FloatArray, err: float, trans_err: float, rot_err: float, pose_first: bool
+) -> float:
+    """``control.progress.progress_error``: the goal error, or in the pose-first mode while
+    the pose is not reached the root of the pose merit."""
+    a = trans_err / model[H_POS_TOL]
+    b = rot_err / model[H_ROT_TOL]
+    if not pose_first or max(a, b) <= 1.0:
+        return err
+    return math.sqrt(a * a + b * b)
+
+
+@njit(**_JIT)
+def _track_progress(
+    model: FloatArray, state: FloatArray, goal: FloatArray, err: float, phase: float
+) -> None:
     """The stall rule (``control.progress.track_progress`` with the key of ``goal_key``): the
-    best error and the steps without a 1 % improvement toward the same goal, and the goal's
-    key, into ``state``.  The kernel runs only outside the pose-first mode, so the key's phase
-    is 0 and the error the goal error (``progress_error``)."""
+    best error and the steps without a 1 % improvement toward the same goal and phase (1 in
+    the pose-first mode while the pose is not reached, else 0), and the goal's key, into
+    ``state``; ``err`` is ``progress_error``'s."""
     k0 = int(model[H_K0])
     gt = int(model[G_T])
     gp = int(model[G_P])
     sk = int(model[S_KEY])
-    if state[int(model[S_HAS_KEY])] != 0.0 and _key_matches(state, goal, k0, sk, gt, gp, 0.0):
+    if state[int(model[S_HAS_KEY])] != 0.0 and _key_matches(state, goal, k0, sk, gt, gp, phase):
         best = state[int(model[S_BEST])]
         stale = state[int(model[S_STALE])]
     else:
@@ -1192,7 +1687,7 @@ def _track_progress(model: FloatArray, state: FloatArray, goal: FloatArray, err:
         state[sk + i] = goal[gt + i]
     for a in range(k0):
         state[sk + 16 + a] = goal[gp + a]
-    state[sk + 16 + k0] = 0.0
+    state[sk + 16 + k0] = phase
 
 
 @njit(**_JIT)
@@ -1457,7 +1952,15 @@ def _step(
     out[int(model[O_TRANS_ERR])] = trans_err
     out[int(model[O_ROT_ERR])] = rot_err
     out[int(model[O_ERR])] = err
-    _track_progress(model, state, goal, err)
+    was_pose_first = state[int(model[S_POSE_FIRST])] != 0.0 and _same_goal(model, state, goal)
+    if not was_pose_first:
+        state[int(model[S_POSE_FIRST])] = 0.0
+        state[int(model[S_ESCAPE])] = 0.0
+    pose_phase = (
+        was_pose_first and max(trans_err / model[H_POS_TOL], rot_err / model[H_ROT_TOL]) > 1.0
+    )
+    perr = _progress_error(model, err, trans_err, rot_err, was_pose_first)
+    _track_progress(model, state, goal, perr, 1.0 if pose_phase else 0.0)
     if binds:
         # The limits stage is finished in Python (resolve_with_limits), then finish_kernel.
         return LIMITS_BIND

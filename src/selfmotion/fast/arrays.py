@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from .._validate import FloatArray
@@ -13,7 +11,7 @@ from ..control.finish import step_status
 from ..control.progress import p_deviation, yield_status
 from ..coordinates import AnchorChain
 from ..errors import InvalidGoalError
-from .convert import MODE_NAMES, STATUS_NAMES, CompiledStep, buffer_to_state
+from .convert import MODE_NAMES, STATUS_NAMES, CompiledStep, buffer_to_state, priority_facts
 
 
 class StepArrays:
@@ -49,10 +47,6 @@ class StepArrays:
         self.goal_moving = False
         #: The share of the last position step kept (the reference's ``chord_fraction``).
         self.chord_fraction = 1.0
-        #: The pose-first step runs toward this goal (``ControllerState.pose_first``, with its
-        #: ``escape_steps``): the reference steps.
-        self.pose_first = False
-        self.escape_steps = 0
         #: The state before the last kernel step (a PRIORITY step restarts from it).
         self.saved_state = np.zeros(lay.state_size)
         #: Steps the reference ran (PATH_REFERENCE), for benchmarks/bench_step.py.
@@ -90,6 +84,8 @@ class StepArrays:
         self._i_anchors = idx(k.S_ANCHORS)
         self._i_steps = idx(k.S_STEPS)
         self._i_active = idx(k.G_ACTIVE)
+        self._i_pose_first = idx(k.S_POSE_FIRST)
+        self._i_escape = idx(k.S_ESCAPE)
         self._goal_T = self.goal[sl(k.G_T)]
         self._goal_p = self.goal[sl(k.G_P)]
 
@@ -228,19 +224,28 @@ class StepArrays:
         """The joints (0-based) stopped at a position limit in the last step."""
         return tuple(int(i) for i in np.flatnonzero(self._limited))
 
+    @property
+    def pose_first(self) -> bool:
+        """The pose-first step runs toward this goal (``ControllerState.pose_first``)."""
+        return bool(self.state[self._i_pose_first] != 0.0)
+
+    @property
+    def escape_steps(self) -> int:
+        """Its steps toward this goal whose null space served an objective
+        (``ControllerState.escape_steps``)."""
+        return int(self.state[self._i_escape])
+
     # ------------------------------------------------------------------ conversions
     def to_state(self) -> ControllerState:
         """The reference ``ControllerState`` of this workspace (for ``Controller.step``)."""
-        state = buffer_to_state(self.compiled, self.state, self.chain)
-        if self.pose_first:
-            return replace(state, pose_first=True, escape_steps=self.escape_steps)
-        return state
+        return buffer_to_state(self.compiled, self.state, self.chain)
 
     def step_info(self) -> StepInfo:
         """The last step's diagnostics as a ``StepInfo`` (slow: for logging, not the loop)."""
         state = self.to_state()
         tracker = state.tracker
         status = self.status
+        _, null_task, p_yield = priority_facts(self.compiled, self.out)
         if status == "idle":
             detail = "no goal"
         elif self.reference_detail is not None:
@@ -255,7 +260,10 @@ class StepArrays:
                 self.compiled.options,
             )
             if status == "p_yielded":
-                _, detail = yield_status("unreachable", detail, 0.0, self.p_error, "")
+                _, detail = yield_status("unreachable", detail, 0.0, self.p_error, p_yield)
+        dev = p_deviation(status, self.p_error, None)
+        if p_yield and self.p_error.size:
+            dev = float(np.max(np.abs(self.p_error)))
         return StepInfo(
             x=self.x.copy(),
             p=self.p.copy(),
@@ -276,7 +284,7 @@ class StepArrays:
             scale=self.scale,
             mode=self.mode,
             status=status,
-            p_deviation=p_deviation(status, self.p_error, None),
+            p_deviation=dev,
             detail=detail,
             limited_joints=self.limited_joints,
             step_fraction=self.step_fraction,
@@ -285,6 +293,8 @@ class StepArrays:
             anchor_depth=self.chain.depth,
             branch_kept=self.chain.branch_kept,
             branch_detail=self.chain.detail,
+            null_task=null_task,
+            p_yield=p_yield,
         )
 
 

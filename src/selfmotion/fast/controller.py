@@ -151,15 +151,12 @@ class FastController:
         if type(dt) not in (float, np.float64) or not (0.0 < dt < math.inf):
             return ref.step(state, goal, theta, dt)
         check_state(state, self.robot, self.options)
-        if (
-            state.tracker.chain.passed
-            or state.pose_first
-            or (isinstance(goal, ArmGoal) and (goal.moving or self._predicts))
+        if state.tracker.chain.passed or (
+            isinstance(goal, ArmGoal) and (goal.moving or self._predicts)
         ):
-            # Anchors below the active one (the reference unwinds them, coordinates.py), the
-            # pose-first mode (priority.py), a goal with feed-forward (the reference's
-            # tracking law) or a law evaluated at the predicted θ̂ (prediction_s > 0): the
-            # reference steps.
+            # Anchors below the active one (the reference unwinds them, coordinates.py), a
+            # goal with feed-forward (the reference's tracking law) or a law evaluated at the
+            # predicted θ̂ (prediction_s > 0): the reference steps.
             return ref.step(state, goal, theta, dt)
         # The reference's joint check (the same errors, the same accepted values).
         th = np.ascontiguousarray(self.robot.check_joints(theta))
@@ -220,8 +217,6 @@ class FastController:
         ws = StepArrays(self.compiled)
         state_to_buffer(self.compiled, state, ws.state)
         ws.chain = state.tracker.chain
-        ws.pose_first = state.pose_first
-        ws.escape_steps = state.escape_steps
         return ws
 
     def step_arrays(self, arrays: StepArrays, theta: FloatArray, dt: float) -> int:
@@ -233,7 +228,6 @@ class FastController:
         if (
             arrays.chain.passed
             or arrays.goal_moving
-            or arrays.pose_first
             or (self._predicts and arrays.goal_active)
             or self._jumped(arrays, theta, dt)
         ):
@@ -307,16 +301,10 @@ class FastController:
         if code == k.PRIORITY:
             np.copyto(arrays.state, arrays.saved_state)
         # OUTSIDE or PRIORITY: the reference step on the equivalent reference state.
-        state = replace(
-            buffer_to_state(self.compiled, arrays.state, arrays.chain),
-            pose_first=arrays.pose_first,
-            escape_steps=arrays.escape_steps,
-        )
+        state = buffer_to_state(self.compiled, arrays.state, arrays.chain)
         command, new_state, info = self.reference.step(state, arrays.goal_object, theta, dt)
         state_to_buffer(self.compiled, new_state, arrays.state)
         arrays.chain = new_state.tracker.chain
-        arrays.pose_first = new_state.pose_first
-        arrays.escape_steps = new_state.escape_steps
         arrays.reference_steps += 1
         reference_to_out(self.compiled, command, new_state, info, arrays.out)
         arrays.reference_detail = info.detail

@@ -101,6 +101,8 @@ def state_to_buffer(cs: CompiledStep, state: ControllerState, buffer: FloatArray
     buffer[sl(k.S_BEST)] = state.best_error
     buffer[sl(k.S_STALE)] = state.steps_without_progress
     buffer[sl(k.S_RATE)] = state.rate
+    buffer[sl(k.S_POSE_FIRST)] = 1.0 if state.pose_first else 0.0
+    buffer[sl(k.S_ESCAPE)] = state.escape_steps
     key_size = 8 * (17 + k0)
     if len(state.goal_key) == key_size:
         buffer[sl(k.S_HAS_KEY)] = 1.0
@@ -156,7 +158,28 @@ def buffer_to_state(
         best_error=float(state_part[cs.index(k.S_BEST)]),
         steps_without_progress=int(state_part[cs.index(k.S_STALE)]),
         last_rate=s(k.S_RATE),
+        pose_first=bool(state_part[cs.index(k.S_POSE_FIRST)] != 0.0),
+        escape_steps=int(state_part[cs.index(k.S_ESCAPE)]),
     )
+
+
+def priority_facts(cs: CompiledStep, out: FloatArray) -> tuple[bool, str, str]:
+    """(the priority stage ran, ``null_task``, ``p_yield``) of a kernel step, from the codes
+    the kernel's ``_pose_first`` wrote (the texts of ``control.priority.pose_first_rates``)."""
+    k = cs.kernels
+    code = int(out[cs.index(k.O_NULL_TASK)])
+    null_task = {k.NULL_P: "p", k.NULL_JOINT_RANGE: "joint_range"}.get(code, "")
+    joints = [int(i) + 1 for i in np.flatnonzero(out[cs.slot(k.O_YIELD_JOINTS)])]
+    why = int(out[cs.index(k.O_P_YIELD)])
+    p_yield = ""
+    if why == k.YIELD_JOINT_RANGE:
+        p_yield = (
+            f"joints {joints} at or near their limits on the way to the pose: "
+            "the null space moves them into their range"
+        )
+    elif why == k.YIELD_LIMITS:
+        p_yield = f"limits on joints {joints} hold p back"
+    return code != k.NULL_NONE, null_task, p_yield
 
 
 def reference_to_out(
@@ -197,6 +220,9 @@ def reference_to_out(
     mask[list(info.limited_joints)] = 1.0
     out[sl(k.O_LIMITED)] = mask
     out[sl(k.O_DAMPED)] = 0.0
+    # The reference's own texts stand (StepArrays.reference_info): no codes.
+    out[sl(k.O_NULL_TASK)] = k.NULL_NONE
+    out[sl(k.O_P_YIELD)] = k.YIELD_NONE
     out[sl(k.O_PATH)] = PATH_REFERENCE
 
 
@@ -258,9 +284,16 @@ def buffer_to_objects(
     damped = int(scalar(k.O_DAMPED))
     if damped:
         tracker = tracker.with_branch_lost(damped_detail(sv, cs.options.singular_threshold))
+    out = cs.parts(b)[2]
+    prio, null_task, p_yield = priority_facts(cs, out)
+    if prio:
+        limited = tuple(int(i) for i in np.flatnonzero(b[at[k.O_LIMITED]]))
     status, detail = step_status(err, stale, limited, damped, tracker, cs.options)
     pose_err = pose_error(scalar(k.O_TRANS_ERR), scalar(k.O_ROT_ERR), cs.options)
-    status, detail = yield_status(status, detail, pose_err, b[at[k.O_DP]], "")
+    status, detail = yield_status(status, detail, pose_err, b[at[k.O_DP]], p_yield)
+    dev = p_deviation(status, b[at[k.O_DP]], None)
+    if p_yield and b[at[k.O_DP]].size:
+        dev = float(np.max(np.abs(b[at[k.O_DP]])))
     new_state = ControllerState(
         tracker=tracker,
         options=state.options,
@@ -269,6 +302,8 @@ def buffer_to_objects(
         best_error=scalar(k.S_BEST),
         steps_without_progress=stale,
         last_rate=b[at[k.S_RATE]].copy(),
+        pose_first=bool(scalar(k.S_POSE_FIRST) != 0.0),
+        escape_steps=int(scalar(k.S_ESCAPE)),
     )
     mode = MODE_NAMES[int(scalar(k.O_MODE))]
     info = StepInfo(
@@ -291,7 +326,7 @@ def buffer_to_objects(
         scale=scalar(k.O_SCALE),
         mode=mode,
         status=status,
-        p_deviation=p_deviation(status, b[at[k.O_DP]], None),
+        p_deviation=dev,
         detail=detail,
         limited_joints=limited,
         step_fraction=scalar(k.O_FRACTION),
@@ -299,6 +334,8 @@ def buffer_to_objects(
         anchor_depth=tracker.chain.depth,
         branch_kept=tracker.chain.branch_kept,
         branch_detail=tracker.chain.detail,
+        null_task=null_task,
+        p_yield=p_yield,
     )
     return JointCommand(mode, b[at[k.O_VALUES]]), new_state, info
 
@@ -313,6 +350,7 @@ __all__ = [
     "CompiledStep",
     "buffer_to_objects",
     "buffer_to_state",
+    "priority_facts",
     "reference_to_out",
     "state_to_buffer",
 ]

@@ -2,7 +2,8 @@
 options packed for the kernels (:func:`build_model`), with the switch threshold they share.
 
 Everything comes through published names: ``Chain.packed()`` (the A-matrix data, Eq. 54),
-``JointBounds`` (the limits the reference's commands stay within), ``MAX_HALVINGS`` (the
+``JointBounds`` (the limits the reference's commands stay within), ``JointRangeObjective``
+(the pose-first step's joint-range objective), ``MAX_HALVINGS`` (the
 reference's line search) and ``lie.SMALL_ANGLE`` / ``lie.NEAR_PI`` (the logarithm's branches).
 """
 
@@ -16,6 +17,7 @@ from .._validate import FloatArray
 from ..control import ControllerOptions
 from ..control.descent import MAX_HALVINGS
 from ..control.limits import JointBounds
+from ..control.objectives import JointRangeObjective
 from ..kinematics import Chain
 from ..lie import NEAR_PI, SMALL_ANGLE
 
@@ -61,6 +63,7 @@ def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[Float
         model[index] = value
     chain = robot.packed()
     bounds = JointBounds.of(robot, options.limit_margin)
+    joint_range = JointRangeObjective.from_limits(robot)
     arrays: dict[int, Any] = {
         k.H_ORIGINS: chain.origins,
         k.H_TOOL: chain.tool,
@@ -72,6 +75,11 @@ def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[Float
         k.H_UPPER: bounds.upper,
         k.H_AXIS_KIND: [axis_kind(axis) for axis in chain.axes],
         k.H_ACCEL: bounds.acceleration,
+        k.H_HOLD: options.command_hold_s,
+        k.H_JR_CENTRE: joint_range.centre,
+        k.H_JR_HALF: joint_range.half_range,
+        k.H_ZONE_LO: robot.position_limits[:, 0],
+        k.H_ZONE_HI: robot.position_limits[:, 1],
     }
     for key, values in arrays.items():
         offset, size = layout.slots[key]
