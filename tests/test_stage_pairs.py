@@ -579,7 +579,7 @@ def test_priority_helpers_equal_the_reference() -> None:
     """_rate_box, _limit_zone, _may_escape, _pose_weight and _bound_joints give rate_box,
     limit_zone, may_escape, pose_weight and _bound_joints on random joints near and beyond
     the limits, with and without the acceleration box."""
-    from selfmotion.control import priority as P
+    from selfmotion.control import priority as prio_ref
 
     robot = ROBOTS["panda"]
     bounds = JointBounds.of(robot, 0.0)
@@ -593,22 +593,22 @@ def test_priority_helpers_equal_the_reference() -> None:
         budget = rng.uniform(0.0, 0.5, robot.n)
         boxed = bool(rng.random() < 0.6)
         box = (last - budget, last + budget) if boxed else None
-        lo, hi = P.rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h, box)
+        lo, hi = prio_ref.rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h, box)
         klo, khi = K._rate_box(
             theta, bounds.lower, bounds.upper, bounds.speed, h, boxed, last - budget, last + budget
         )
         assert np.array_equal(klo, lo) and np.array_equal(khi, hi)
-        zone = P.limit_zone(theta, lim[:, 0], lim[:, 1])
+        zone = prio_ref.limit_zone(theta, lim[:, 0], lim[:, 1])
         assert np.array_equal(K._limit_zone(theta, lim[:, 0], lim[:, 1]), zone)
         zones += int(np.any(zone))
         rate = np.where(rng.random(robot.n) < 0.3, np.where(rng.random(robot.n) < 0.5, lo, hi), 0)
         mask = np.zeros(robot.n)
-        mask[list(P._bound_joints(rate, lo, hi))] = 1.0
+        mask[list(prio_ref._bound_joints(rate, lo, hi))] = 1.0
         assert np.array_equal(K._bound_joints(rate, lo, hi), mask)
         stale, stall, escape = (int(v) for v in rng.integers(0, 70, 3))
-        assert K._may_escape(stale, stall, escape) == P.may_escape(stale, stall, escape)
+        assert K._may_escape(stale, stall, escape) == prio_ref.may_escape(stale, stall, escape)
         T = robot.fk(theta)
-        W = P.pose_weight("spatial", T, 1e-4, 1e-3)
+        W = prio_ref.pose_weight("spatial", T, 1e-4, 1e-3)
         assert_close(K._pose_weight(T.ravel(), 1e-4, 1e-3), W, "W")
     print(f"priority helpers: {zones} of 300 states with a joint in its limit zone")
     assert zones > 30
@@ -643,7 +643,7 @@ def test_pose_first_rates_equals_the_reference(options_name: str) -> None:
     on random states and boxes (limits in the way, far and near poses, escapes allowed or
     not), and hands to the reference (ok false) exactly where the null space would climb the
     manipulability (J damped and p free, or p controlled and allowed to escape)."""
-    from selfmotion.control import priority as P
+    from selfmotion.control import priority as prio_ref
 
     options = OPTIONS[options_name]
     robot = ROBOTS["panda"]
@@ -661,17 +661,17 @@ def test_pose_first_rates_equals_the_reference(options_name: str) -> None:
         p_rate = options.self_motion_gain * (goal.p - tracker.p)
         h = float(rng.choice([1 / 60, 0.072, 1.0]))
         box = (state.rate - 0.3, state.rate + 0.3) if rng.random() < 0.5 else None
-        lo, hi = P.rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h, box)
+        lo, hi = prio_ref.rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h, box)
         pose_err = float(10.0 ** rng.uniform(-1, 4))
         escape = bool(rng.random() < 0.5)
         scale = float(rng.choice([1.0, 0.072]))
-        weight = P.pose_weight(
+        weight = prio_ref.pose_weight(
             "spatial", tracker.T, options.position_tolerance, options.orientation_tolerance
         )
         s = tracker.null.singular_values
         damped = bool(np.any(s < options.singular_threshold * s[0]))
         controlled = options.self_motion_gain > 0.0
-        ref = P.pose_first_rates(
+        ref = prio_ref.pose_first_rates(
             robot, theta, tracker.J, tracker.null, B, task_rate, p_rate, lo, hi,
             options.singular_threshold, controlled, pose_err, scale, escape, weight,
         )  # fmt: skip
