@@ -136,15 +136,17 @@ def random_states(ctrl: fast.FastController, count: int = 2000) -> dict[str, tup
 
 def pose_first_share(
     ctrl: fast.FastController, goals: int = 5, steps: int = 600
-) -> tuple[float, float, float, float]:
+) -> dict[str, float]:
     """Random reachable goals (FK of a configuration in the limits, p^G in [−1, 1]) from
-    mid-range on an ideal arm (θ += θ̇ dt): (share of the steps the reference ran, share it
-    ran in the pose-first mode, median µs of a kernel step and of a reference step)."""
+    mid-range on an ideal arm (θ += θ̇ dt): the share of the steps the reference ran, the
+    share in the pose-first mode, the share of those the kernel handed to the reference (a
+    rule it does not port: the manipulability objective), and median µs of a kernel step, a
+    kernel pose-first step and a reference step."""
     robot = ctrl.robot
     rng = np.random.default_rng(3)
     lim = robot.position_limits
     mid = np.where(np.isfinite(lim).all(axis=1), lim.mean(axis=1), 0.0)
-    paths, modes, times = [], [], []
+    rows = []  # (on the reference, pose-first, seconds)
     for _ in range(goals):
         goal_theta = robot.random_configurations(1, rng)[0]
         goal = sm.ArmGoal(pose=robot.fk(goal_theta), p=rng.uniform(-1, 1, size=1))
@@ -154,19 +156,22 @@ def pose_first_share(
         for _ in range(steps):
             start = time.perf_counter()
             ctrl.step_arrays(ws, theta, 1 / 60)
-            times.append(time.perf_counter() - start)
-            paths.append(ws.path)
-            modes.append(ws.pose_first)
+            elapsed = time.perf_counter() - start
+            rows.append((ws.path == fast.PATH_REFERENCE, ws.pose_first, elapsed))
             theta = ws.command.copy() if ws.mode == "position" else theta + ws.command / 60
-    ref = [p == fast.PATH_REFERENCE for p in paths]
-    us_ref = [t for t, r in zip(times, ref, strict=True) if r]
-    us_fast = [t for t, r in zip(times, ref, strict=True) if not r]
-    return (
-        sum(ref) / len(ref),
-        sum(modes) / len(modes),
-        statistics.median(us_fast) * 1e6 if us_fast else math.nan,
-        statistics.median(us_ref) * 1e6 if us_ref else math.nan,
-    )
+    prio = [r for r in rows if r[1]]
+
+    def median(ts: list[float]) -> float:
+        return statistics.median(ts) * 1e6 if ts else math.nan
+
+    return {
+        "reference": sum(r[0] for r in rows) / len(rows),
+        "pose_first": len(prio) / len(rows),
+        "pose_first_on_reference": sum(r[0] for r in prio) / max(1, len(prio)),
+        "us_kernel": median([t for ref, _, t in rows if not ref]),
+        "us_kernel_pose_first": median([t for ref, pf, t in rows if pf and not ref]),
+        "us_reference": median([t for ref, _, t in rows if ref]),
+    }
 
 
 def bench_reference(
@@ -416,10 +421,13 @@ def main() -> None:
     print(f"  steps on the reference (its tracking law): {100 * share:5.1f} %, {us:8.2f} µs each")
 
     print("\npose first (issue 11): random reachable goals from mid-range, 60 Hz ideal arm:")
-    share, prio_share, us_fast, us_ref = pose_first_share(ctrl)
+    pf = pose_first_share(ctrl)
     print(
-        f"  steps on the reference: {100 * share:5.1f} % (the pose-first QP: "
-        f"{100 * prio_share:5.1f} %); median µs: kernel {us_fast:8.2f}, reference {us_ref:8.2f}"
+        f"  steps on the reference: {100 * pf['reference']:5.1f} %; pose-first steps "
+        f"{100 * pf['pose_first']:5.1f} % of all, of which the kernel handed "
+        f"{100 * pf['pose_first_on_reference']:5.1f} % to the reference (fallback)\n"
+        f"  median µs: kernel step {pf['us_kernel']:8.2f}, kernel pose-first step "
+        f"{pf['us_kernel_pose_first']:8.2f}, reference step {pf['us_reference']:8.2f}"
     )
     print("\ngoal mode as the experiments ship it (issue 10 §1), experiment 3 on the K-1207:")
     goal_mode_shares()

@@ -159,3 +159,20 @@ def test_levels_equal_the_normal_equation_qps_solved_by_daqp() -> None:
         assert np.max(np.abs(Vr.T @ (rate - rate1))) < 1e-12
     print(f"level 1 vs DAQP {worst1:.2e} rad/s, level 2 vs DAQP {worst2:.2e} rad/s")
     assert worst1 < 1e-7 and worst2 < 1e-7
+
+
+def test_a_zero_row_never_blocks() -> None:
+    """A row G_i ≈ 0 (a joint the self-motion leaves fixed, as the iiwa's elbow) with the
+    start on its bound: z* is that of the problem without the row, whatever the sign of its
+    rounding (±2e-16), in both implementations."""
+    rng = np.random.default_rng(9)
+    M = rng.normal(size=(4, 2))
+    d = rng.normal(size=4) * 3
+    G = rng.normal(size=(3, 2))
+    lo, hi = -np.ones(3), np.ones(3)
+    free = bounded_lsq(M, d, G, lo, hi, np.zeros(2)).z
+    for sign in (1.0, -1.0):
+        Gz = np.vstack([G, sign * 2e-16 * np.ones((1, 2))])
+        sol = bounded_lsq(M, d, Gz, np.r_[lo, 0.0], np.r_[hi, 1.0], np.zeros(2))
+        print(f"zero row of sign {sign:+.0f}: z* {sol.z}, without it {free}")
+        assert np.allclose(sol.z, free, atol=1e-14)

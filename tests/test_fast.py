@@ -29,6 +29,7 @@ pytest.importorskip("numba", reason="the fast path needs numba (the 'fast' extra
 import selfmotion as sm
 from selfmotion import fast
 from selfmotion.control.descent import merit
+from selfmotion.control.progress import pose_errors
 from selfmotion.coordinates import align_null_basis
 from selfmotion.lie import exp_se3
 
@@ -87,9 +88,11 @@ INFO_ARRAYS = (
 )  # fmt: skip
 INFO_SCALARS = (
     "cos_mu", "epsilon", "translation_error", "orientation_error", "goal_time", "scale",
-    "step_fraction", "acceleration_scale", "chord_fraction",
+    "step_fraction", "acceleration_scale", "chord_fraction", "p_deviation",
 )  # fmt: skip
-INFO_EXACT = ("rank", "k", "anchors", "mode", "status", "detail", "limited_joints")
+INFO_EXACT = (
+    "rank", "k", "anchors", "mode", "status", "detail", "limited_joints", "null_task", "p_yield",
+)  # fmt: skip
 
 
 def is_rounding_tie(case: Any, expected: Any, fraction: float) -> bool:
@@ -104,10 +107,15 @@ def is_rounding_tie(case: Any, expected: Any, fraction: float) -> bool:
     # The controller's look-ahead: 1/gain in position mode, max(dt, command_hold_s) else.
     horizon = 1.0 / opts.gain if info.mode == "position" else max(dt, opts.command_hold_s)
     trial = theta + fraction * (info.theta_dot / info.step_fraction) * horizon
-    gain = opts.self_motion_gain
-    phi0 = merit(robot.task.error(T_goal, tracker.T), goal.p - tracker.p, gain)
-    dp1 = goal.p - (tracker.p + tracker.C @ (trial - theta))
-    phi1 = merit(robot.task.error(T_goal, robot.fk(trial)), dp1, gain)
+    # A pose-first step's line search judges the pose alone.
+    with_p = not new_state.pose_first
+
+    def phi(T: np.ndarray, dp: np.ndarray) -> float:
+        errors = pose_errors(T_goal, T, robot.task.error(T_goal, T), robot.task)
+        return merit(*errors, dp, opts, with_p)
+
+    phi0 = phi(tracker.T, goal.p - tracker.p)
+    phi1 = phi(robot.fk(trial), goal.p - (tracker.p + tracker.C @ (trial - theta)))
     return abs(phi1 - phi0) <= 1e-12 * phi0
 
 
@@ -165,6 +173,7 @@ def assert_step_equal(
     assert_tracker_equal(state.tracker, ref_state.tracker)
     assert state.steps == ref_state.steps
     assert state.goal_key == ref_state.goal_key
+    assert (state.pose_first, state.escape_steps) == (ref_state.pose_first, ref_state.escape_steps)
     assert_close(state.rate, ref_state.rate, "last_rate")
     # best_error is the goal error in units of the 1e-4 tolerances: compare it in metres/rad.
     unit = 1e-4
@@ -192,6 +201,7 @@ def assert_arrays_equal(ws: fast.StepArrays, ref: Any, case: Any = None) -> None
     assert state.goal_key == ref_state.goal_key
     assert state.steps == ref_state.steps
     assert state.steps_without_progress == ref_state.steps_without_progress
+    assert (state.pose_first, state.escape_steps) == (ref_state.pose_first, ref_state.escape_steps)
     assert_close(state.rate, ref_state.rate, "last_rate")
 
 
@@ -339,16 +349,17 @@ def test_damped_band_step_uses_the_svd_and_equals_the_reference() -> None:
 
 
 def test_binding_joint_limit_is_resolved_by_the_reference_code() -> None:
-    """A step that would carry joint 4 past its limit goes to the reference's pose-first step
-    (PATH_REFERENCE: its bounded solve) and equals the reference: the joint is reported and
-    stopped."""
+    """A step that would carry joint 4 past its limit takes the reference's limit re-solve
+    (PATH_LIMITS), then the kernel's own pose-first stage (its bounded solve), and equals the
+    reference: the joint is reported and stopped."""
     robot = ROBOTS["panda"]
     theta = np.array([0.0, 0.2, 0.0, -0.0698 - 1e-4, 0.0, 1.5, 0.0])
     toward = theta.copy()
     toward[3] = -0.5
     pose = robot.fk(theta) @ np.linalg.inv(robot.fk(toward)) @ robot.fk(theta)
     expected, _, ws = step_both("panda", theta, sm.ArmGoal(pose=pose, p=[0.0]))
-    assert ws.path == fast.PATH_REFERENCE and expected[2].null_task != ""
+    assert ws.path & fast.PATH_LIMITS and ws.path != fast.PATH_REFERENCE
+    assert expected[2].null_task != "" and ws.step_info().null_task == expected[2].null_task
     assert 3 in expected[2].limited_joints
     assert ws.limited_joints == expected[2].limited_joints
 

@@ -1,44 +1,79 @@
 """Random single steps (issue 11 §3): from random states near the limits and singularities
-toward random goals, no command leaves a speed or position limit and none is NaN — on the
-fast path and on the reference.  ``benchmarks/bench_random_steps.py`` runs 10⁶ per arm."""
+toward random goals, no command leaves a speed, acceleration or position limit and none is
+NaN — on the fast path and on the reference.  ``benchmarks/bench_random_steps.py`` runs 10⁶
+per arm on the fast path (and 10⁴ on the reference) with the same harness.
+
+The harness is lean so that many steps fit the suite: the situations are drawn in batches
+(batched forward kinematics and null vectors), and the fast path's fresh state at θ is written
+straight into one workspace's state buffer (θ, B = C = the unit null vector at θ oriented by
+det [J; C] > 0 as ``Controller.start`` does, p = q = 0, no progress record) — no reference
+objects per situation.  Each situation takes two steps: the fresh state, then one step on
+(the pose-first mode is sticky)."""
 
 from __future__ import annotations
+
+import time
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 import selfmotion as sm
 from selfmotion.control.limits import JointBounds
+from selfmotion.coordinates import AnchorChain
 
 ARMS = ("rrc_k1207", "panda", "iiwa14", "gen3")
 DT = 1 / 60
+#: Steps per arm in the suite (--run-slow): fast path and reference.  The issue asks 10⁵ and
+#: 10⁴; the reference steps at ≈ 100–300 steps/s on the CI's 2 shared cores, so 10⁴ × 4 arms
+#: (≈ 3 min) does not fit the suite's budget: the suite runs what fits, the benchmark the rest.
+FAST_STEPS = 100_000
+REFERENCE_STEPS = 1_000
 
 
-def random_situation(robot: sm.Chain, rng: np.random.Generator) -> tuple[np.ndarray, sm.ArmGoal]:
+@dataclass(frozen=True)
+class Situations:
+    """``count`` random situations: joints θ (N, n), goal poses T^G (N, 4, 4), p^G (N, k₀)."""
+
+    theta: np.ndarray
+    T_goal: np.ndarray
+    p_goal: np.ndarray
+
+
+def random_situations(robot: sm.Chain, rng: np.random.Generator, count: int) -> Situations:
     """θ uniform in the limits, with some joints exactly on or within 1e-3 rad of a limit and,
     one time in four, a joint of a straight elbow/wrist pair zeroed (near a singularity); a goal
     pose of a random configuration (or a small step away) and p^G in [−2, 2]."""
-    theta = robot.random_configurations(1, rng)[0]
+    n = robot.n
     lim = robot.position_limits
     finite = np.isfinite(lim).all(axis=1)
-    for i in np.flatnonzero(finite & (rng.random(robot.n) < 0.2)):
-        side = lim[i, int(rng.random() < 0.5)]
-        theta[i] = side - np.sign(side - lim[i].mean()) * float(rng.choice([0.0, 1e-3]))
-    if rng.random() < 0.25:
-        theta[int(rng.integers(1, robot.n - 1))] = 0.0
+    theta = robot.random_configurations(count, rng)
+    pick = finite[None, :] & (rng.random((count, n)) < 0.2)
+    side = np.where(rng.random((count, n)) < 0.5, lim[:, 0], lim[:, 1])
+    mid = np.where(finite, 0.5 * (lim[:, 0] + np.where(finite, lim[:, 1], 0.0)), 0.0)
+    inset = np.where(rng.random((count, n)) < 0.5, 0.0, 1e-3)
+    theta = np.where(pick, side - np.sign(side - mid) * inset, theta)
+    zeroed = rng.random(count) < 0.25
+    joint = rng.integers(1, n - 1, count)
+    theta[zeroed, joint[zeroed]] = 0.0
     theta = np.clip(theta, lim[:, 0], lim[:, 1])
-    if rng.random() < 0.5:
-        target = robot.random_configurations(1, rng)[0]
-    else:
-        target = np.clip(theta + rng.normal(scale=0.2, size=robot.n), lim[:, 0], lim[:, 1])
-    goal = sm.ArmGoal(pose=robot.fk(target), p=rng.uniform(-2, 2, size=1))
-    return theta, goal
+    far = robot.random_configurations(count, rng)
+    near = np.clip(theta + rng.normal(scale=0.2, size=(count, n)), lim[:, 0], lim[:, 1])
+    target = np.where((rng.random(count) < 0.5)[:, None], far, near)
+    k0 = n - robot.m
+    return Situations(theta, robot.fk(target), rng.uniform(-2, 2, size=(count, k0)))
 
 
 def check_command(
-    mode: str, values: np.ndarray, theta: np.ndarray, bounds: JointBounds, hold: float
+    mode: str,
+    values: np.ndarray,
+    theta: np.ndarray,
+    last_rate: np.ndarray,
+    bounds: JointBounds,
+    hold: float,
 ) -> list[str]:
-    """What a command breaks: NaN, a speed limit, or a position limit over its look-ahead."""
+    """What a command breaks: NaN, a speed limit, an acceleration limit (a velocity command's
+    change from the last rate, |θ̇ − θ̇_prev| ≤ a dt), or a position limit over its look-ahead."""
     if not np.all(np.isfinite(values)):
         return ["NaN"]
     tol = 1e-9
@@ -46,6 +81,8 @@ def check_command(
     if mode == "velocity":
         if np.any(np.abs(values) > bounds.speed * (1 + tol)):
             bad.append("speed")
+        if np.any(np.abs(values - last_rate) > bounds.acceleration * DT * (1 + tol) + 1e-12):
+            bad.append("acceleration")
         reach = theta + values * max(DT, hold)
         if np.any(reach > bounds.upper + tol) or np.any(reach < bounds.lower - tol):
             bad.append("position")
@@ -55,22 +92,75 @@ def check_command(
     return bad
 
 
-def run_random_steps(controller, robot: sm.Chain, count: int, seed: int) -> dict[str, int]:
-    """``count`` random single steps: the number of commands breaking each rule, and the
-    number of steps (a "hook" for acceleration limits: once ``robot.acceleration_limits``
-    lands, check |θ̇ − θ̇_prev| / dt here too)."""
+def _tally(broken: dict[str, int], rules: list[str]) -> None:
+    for rule in rules:
+        broken[rule] += 1
+
+
+def run_fast_random_steps(controller, robot: sm.Chain, count: int, seed: int) -> dict[str, int]:
+    """``count`` situations, two steps each, on ``FastController.step_arrays``: the number of
+    commands breaking each rule, the steps, and the steps the reference ran (fallbacks)."""
+    from selfmotion.fast.batched import jacobians_and_null_vectors
+
     rng = np.random.default_rng(seed)
-    ref = controller if isinstance(controller, sm.Controller) else controller.reference
-    bounds = ref.bounds
-    hold = ref.options.command_hold_s
-    broken = {"NaN": 0, "speed": 0, "position": 0, "steps": 0}
-    for _ in range(count):
-        theta, goal = random_situation(robot, rng)
+    ref = controller.reference
+    bounds, hold = ref.bounds, ref.options.command_hold_s
+    broken = {"NaN": 0, "speed": 0, "acceleration": 0, "position": 0, "steps": 0}
+    cs = controller.compiled
+    k = cs.kernels
+    done = 0
+    ws = controller.start_arrays(robot.random_configurations(1, rng)[0])
+    template = ws.state.copy()
+    template[cs.slot(k.S_BEST)] = np.inf
+    s_theta, s_b0, s_c = cs.slot(k.S_THETA), cs.slot(k.S_B0), cs.slot(k.S_C)
+    s_anchor, s_rate = cs.slot(k.S_THETA_ANCHOR), cs.slot(k.S_RATE)
+    ws.reference_steps = 0
+    step = controller.step_arrays
+    while done < count:
+        batch = min(2000, count - done)
+        sit = random_situations(robot, rng, batch)
+        V = jacobians_and_null_vectors(robot, sit.theta).V
+        for i in range(batch):
+            theta = sit.theta[i].copy()
+            state = ws.state
+            state[:] = template
+            state[s_theta] = theta
+            state[s_anchor] = theta
+            B = V[i].T.ravel()
+            state[s_b0] = B
+            state[s_c] = B
+            ws.chain = AnchorChain()
+            ws.set_goal(sm.ArmGoal(pose=sit.T_goal[i], p=sit.p_goal[i]))
+            for _ in range(2):
+                last = state[s_rate].copy()
+                step(ws, theta, DT)
+                mode = ws.mode
+                _tally(broken, check_command(mode, ws.command, theta, last, bounds, hold))
+                if mode == "velocity":
+                    theta = theta + ws.command * DT
+                elif mode == "position":
+                    theta = ws.command.copy()
+        done += batch
+    broken["steps"] = 2 * count
+    broken["reference"] = ws.reference_steps
+    return broken
+
+
+def run_random_steps(controller, robot: sm.Chain, count: int, seed: int) -> dict[str, int]:
+    """``count`` situations, two steps each, on the reference ``Controller.step`` (a fresh
+    ``Controller.start`` state per situation): the number of commands breaking each rule."""
+    rng = np.random.default_rng(seed)
+    bounds, hold = controller.bounds, controller.options.command_hold_s
+    broken = {"NaN": 0, "speed": 0, "acceleration": 0, "position": 0, "steps": 0}
+    sit = random_situations(robot, rng, count)
+    for i in range(count):
+        theta = sit.theta[i].copy()
+        goal = sm.ArmGoal(pose=sit.T_goal[i], p=sit.p_goal[i])
         state = controller.start(theta)
-        for _ in range(2):  # a fresh state, then one step on (the pose-first mode is sticky)
+        for _ in range(2):
+            last = state.rate.copy()
             command, state, _ = controller.step(state, goal, theta, DT)
-            for rule in check_command(command.mode, command.values, theta, bounds, hold):
-                broken[rule] += 1
+            _tally(broken, check_command(command.mode, command.values, theta, last, bounds, hold))
             broken["steps"] += 1
             if command.mode == "velocity":
                 theta = theta + command.values * DT
@@ -79,28 +169,57 @@ def run_random_steps(controller, robot: sm.Chain, count: int, seed: int) -> dict
     return broken
 
 
+def _assert_clean(broken: dict[str, int]) -> None:
+    assert broken["NaN"] == broken["speed"] == broken["acceleration"] == broken["position"] == 0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
 def test_random_reference_steps_keep_every_limit(arm: str) -> None:
-    """10³ random steps per arm on the reference Controller (500 situations, two steps each):
-    0 commands beyond a speed or position limit, 0 NaN (more in
-    ``benchmarks/bench_random_steps.py``)."""
+    """REFERENCE_STEPS random steps per arm on the reference Controller: 0 commands beyond a
+    speed, acceleration or position limit, 0 NaN (10⁴ in ``benchmarks/bench_random_steps.py
+    --reference``)."""
     robot = getattr(sm.models, arm)()
-    broken = run_random_steps(sm.Controller(robot), robot, 500, 11)
-    print(arm, "reference", broken)
-    assert broken["NaN"] == broken["speed"] == broken["position"] == 0
+    start = time.perf_counter()
+    broken = run_random_steps(sm.Controller(robot), robot, REFERENCE_STEPS // 2, 11)
+    rate = broken["steps"] / (time.perf_counter() - start)
+    print(arm, "reference", broken, f"({rate:.0f} steps/s)")
+    _assert_clean(broken)
+    assert broken["steps"] == REFERENCE_STEPS
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
 def test_random_fast_steps_keep_every_limit(arm: str) -> None:
-    """2·10³ random steps per arm on FastController (10³ situations, two steps each; its
-    pose-first steps are the reference's): 0 commands beyond a speed or position limit,
-    0 NaN."""
+    """FAST_STEPS (10⁵) random steps per arm on FastController.step_arrays (its pose-first
+    steps in the kernel, the steps outside its domain on the reference): 0 commands beyond a
+    speed, acceleration or position limit, 0 NaN (10⁶ in the benchmark)."""
     pytest.importorskip("numba")
     from selfmotion.fast import FastController
 
     robot = getattr(sm.models, arm)()
-    broken = run_random_steps(FastController(robot), robot, 1000, 12)
-    print(arm, "fast", broken)
-    assert broken["NaN"] == broken["speed"] == broken["position"] == 0
+    controller = FastController(robot)
+    start = time.perf_counter()
+    broken = run_fast_random_steps(controller, robot, FAST_STEPS // 2, 12)
+    rate = broken["steps"] / (time.perf_counter() - start)
+    share = broken["reference"] / broken["steps"]
+    print(arm, "fast", broken, f"({rate:.0f} steps/s, {100 * share:.1f} % on the reference)")
+    _assert_clean(broken)
+    assert broken["steps"] == FAST_STEPS
+
+
+def test_a_few_random_steps_on_both_paths() -> None:
+    """The harness itself, by default: 100 fast and 40 reference steps on the Panda keep every
+    limit (and the checks catch a command beyond one: a doubled speed fails)."""
+    robot = sm.models.panda()
+    ctrl = sm.Controller(robot)
+    _assert_clean(run_random_steps(ctrl, robot, 20, 3))
+    bounds = ctrl.bounds
+    too_fast = 2.0 * bounds.speed
+    assert "speed" in check_command("velocity", too_fast, np.zeros(7), too_fast, bounds, 0.0)
+    pytest.importorskip("numba")
+    from selfmotion.fast import FastController
+
+    broken = run_fast_random_steps(FastController(robot), robot, 50, 4)
+    print(broken)
+    _assert_clean(broken)

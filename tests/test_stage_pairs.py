@@ -570,6 +570,7 @@ def test_priority_constants_are_the_kernels_literals() -> None:
         "_STALL_SHARE": priority.STALL_SHARE,
         "_MULTIPLIER_RTOL": bounded_ls.MULTIPLIER_RTOL,
         "_MAX_ITERATIONS_PER_ROW": bounded_ls.MAX_ITERATIONS_PER_ROW,
+        "_ZERO_ROW_RTOL": bounded_ls.ZERO_ROW_RTOL,
     }
     for name, value in pairs.items():
         assert getattr(K, name) == value, name

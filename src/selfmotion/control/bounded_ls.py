@@ -18,7 +18,8 @@ bounds (linearly independent by construction):
    y = argmin ‖M Z y − (d − M z)‖ — the least-squares solve of the equality-constrained
    subproblem, on M itself (never the normal matrix MᵀM, whose condition is squared);
 2. if z + p leaves a bound, step to the first bound it meets (the smallest ratio, ties to the
-   lowest row) and add that row to 𝒲;
+   lowest row) and add that row to 𝒲 (a zero row, ‖G_i‖ ≤ :data:`ZERO_ROW_RTOL` max ‖G_j‖,
+   never blocks: its value cannot move);
 3. else z ← z + p, and the multipliers λ solve G_𝒲ᵀ λ = Mᵀ(M z − d) (least squares): a row
    at its lower bound needs λ ≥ 0, at its upper bound λ ≤ 0 (KKT).  If all signs hold, z is
    z* and 𝒲 its active set; else the row of the most wrong-signed λ leaves 𝒲.
@@ -41,6 +42,10 @@ from ..errors import SelfMotionError
 #: A multiplier counts as wrong-signed only beyond this share of the gradient's scale
 #: ‖M‖_F (‖M‖_F ‖z‖ + ‖d‖) (below it, it is rounding on a degenerate constraint).
 MULTIPLIER_RTOL = 1e-12
+#: A row of G with ‖G_i‖ at most this share of the largest row's norm is a zero row: G_i z
+#: cannot move (a joint the self-motion leaves fixed, as the elbow of an SRS arm), so it never
+#: blocks a step — else the sign of its rounding would decide the step.
+ZERO_ROW_RTOL = 1e-12
 #: Most iterations per problem, per constraint row and unknown (a guard, never reached).
 MAX_ITERATIONS_PER_ROW = 4
 
@@ -87,6 +92,8 @@ def bounded_lsq(
     slack = 1e-9 * (1.0 + np.abs(Gz))
     if np.any(Gz < lower - slack) or np.any(Gz > upper + slack):
         raise BoundedSolveError("bounded_lsq: the start is not feasible")
+    row_norms = np.sqrt(np.sum(G * G, axis=1))
+    moving = row_norms > ZERO_ROW_RTOL * (float(np.max(row_norms)) if c else 0.0)
     rows: list[int] = []
     sides: list[int] = []
     scale_m = float(np.linalg.norm(M))
@@ -104,7 +111,7 @@ def bounded_lsq(
         block_side = 0
         Gp = G @ p
         for i in range(c):
-            if i in rows:
+            if i in rows or not moving[i]:
                 continue
             if Gp[i] < 0.0 and np.isfinite(lower[i]):
                 ratio = (lower[i] - Gz[i]) / Gp[i]
@@ -182,6 +189,7 @@ def null_level(
 __all__ = [
     "MAX_ITERATIONS_PER_ROW",
     "MULTIPLIER_RTOL",
+    "ZERO_ROW_RTOL",
     "BoundedSolution",
     "BoundedSolveError",
     "bounded_lsq",

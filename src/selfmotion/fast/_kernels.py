@@ -1012,6 +1012,7 @@ _BOX_TOLERANCE = 1e-6
 _STALL_SHARE = 3
 _MULTIPLIER_RTOL = 1e-12
 _MAX_ITERATIONS_PER_ROW = 4
+_ZERO_ROW_RTOL = 1e-12
 #: O_NULL_TASK: no priority stage in this step; the stage ran with "" (no null space), "p",
 #: "joint_range" (the kernel hands "manipulability" steps to the reference).
 NULL_NONE, NULL_EMPTY, NULL_P, NULL_JOINT_RANGE = -1, 0, 1, 2
@@ -1051,6 +1052,10 @@ def _bounded_lsq(
         slack = 1e-9 * (1.0 + abs(Gz[i]))
         if Gz[i] < lower[i] - slack or Gz[i] > upper[i] + slack:
             return z, False
+    row_norms = np.sqrt(np.sum(G * G, axis=1))
+    largest = 0.0
+    for i in range(c):
+        largest = max(largest, row_norms[i])
     rows = np.empty(c + 1)
     sides = np.empty(c + 1)
     w = 0
@@ -1069,7 +1074,7 @@ def _bounded_lsq(
         block_side = 0
         Gp = G @ p
         for i in range(c):
-            held = False
+            held = not row_norms[i] > _ZERO_ROW_RTOL * largest
             for a in range(w):
                 if int(rows[a]) == i:
                     held = True
@@ -1406,7 +1411,7 @@ def _pose_first(
         lo,
         hi,
         pose_err,
-        min(1.0, max(dt, model[H_HOLD]) / h),
+        min(1.0, max(dt, model[int(model[H_HOLD])]) / h),
         escape,
         out[o_t : o_t + 16],
     )

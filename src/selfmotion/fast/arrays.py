@@ -40,6 +40,8 @@ class StepArrays:
         n, m, k0 = lay.n, lay.m, lay.k0
         self._goal_object: ArmGoal | None = None
         self.reference_detail: str | None = None
+        #: (null_task, p_yield, p_deviation) of a step the reference ran (None: from codes).
+        self.reference_priority: tuple[str, str, float] | None = None
         #: The anchors passed (beside the buffer, not in it: while the chain holds any, the
         #: reference steps; :mod:`selfmotion.coordinates`, "The anchor chain").
         self.chain = AnchorChain()
@@ -264,6 +266,8 @@ class StepArrays:
         dev = p_deviation(status, self.p_error, None)
         if p_yield and self.p_error.size:
             dev = float(np.max(np.abs(self.p_error)))
+        if self.reference_priority is not None:
+            null_task, p_yield, dev = self.reference_priority
         return StepInfo(
             x=self.x.copy(),
             p=self.p.copy(),

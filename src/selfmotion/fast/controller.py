@@ -245,6 +245,7 @@ class FastController:
             code = self._kernel(self._model, arrays.buffer, theta, hold if dt < hold else dt)
         if code < 10:
             arrays.reference_detail = None
+            arrays.reference_priority = None
             self._note_damping(arrays)
             arrays.chord_fraction = self._chord(arrays.buffer, theta)
             return code
@@ -289,6 +290,7 @@ class FastController:
     def _complete(self, arrays: StepArrays, code: int, theta: Any, dt: Any) -> int:
         k = self.compiled.kernels
         arrays.reference_detail = None
+        arrays.reference_priority = None
         if code == k.BAD_THETA or code == k.BAD_DT:
             self._coerce(theta, dt)
             raise InvalidInputError(f"theta: expected a finite ({self.robot.n},) vector")
@@ -308,6 +310,7 @@ class FastController:
         arrays.reference_steps += 1
         reference_to_out(self.compiled, command, new_state, info, arrays.out)
         arrays.reference_detail = info.detail
+        arrays.reference_priority = (info.null_task, info.p_yield, info.p_deviation)
         arrays.chord_fraction = info.chord_fraction
         return STATUS_NAMES.index(info.status)
 

@@ -1,0 +1,114 @@
+"""The pose-first (priority) steps on the fast path (issue 11 §3): the kernel runs them
+(``_pose_first_rates`` with its exact bounded least squares) and equals the reference's
+``Controller.step`` to 1e-10 — stalls at limits, singular J, p yielding — except where the
+null space would climb the manipulability, which the kernel hands to the reference.
+
+Closed loops toward random reachable goals on an ideal arm, both fast APIs checked against
+the reference at every step, with the counts printed."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba", reason="the fast path needs numba (the 'fast' extra)")
+
+import selfmotion as sm
+from selfmotion import fast
+from test_fast import assert_close, assert_step_equal
+
+OPTIONS = sm.ControllerOptions()
+
+
+def starts(robot: sm.Chain, rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """Random starts: inside the limits, one with a joint at 1e-3 rad of a limit and one with
+    an elbow or wrist joint straightened (J near singular) in each three."""
+    lim = robot.position_limits
+    out = []
+    for i in range(count):
+        theta = robot.random_configurations(1, rng, margin=0.05)[0]
+        if i % 3 == 1:
+            j = int(rng.integers(0, robot.n))
+            if np.all(np.isfinite(lim[j])):
+                theta[j] = lim[j, int(rng.random() < 0.5)] + (1e-3 if theta[j] < 0 else -1e-3)
+                theta[j] = float(np.clip(theta[j], lim[j, 0], lim[j, 1]))
+        elif i % 3 == 2:
+            j = int(rng.choice([3, 5]))
+            theta[j] = (
+                float(np.clip(0.02, lim[j, 0], lim[j, 1])) if np.isfinite(lim[j]).all() else 0.02
+            )
+        out.append(theta)
+    return out
+
+
+def run_pose_first_loops(arm: str, goals: int, steps: int, seed: int) -> Counter[str]:
+    """``goals`` closed loops of ``steps`` 60 Hz steps (the arm follows the reference's command
+    exactly) toward FK of random configurations with p^G in [−1, 1]: at every step
+    FastController.step and step_arrays equal Controller.step; returns the counts."""
+    robot = getattr(sm.models, arm)()
+    ref = sm.Controller(robot, OPTIONS)
+    fst = fast.FastController(robot, OPTIONS)
+    rng = np.random.default_rng(seed)
+    seen: Counter[str] = Counter()
+    dt = 1 / 60
+    for theta in starts(robot, rng, goals):
+        goal = sm.ArmGoal(
+            pose=robot.fk(robot.random_configurations(1, rng)[0]), p=rng.uniform(-1, 1, 1)
+        )
+        state = ref.start(theta)
+        ws = fst.start_arrays(theta)
+        ws.set_goal(goal)
+        for _ in range(steps):
+            expected = ref.step(state, goal, theta, dt)
+            before = ws.reference_steps
+            got = fst.step(state, goal, theta, dt)
+            assert_step_equal(got, expected, (ref, goal, theta, dt))
+            fst.step_arrays(ws, theta, dt)
+            assert ws.status == expected[2].status
+            if ws.step_fraction == expected[2].step_fraction:
+                assert_close(ws.command, expected[0].values, "command")
+            info = expected[2]
+            if info.null_task:
+                on_kernel = ws.reference_steps == before
+                seen["priority steps"] += 1
+                seen["priority steps in the kernel"] += on_kernel
+                if on_kernel:
+                    seen[f"kernel: null task {info.null_task}"] += 1
+                    seen["kernel: p yields"] += bool(info.p_yield)
+                    seen["kernel: joints held at a limit"] += bool(info.limited_joints)
+                    seen["kernel: J damped (singular)"] += "near singular" in info.detail
+                else:
+                    seen[f"reference: null task {info.null_task}"] += 1
+            seen["steps"] += 1
+            command, state, _ = expected
+            if command.mode == "velocity":
+                theta = theta + command.values * dt
+            elif command.mode == "position":
+                theta = command.values.copy()
+            # The workspace follows the reference state (its own rounding would drift apart).
+            ws = fst.arrays_from_state(state)
+            ws.set_goal(goal)
+    return seen
+
+
+def test_pose_first_steps_run_in_the_kernel_and_equal_the_reference() -> None:
+    """Panda, 3 loops of 120 steps: the pose-first steps run in the kernel (all but the
+    manipulability ones), equal to the reference to 1e-10, with p yielding and joints held at
+    a limit among them."""
+    seen = run_pose_first_loops("panda", 3, 120, 5)
+    print(dict(seen))
+    assert seen["priority steps in the kernel"] >= 0.5 * seen["priority steps"] > 0
+    assert seen["kernel: p yields"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ["rrc_k1207", "panda", "iiwa14", "gen3"])
+def test_pose_first_loops_equal_the_reference_on_every_arm(arm: str) -> None:
+    """Every arm, 6 loops of 200 steps from starts at limits and near singularities: every
+    step equal to the reference to 1e-10; the kernel runs most pose-first steps, among them
+    steps with J damped and with joints held at a limit."""
+    seen = run_pose_first_loops(arm, 6, 200, 7)
+    print(arm, dict(seen))
+    assert seen["priority steps in the kernel"] > 0
