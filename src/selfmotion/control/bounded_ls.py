@@ -14,13 +14,15 @@ basis N of J).
 **Method.**  From a feasible start z₀, with a working set 𝒲 of rows held at one of their
 bounds (linearly independent by construction):
 
-1. the step p = Z y, Z an orthonormal basis of the null space of G_𝒲 (from its SVD),
+1. the step p = Z y, Z an orthonormal basis of the null space of G_𝒲 (from its SVD; for a
+   box, G = I, the unit vectors of the free variables),
    y = argmin ‖M Z y − (d − M z)‖ — the least-squares solve of the equality-constrained
    subproblem, on M itself (never the normal matrix MᵀM, whose condition is squared);
 2. if z + p leaves a bound, step to the first bound it meets (the smallest ratio, ties to the
    lowest row) and add that row to 𝒲 (a zero row, ‖G_i‖ ≤ :data:`ZERO_ROW_RTOL` max ‖G_j‖,
    never blocks: its value cannot move);
-3. else z ← z + p, and the multipliers λ solve G_𝒲ᵀ λ = Mᵀ(M z − d) (least squares): a row
+3. else z ← z + p, and the multipliers λ solve G_𝒲ᵀ λ = Mᵀ(M z − d) (least squares; for a
+   box the gradient's held components): a row
    at its lower bound needs λ ≥ 0, at its upper bound λ ≤ 0 (KKT).  If all signs hold, z is
    z* and 𝒲 its active set; else the row of the most wrong-signed λ leaves 𝒲.
 
@@ -64,9 +66,12 @@ class BoundedSolution:
     iterations: int
 
 
-def _null_basis(G_w: FloatArray, k: int) -> FloatArray:
-    """An orthonormal basis (k × (k − w)) of the null space of the w independent rows G_w."""
+def _null_basis(G_w: FloatArray, k: int, rows: list[int], box: bool) -> FloatArray:
+    """An orthonormal basis (k × (k − w)) of the null space of the w independent rows G_w:
+    for a box (G = I) the unit vectors of the free variables, else from the SVD of G_w."""
     w = G_w.shape[0]
+    if box:
+        return np.ascontiguousarray(np.eye(k)[:, [i for i in range(k) if i not in rows]])
     if w == 0:
         return np.eye(k)
     _, _, Vt = np.linalg.svd(G_w, full_matrices=True)
@@ -92,6 +97,7 @@ def bounded_lsq(
     slack = 1e-9 * (1.0 + np.abs(Gz))
     if np.any(Gz < lower - slack) or np.any(Gz > upper + slack):
         raise BoundedSolveError("bounded_lsq: the start is not feasible")
+    box = c == k and bool(np.array_equal(G, np.eye(k)))
     row_norms = np.sqrt(np.sum(G * G, axis=1))
     moving = row_norms > ZERO_ROW_RTOL * (float(np.max(row_norms)) if c else 0.0)
     rows: list[int] = []
@@ -100,7 +106,7 @@ def bounded_lsq(
     norm_d = float(np.linalg.norm(d))
     limit = MAX_ITERATIONS_PER_ROW * (c + k) + 10
     for iteration in range(1, limit + 1):
-        Z = _null_basis(G[rows], k)
+        Z = _null_basis(G[rows], k, rows, box)
         if Z.shape[1]:
             y = np.linalg.lstsq(M @ Z, d - M @ z, rcond=-1)[0]
             p = Z @ y
@@ -133,7 +139,11 @@ def bounded_lsq(
         if not rows:
             return BoundedSolution(z, (), iteration)
         grad = M.T @ (M @ z - d)
-        lam = np.linalg.lstsq(G[rows].T, grad, rcond=-1)[0]
+        lam = (
+            grad[rows]
+            if box
+            else np.asarray(np.linalg.lstsq(G[rows].T, grad, rcond=-1)[0], np.float64)
+        )
         tol = MULTIPLIER_RTOL * scale_m * (scale_m * float(np.linalg.norm(z)) + norm_d)
         worst = -tol
         leave = -1

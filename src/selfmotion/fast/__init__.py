@@ -29,8 +29,21 @@ progress    ``progress.track_progress`` (the stall rule)       ``_track_progress
 status      ``finish.step_status``                             ``_status``
 descent     ``descent.merit``                                  ``_merit``
 descent     ``descent.descent_fraction``                       ``_descent_fraction``
-priority    ``priority.needs_priority`` (the hand-over)        ``_needs_priority``; the
-            ``priority.pose_first_rates`` (the QP)             reference runs those steps
+progress    ``progress.progress_error``, ``same_goal``         ``_progress_error``,
+                                                               ``_same_goal``
+priority    ``priority.needs_priority`` (the hand-over)        ``_needs_priority``
+priority    ``Controller._pose_first``                         ``_pose_first``
+priority    ``priority.rate_box``, ``limit_zone``,             ``_rate_box``,
+            ``may_escape``, ``pose_weight``,                   ``_limit_zone``, ``_may_escape``,
+            ``_bound_joints``                                  ``_pose_weight``,
+                                                               ``_bound_joints``
+priority    ``priority.pose_first_rates``                      ``_pose_first_rates``; where
+            (``_p_lowers``, the manipulability objective)      the null space would climb the
+                                                               manipulability: the reference
+priority    ``bounded_ls.pose_level``, ``null_level``,         ``_pose_level``,
+            ``bounded_lsq``                                    ``_null_level``,
+                                                               ``_bounded_lsq``
+status      ``progress.yield_status`` (p yields)               ``_yield_status``
 accel.      ``limits.limit_acceleration``                      ``_acceleration``
 command     ``finish.joint_command``                           ``_command``; a position step
             (``finish.position_target``: the chord rule)       the chord rule cuts: Python

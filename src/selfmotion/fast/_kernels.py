@@ -1022,8 +1022,20 @@ YIELD_NONE, YIELD_JOINT_RANGE, YIELD_LIMITS = 0, 1, 2
 
 
 @njit(**_JIT)
-def _bl_null_basis(G: FloatArray, rows: FloatArray, w: int, k: int) -> FloatArray:
+def _bl_null_basis(G: FloatArray, rows: FloatArray, w: int, k: int, box: bool) -> FloatArray:
     """``bounded_ls._null_basis`` of the rows ``rows[:w]`` of G."""
+    if box:
+        Z = np.zeros((k, k - w))
+        col = 0
+        for i in range(k):
+            held = False
+            for a in range(w):
+                if int(rows[a]) == i:
+                    held = True
+            if not held:
+                Z[i, col] = 1.0
+                col += 1
+        return Z
     if w == 0:
         return np.eye(k)
     Gw = np.empty((w, k))
@@ -1052,6 +1064,12 @@ def _bounded_lsq(
         slack = 1e-9 * (1.0 + abs(Gz[i]))
         if Gz[i] < lower[i] - slack or Gz[i] > upper[i] + slack:
             return z, False
+    box = c == k
+    if box:
+        for i in range(c):
+            for j in range(k):
+                if G[i, j] != (1.0 if i == j else 0.0):
+                    box = False
     row_norms = np.sqrt(np.sum(G * G, axis=1))
     largest = 0.0
     for i in range(c):
@@ -1063,7 +1081,7 @@ def _bounded_lsq(
     norm_d = math.sqrt(np.sum(d * d))
     limit = _MAX_ITERATIONS_PER_ROW * (c + k) + 10
     for _ in range(limit):
-        Z = _bl_null_basis(G, rows, w, k)
+        Z = _bl_null_basis(G, rows, w, k, box)
         if Z.shape[1] > 0:
             y = np.linalg.lstsq(np.ascontiguousarray(M @ Z), d - M @ z, rcond=-1.0)[0]
             p = Z @ y
@@ -1104,7 +1122,12 @@ def _bounded_lsq(
         Gw = np.empty((k, w))
         for a in range(w):
             Gw[:, a] = G[int(rows[a]), :]
-        lam = np.linalg.lstsq(Gw, grad, rcond=-1.0)[0]
+        if box:
+            lam = np.empty(w)
+            for a in range(w):
+                lam[a] = grad[int(rows[a])]
+        else:
+            lam = np.linalg.lstsq(Gw, grad, rcond=-1.0)[0]
         tol = _MULTIPLIER_RTOL * scale_m * (scale_m * math.sqrt(np.sum(z * z)) + norm_d)
         worst = -tol
         leave = -1
@@ -1460,7 +1483,13 @@ def _finish(
     prio = False
     if status != STATUS_REACHED and status != STATUS_UNREACHABLE:
         pose_first = state[int(model[S_POSE_FIRST])] != 0.0
-        if not pose_first and status != STATUS_P_YIELDED:
+        limited = False
+        for i in range(int(model[H_N])):
+            if out[int(model[O_LIMITED]) + i] != 0.0:
+                limited = True
+        # (With a joint locked the priority stage runs and its own line search stands: the
+        # paper's step's fraction would be discarded.)
+        if not pose_first and not limited and status != STATUS_P_YIELDED:
             fraction = _descent_fraction(model, state, goal, theta, out, True)
         if pose_first or _needs_priority(model, state, theta, out, fraction):
             # ---- priority: the paper's step stalls; the pose first, p yields (priority.py)
@@ -1966,6 +1995,17 @@ def _step(
     )
     perr = _progress_error(model, err, trans_err, rot_err, was_pose_first)
     _track_progress(model, state, goal, perr, 1.0 if pose_phase else 0.0)
+    stale = state[int(model[S_STALE])]
+    pose_err = max(trans_err / model[H_POS_TOL], rot_err / model[H_ROT_TOL])
+    if binds and err > 1.0 and not (stale >= model[H_STALL] and pose_err > 1.0):
+        # Neither reached nor given up: the limits stage locks a joint (its first sweep is
+        # _limits_bind's test), so the priority stage runs and replaces the re-solved θ̇ and
+        # the locked joints — the re-solve in Python would be discarded.
+        for i in range(n):
+            reach = theta[i] + out[o_td + i] * horizon
+            if reach > model[int(model[H_UPPER]) + i] or reach < model[int(model[H_LOWER]) + i]:
+                out[o_lim + i] = 1.0
+        binds = False
     if binds:
         # The limits stage is finished in Python (resolve_with_limits), then finish_kernel.
         return LIMITS_BIND
