@@ -176,3 +176,76 @@ def test_a_zero_row_never_blocks() -> None:
         sol = bounded_lsq(M, d, Gz, np.r_[lo, 0.0], np.r_[hi, 1.0], np.zeros(2))
         print(f"zero row of sign {sign:+.0f}: z* {sol.z}, without it {free}")
         assert np.allclose(sol.z, free, atol=1e-14)
+
+
+def test_parallel_rows_held_at_the_start_do_not_cycle() -> None:
+    """A level-2 problem of the iiwa14 at a rank-5 J (k = 2) that cycled: five of the seven
+    rows of N are parallel and the start is on a bound of six of them.  The solver ends, at
+    DAQP's solution and KKT point; so it does on 300 random problems with parallel rows whose
+    bounds pass through the start."""
+    daqp = pytest.importorskip("daqp")
+    M = np.array(
+        [
+            [-0.8232989462868343, 0.5676080029765156],
+            [2.0404402405875352e-05, 0.0],
+            [0.0, 2.0404402405875352e-05],
+        ]
+    )
+    d = np.array([-1.798441257354525, 0.0, 0.0])
+    G = np.array(
+        [
+            [0.31658726826257294, 0.6560861065712041],
+            [0.036238305193746156, 0.07509919364029774],
+            [-0.7767967021128938, 0.017260343485974185],
+            [0.1940997820942135, 0.4022466570414723],
+            [0.4968850302458719, -0.5973410270425769],
+            [-0.0899808508642983, -0.1864736583802188],
+            [0.04878686486681942, 0.10110445817340903],
+        ]
+    )
+    lo = np.array(
+        [
+            -0.18055555555555403,
+            -0.3333333333333333,
+            -0.33333333333333326,
+            0.0,
+            -0.3333333333333333,
+            -0.1799753837245656,
+            0.0,
+        ]
+    )
+    hi = np.array(
+        [
+            0.0,
+            0.0,
+            2.7755575615628914e-17,
+            0.3333333333333333,
+            0.0,
+            0.0005801718309884386,
+            0.18055555555555403,
+        ]
+    )
+    cases = [(M, d, G, lo, hi)]
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        k = int(rng.integers(1, 4))
+        base = rng.normal(size=(int(rng.integers(1, 3)), k))
+        G = np.vstack(
+            [base[int(rng.integers(0, base.shape[0]))] * rng.uniform(-2, 2) for _ in range(6)]
+        )
+        G = np.vstack([G, rng.normal(size=(2, k))])
+        lo = np.where(rng.random(8) < 0.5, 0.0, -rng.random(8))
+        hi = np.where(lo < 0.0, np.where(rng.random(8) < 0.5, 0.0, rng.random(8)), rng.random(8))
+        cases.append((rng.normal(size=(k + 1, k)), 3 * rng.normal(size=k + 1), G, lo, hi))
+    worst = worst_kkt = 0.0
+    for M, d, G, lo, hi in cases:
+        k = M.shape[1]
+        sol = bounded_lsq(M, d, G, lo, hi, np.zeros(k))
+        x, _, flag, _ = daqp.solve(
+            M.T @ M, -M.T @ d, G, hi, lo, np.zeros(G.shape[0], dtype=np.int32), primal_tol=1e-12
+        )
+        assert flag >= 1
+        worst = max(worst, float(np.max(np.abs(sol.z - x))))
+        worst_kkt = max(worst_kkt, kkt_residual(M, d, G, lo, hi, sol))
+    print(f"parallel rows: max |z − DAQP| {worst:.2e}, KKT {worst_kkt:.2e}")
+    assert worst < 1e-8 and worst_kkt < 1e-10

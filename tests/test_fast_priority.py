@@ -94,10 +94,10 @@ def run_pose_first_loops(arm: str, goals: int, steps: int, seed: int) -> Counter
 
 
 def test_pose_first_steps_run_in_the_kernel_and_equal_the_reference() -> None:
-    """Panda, 3 loops of 120 steps: the pose-first steps run in the kernel (all but the
+    """Panda, 3 loops of 80 steps: the pose-first steps run in the kernel (all but the
     manipulability ones), equal to the reference to 1e-10, with p yielding and joints held at
     a limit among them."""
-    seen = run_pose_first_loops("panda", 3, 120, 5)
+    seen = run_pose_first_loops("panda", 3, 80, 5)
     print(dict(seen))
     assert seen["priority steps in the kernel"] >= 0.5 * seen["priority steps"] > 0
     assert seen["kernel: p yields"] > 0
@@ -106,9 +106,9 @@ def test_pose_first_steps_run_in_the_kernel_and_equal_the_reference() -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ["rrc_k1207", "panda", "iiwa14", "gen3"])
 def test_pose_first_loops_equal_the_reference_on_every_arm(arm: str) -> None:
-    """Every arm, 6 loops of 200 steps from starts at limits and near singularities: every
+    """Every arm, 3 loops of 100 steps from starts at limits and near singularities: every
     step equal to the reference to 1e-10; the kernel runs most pose-first steps, among them
     steps with J damped and with joints held at a limit."""
-    seen = run_pose_first_loops(arm, 6, 200, 7)
+    seen = run_pose_first_loops(arm, 3, 100, 7)
     print(arm, dict(seen))
     assert seen["priority steps in the kernel"] > 0

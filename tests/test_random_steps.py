@@ -24,11 +24,13 @@ from selfmotion.coordinates import AnchorChain
 
 ARMS = ("rrc_k1207", "panda", "iiwa14", "gen3")
 DT = 1 / 60
-#: Steps per arm in the suite (--run-slow): fast path and reference.  The issue asks 10⁵ and
-#: 10⁴; the reference steps at ≈ 100–300 steps/s on the CI's 2 shared cores, so 10⁴ × 4 arms
-#: (≈ 3 min) does not fit the suite's budget: the suite runs what fits, the benchmark the rest.
-FAST_STEPS = 100_000
-REFERENCE_STEPS = 1_000
+#: Steps per arm in the suite (--run-slow), fast path and reference.  The issue asks 10⁵ and
+#: 10⁴; on the CI's 2 shared cores the fast harness runs ≈ 800–3500 steps/s and the reference
+#: ≈ 100–300, so 10⁵ + 10⁴ per arm would cost ≈ 10 min: over the suite's budget (≈ 60 s for
+#: these tests).  The suite runs the counts below (≈ 50 s + 15 s for the four arms);
+#: ``benchmarks/bench_random_steps.py`` runs 10⁶ fast and ``--reference --steps 10000``.
+FAST_STEPS = 12_000
+REFERENCE_STEPS = 400
 
 
 @dataclass(frozen=True)
@@ -97,9 +99,40 @@ def _tally(broken: dict[str, int], rules: list[str]) -> None:
         broken[rule] += 1
 
 
+def check_commands(
+    mode: np.ndarray,
+    values: np.ndarray,
+    theta: np.ndarray,
+    last_rate: np.ndarray,
+    bounds: JointBounds,
+    hold: float,
+) -> dict[str, int]:
+    """:func:`check_command` on a batch of steps at once: ``mode`` (N,) codes (1 velocity,
+    2 position, 0 stop), ``values``, ``theta`` and ``last_rate`` (N, n); the counts."""
+    tol = 1e-9
+    nan = ~np.all(np.isfinite(values), axis=1)
+    vel = (mode == 1) & ~nan
+    pos = (mode == 2) & ~nan
+    v = np.where(nan[:, None], 0.0, values)
+    speed = vel & np.any(np.abs(v) > bounds.speed * (1 + tol), axis=1)
+    accel = vel & np.any(
+        np.abs(v - last_rate) > bounds.acceleration * DT * (1 + tol) + 1e-12, axis=1
+    )
+    reach = np.where(vel[:, None], theta + v * max(DT, hold), v)
+    beyond = np.any(reach > bounds.upper + tol, axis=1) | np.any(reach < bounds.lower - tol, axis=1)
+    position = (vel | pos) & beyond
+    return {
+        "NaN": int(nan.sum()),
+        "speed": int(speed.sum()),
+        "acceleration": int(accel.sum()),
+        "position": int(position.sum()),
+    }
+
+
 def run_fast_random_steps(controller, robot: sm.Chain, count: int, seed: int) -> dict[str, int]:
     """``count`` situations, two steps each, on ``FastController.step_arrays``: the number of
-    commands breaking each rule, the steps, and the steps the reference ran (fallbacks)."""
+    commands breaking each rule (checked in batches by :func:`check_commands`), the steps, and
+    the steps the reference ran (fallbacks)."""
     from selfmotion.fast.batched import jacobians_and_null_vectors
 
     rng = np.random.default_rng(seed)
@@ -108,21 +141,27 @@ def run_fast_random_steps(controller, robot: sm.Chain, count: int, seed: int) ->
     broken = {"NaN": 0, "speed": 0, "acceleration": 0, "position": 0, "steps": 0}
     cs = controller.compiled
     k = cs.kernels
+    n = robot.n
     done = 0
     ws = controller.start_arrays(robot.random_configurations(1, rng)[0])
     template = ws.state.copy()
     template[cs.slot(k.S_BEST)] = np.inf
     s_theta, s_b0, s_c = cs.slot(k.S_THETA), cs.slot(k.S_B0), cs.slot(k.S_C)
     s_anchor, s_rate = cs.slot(k.S_THETA_ANCHOR), cs.slot(k.S_RATE)
+    i_mode = cs.index(k.O_MODE)
     ws.reference_steps = 0
     step = controller.step_arrays
+    state, out, command = ws.state, ws.out, ws.command
     while done < count:
         batch = min(2000, count - done)
         sit = random_situations(robot, rng, batch)
         V = jacobians_and_null_vectors(robot, sit.theta).V
+        modes = np.zeros(2 * batch, dtype=np.int64)
+        values = np.zeros((2 * batch, n))
+        thetas = np.zeros((2 * batch, n))
+        lasts = np.zeros((2 * batch, n))
         for i in range(batch):
             theta = sit.theta[i].copy()
-            state = ws.state
             state[:] = template
             state[s_theta] = theta
             state[s_anchor] = theta
@@ -131,15 +170,19 @@ def run_fast_random_steps(controller, robot: sm.Chain, count: int, seed: int) ->
             state[s_c] = B
             ws.chain = AnchorChain()
             ws.set_goal(sm.ArmGoal(pose=sit.T_goal[i], p=sit.p_goal[i]))
-            for _ in range(2):
-                last = state[s_rate].copy()
+            for j in (2 * i, 2 * i + 1):
+                lasts[j] = state[s_rate]
+                thetas[j] = theta
                 step(ws, theta, DT)
-                mode = ws.mode
-                _tally(broken, check_command(mode, ws.command, theta, last, bounds, hold))
-                if mode == "velocity":
-                    theta = theta + ws.command * DT
-                elif mode == "position":
-                    theta = ws.command.copy()
+                mode = int(out[i_mode])
+                modes[j] = mode
+                values[j] = command
+                if mode == 1:
+                    theta = theta + command * DT
+                elif mode == 2:
+                    theta = command.copy()
+        for rule, bad in check_commands(modes, values, thetas, lasts, bounds, hold).items():
+            broken[rule] += bad
         done += batch
     broken["steps"] = 2 * count
     broken["reference"] = ws.reference_steps
@@ -191,7 +234,7 @@ def test_random_reference_steps_keep_every_limit(arm: str) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
 def test_random_fast_steps_keep_every_limit(arm: str) -> None:
-    """FAST_STEPS (10⁵) random steps per arm on FastController.step_arrays (its pose-first
+    """FAST_STEPS random steps per arm on FastController.step_arrays (its pose-first
     steps in the kernel, the steps outside its domain on the reference): 0 commands beyond a
     speed, acceleration or position limit, 0 NaN (10⁶ in the benchmark)."""
     pytest.importorskip("numba")
@@ -217,6 +260,12 @@ def test_a_few_random_steps_on_both_paths() -> None:
     bounds = ctrl.bounds
     too_fast = 2.0 * bounds.speed
     assert "speed" in check_command("velocity", too_fast, np.zeros(7), too_fast, bounds, 0.0)
+    batch = check_commands(
+        np.array([1, 1, 2]), np.vstack([too_fast, np.full(7, np.nan), bounds.upper + 1]),
+        np.tile(0.5 * (bounds.lower + bounds.upper), (3, 1)),
+        np.vstack([too_fast, np.zeros(7), np.zeros(7)]), bounds, 0.0,
+    )  # fmt: skip
+    assert batch == {"NaN": 1, "speed": 1, "acceleration": 0, "position": 1}
     pytest.importorskip("numba")
     from selfmotion.fast import FastController
 

@@ -571,6 +571,7 @@ def test_priority_constants_are_the_kernels_literals() -> None:
         "_MULTIPLIER_RTOL": bounded_ls.MULTIPLIER_RTOL,
         "_MAX_ITERATIONS_PER_ROW": bounded_ls.MAX_ITERATIONS_PER_ROW,
         "_ZERO_ROW_RTOL": bounded_ls.ZERO_ROW_RTOL,
+        "_STEP_RTOL": bounded_ls.STEP_RTOL,
     }
     for name, value in pairs.items():
         assert getattr(K, name) == value, name

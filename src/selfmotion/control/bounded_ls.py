@@ -20,7 +20,8 @@ bounds (linearly independent by construction):
    subproblem, on M itself (never the normal matrix MᵀM, whose condition is squared);
 2. if z + p leaves a bound, step to the first bound it meets (the smallest ratio, ties to the
    lowest row) and add that row to 𝒲 (a zero row, ‖G_i‖ ≤ :data:`ZERO_ROW_RTOL` max ‖G_j‖,
-   never blocks: its value cannot move);
+   never blocks: its value cannot move, nor a row p moves by less than :data:`STEP_RTOL`
+   of ‖G_i‖ ‖p‖, parallel to a held row);
 3. else z ← z + p, and the multipliers λ solve G_𝒲ᵀ λ = Mᵀ(M z − d) (least squares; for a
    box the gradient's held components): a row
    at its lower bound needs λ ≥ 0, at its upper bound λ ≤ 0 (KKT).  If all signs hold, z is
@@ -48,6 +49,10 @@ MULTIPLIER_RTOL = 1e-12
 #: cannot move (a joint the self-motion leaves fixed, as the elbow of an SRS arm), so it never
 #: blocks a step — else the sign of its rounding would decide the step.
 ZERO_ROW_RTOL = 1e-12
+#: A row moves along a step p only where |G_i p| > STEP_RTOL ‖G_i‖ ‖p‖; else p lies in its
+#: null space to rounding (a row parallel to a held one) and it does not block — else a
+#: dependent row would enter 𝒲 with a zero step and the method cycle.
+STEP_RTOL = 1e-12
 #: Most iterations per problem, per constraint row and unknown (a guard, never reached).
 MAX_ITERATIONS_PER_ROW = 4
 
@@ -116,13 +121,15 @@ def bounded_lsq(
         block = -1
         block_side = 0
         Gp = G @ p
+        norm_p = float(np.linalg.norm(p))
         for i in range(c):
             if i in rows or not moving[i]:
                 continue
-            if Gp[i] < 0.0 and np.isfinite(lower[i]):
+            small = STEP_RTOL * row_norms[i] * norm_p
+            if Gp[i] < -small and np.isfinite(lower[i]):
                 ratio = (lower[i] - Gz[i]) / Gp[i]
                 side = -1
-            elif Gp[i] > 0.0 and np.isfinite(upper[i]):
+            elif Gp[i] > small and np.isfinite(upper[i]):
                 ratio = (upper[i] - Gz[i]) / Gp[i]
                 side = 1
             else:
@@ -199,6 +206,7 @@ def null_level(
 __all__ = [
     "MAX_ITERATIONS_PER_ROW",
     "MULTIPLIER_RTOL",
+    "STEP_RTOL",
     "ZERO_ROW_RTOL",
     "BoundedSolution",
     "BoundedSolveError",

@@ -1013,6 +1013,7 @@ _STALL_SHARE = 3
 _MULTIPLIER_RTOL = 1e-12
 _MAX_ITERATIONS_PER_ROW = 4
 _ZERO_ROW_RTOL = 1e-12
+_STEP_RTOL = 1e-12
 #: O_NULL_TASK: no priority stage in this step; the stage ran with "" (no null space), "p",
 #: "joint_range" (the kernel hands "manipulability" steps to the reference).
 NULL_NONE, NULL_EMPTY, NULL_P, NULL_JOINT_RANGE = -1, 0, 1, 2
@@ -1091,17 +1092,19 @@ def _bounded_lsq(
         block = -1
         block_side = 0
         Gp = G @ p
+        norm_p = math.sqrt(np.sum(p * p))
         for i in range(c):
+            small = _STEP_RTOL * row_norms[i] * norm_p
             held = not row_norms[i] > _ZERO_ROW_RTOL * largest
             for a in range(w):
                 if int(rows[a]) == i:
                     held = True
             if held:
                 continue
-            if Gp[i] < 0.0 and math.isfinite(lower[i]):
+            if Gp[i] < -small and math.isfinite(lower[i]):
                 ratio = (lower[i] - Gz[i]) / Gp[i]
                 side = -1
-            elif Gp[i] > 0.0 and math.isfinite(upper[i]):
+            elif Gp[i] > small and math.isfinite(upper[i]):
                 ratio = (upper[i] - Gz[i]) / Gp[i]
                 side = 1
             else:
