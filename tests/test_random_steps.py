@@ -27,10 +27,10 @@ DT = 1 / 60
 #: Steps per arm in the suite (--run-slow), fast path and reference.  The issue asks 10⁵ and
 #: 10⁴; on the CI's 2 shared cores the fast harness runs ≈ 800–3500 steps/s and the reference
 #: ≈ 100–300, so 10⁵ + 10⁴ per arm would cost ≈ 10 min: over the suite's budget (≈ 60 s for
-#: these tests).  The suite runs the counts below (≈ 50 s + 15 s for the four arms);
+#: these tests).  The suite runs the counts below (≈ 35 s + 25 s for the four arms);
 #: ``benchmarks/bench_random_steps.py`` runs 10⁶ fast and ``--reference --steps 10000``.
-FAST_STEPS = 12_000
-REFERENCE_STEPS = 400
+FAST_STEPS = 25_000
+REFERENCE_STEPS = 1_500
 
 
 @dataclass(frozen=True)
