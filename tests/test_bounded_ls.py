@@ -249,3 +249,27 @@ def test_parallel_rows_held_at_the_start_do_not_cycle() -> None:
         worst_kkt = max(worst_kkt, kkt_residual(M, d, G, lo, hi, sol))
     print(f"parallel rows: max |z − DAQP| {worst:.2e}, KKT {worst_kkt:.2e}")
     assert worst < 1e-8 and worst_kkt < 1e-10
+
+
+def test_the_pose_first_step_works_without_daqp(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With daqp not importable, a step that stalls at a position limit (joint 4 of the Panda
+    driven past it) runs the pose-first step on the bounded least squares: the joint is held
+    at its limit and reported, no error (before, it raised PrioritySolveError)."""
+    import sys
+
+    import selfmotion as sm
+
+    monkeypatch.setitem(sys.modules, "daqp", None)
+    robot = sm.models.panda()
+    ctrl = sm.Controller(robot)
+    theta = np.array([0.0, 0.2, 0.0, -0.0698 - 1e-4, 0.0, 1.5, 0.0])
+    toward = theta.copy()
+    toward[3] = -0.5
+    pose = robot.fk(theta) @ np.linalg.inv(robot.fk(toward)) @ robot.fk(theta)
+    command, state, info = ctrl.step(
+        ctrl.start(theta), sm.ArmGoal(pose=pose, p=[0.0]), theta, 1 / 60
+    )
+    print(info.status, info.null_task, info.limited_joints, info.detail)
+    assert state.pose_first and info.null_task == "p"
+    assert 3 in info.limited_joints
+    assert np.all(np.isfinite(command.values))
