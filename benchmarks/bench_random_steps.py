@@ -44,7 +44,11 @@ def main() -> None:
             start = time.perf_counter()
             broken = run_fast_random_steps(controller, robot, max(1, args.steps // 2), 2026)
             label = "fast"
-            fallback = f", {100 * broken.pop('reference') / broken['steps']:.2f} % on the reference"
+            fallback = (
+                f", {100 * broken.pop('reference') / broken['steps']:.2f} % on the reference, "
+                f"{100 * broken.pop('priority fallback') / broken['steps']:.2f} % for a "
+                "pose-first rule"
+            )
         elapsed = time.perf_counter() - start
         steps = broken.pop("steps")
         failed |= any(broken.values())

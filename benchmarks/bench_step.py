@@ -139,14 +139,16 @@ def pose_first_share(
 ) -> dict[str, float]:
     """Random reachable goals (FK of a configuration in the limits, p^G in [−1, 1]) from
     mid-range on an ideal arm (θ += θ̇ dt): the share of the steps the reference ran, the
-    share in the pose-first mode, the share of those the kernel handed to the reference (a
-    rule it does not port: the manipulability objective), and median µs of a kernel step, a
-    kernel pose-first step and a reference step."""
+    share in the pose-first mode, the shares of those the reference ran (any reason: outside
+    the kernel's domain, anchors passed) and the kernel handed over for a pose-first rule it
+    does not port (the manipulability objective), and median µs of a kernel step, a kernel
+    pose-first step and a reference step."""
     robot = ctrl.robot
     rng = np.random.default_rng(3)
     lim = robot.position_limits
     mid = np.where(np.isfinite(lim).all(axis=1), lim.mean(axis=1), 0.0)
     rows = []  # (on the reference, pose-first, seconds)
+    handed = 0
     for _ in range(goals):
         goal_theta = robot.random_configurations(1, rng)[0]
         goal = sm.ArmGoal(pose=robot.fk(goal_theta), p=rng.uniform(-1, 1, size=1))
@@ -159,6 +161,7 @@ def pose_first_share(
             elapsed = time.perf_counter() - start
             rows.append((ws.path == fast.PATH_REFERENCE, ws.pose_first, elapsed))
             theta = ws.command.copy() if ws.mode == "position" else theta + ws.command / 60
+        handed += ws.priority_fallbacks
     prio = [r for r in rows if r[1]]
 
     def median(ts: list[float]) -> float:
@@ -168,6 +171,7 @@ def pose_first_share(
         "reference": sum(r[0] for r in rows) / len(rows),
         "pose_first": len(prio) / len(rows),
         "pose_first_on_reference": sum(r[0] for r in prio) / max(1, len(prio)),
+        "priority_fallback": handed / max(1, len(prio)),
         "us_kernel": median([t for ref, _, t in rows if not ref]),
         "us_kernel_pose_first": median([t for ref, pf, t in rows if pf and not ref]),
         "us_reference": median([t for ref, _, t in rows if ref]),
@@ -424,8 +428,10 @@ def main() -> None:
     pf = pose_first_share(ctrl)
     print(
         f"  steps on the reference: {100 * pf['reference']:5.1f} %; pose-first steps "
-        f"{100 * pf['pose_first']:5.1f} % of all, of which the kernel handed "
-        f"{100 * pf['pose_first_on_reference']:5.1f} % to the reference (fallback)\n"
+        f"{100 * pf['pose_first']:5.1f} % of all, of which "
+        f"{100 * pf['pose_first_on_reference']:5.1f} % ran on the reference, "
+        f"{100 * pf['priority_fallback']:5.1f} % because the kernel "
+        "does not port a pose-first rule (PRIORITY: the manipulability escape)\n"
         f"  median µs: kernel step {pf['us_kernel']:8.2f}, kernel pose-first step "
         f"{pf['us_kernel_pose_first']:8.2f}, reference step {pf['us_reference']:8.2f}"
     )

@@ -149,7 +149,7 @@ def run_fast_random_steps(controller, robot: sm.Chain, count: int, seed: int) ->
     s_theta, s_b0, s_c = cs.slot(k.S_THETA), cs.slot(k.S_B0), cs.slot(k.S_C)
     s_anchor, s_rate = cs.slot(k.S_THETA_ANCHOR), cs.slot(k.S_RATE)
     i_mode = cs.index(k.O_MODE)
-    ws.reference_steps = 0
+    ws.reference_steps = ws.priority_fallbacks = 0
     step = controller.step_arrays
     state, out, command = ws.state, ws.out, ws.command
     while done < count:
@@ -186,6 +186,7 @@ def run_fast_random_steps(controller, robot: sm.Chain, count: int, seed: int) ->
         done += batch
     broken["steps"] = 2 * count
     broken["reference"] = ws.reference_steps
+    broken["priority fallback"] = ws.priority_fallbacks
     return broken
 
 

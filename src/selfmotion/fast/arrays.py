@@ -51,8 +51,10 @@ class StepArrays:
         self.chord_fraction = 1.0
         #: The state before the last kernel step (a PRIORITY step restarts from it).
         self.saved_state = np.zeros(lay.state_size)
-        #: Steps the reference ran (PATH_REFERENCE), for benchmarks/bench_step.py.
+        #: Steps the reference ran (PATH_REFERENCE), for benchmarks/bench_step.py; of them,
+        #: the pose-first steps the kernel handed over (a rule it does not port: PRIORITY).
         self.reference_steps = 0
+        self.priority_fallbacks = 0
         out, st, sl = self.out, self.state, compiled.slot
         self.command = out[sl(k.O_VALUES)]
         self.theta_dot = out[sl(k.O_THETA_DOT)]

@@ -302,6 +302,7 @@ class FastController:
                 return arrays.status_code
         if code == k.PRIORITY:
             np.copyto(arrays.state, arrays.saved_state)
+            arrays.priority_fallbacks += 1
         # OUTSIDE or PRIORITY: the reference step on the equivalent reference state.
         state = buffer_to_state(self.compiled, arrays.state, arrays.chain)
         command, new_state, info = self.reference.step(state, arrays.goal_object, theta, dt)
