@@ -61,7 +61,8 @@ import numpy as np
 from .._validate import FloatArray
 from ..kinematics import Chain
 from .options import ControllerOptions
-from .priority import STALL_SHARE, PrioritySolveError, _solve_qp, pose_weight
+from .bounded_ls import BoundedSolveError, bounded_lsq
+from .priority import STALL_SHARE, pose_weight
 from .progress import pose_error, pose_errors
 
 #: The stage runs after this many shares (``stall_steps`` // STALL_SHARE) without progress:
@@ -190,15 +191,18 @@ def solve_ik(
         K = W @ robot.task_jacobian(theta)
         if p_row is not None:
             K = np.vstack([K, p_row.C * (pos_tol / p_row.tolerance)])
-        H = K.T @ K
-        scale = float(np.trace(H)) / n or 1.0
+        scale = float(np.sum(K * K)) / n or 1.0
         lo = np.maximum(lower - theta, -IK_STEP)
         hi = np.minimum(upper - theta, IK_STEP)
+        start = np.minimum(np.maximum(0.0, lo), hi)
+        d = np.concatenate([r, np.zeros(n)])
         improved = False
         for _ in range(8):
+            # argmin_{lo ≤ Δθ ≤ hi} ‖K Δθ − r‖² + λ² s ‖Δθ‖² (bounded_ls: exact active set).
+            M = np.vstack([K, math.sqrt(lam2 * scale) * np.eye(n)])
             try:
-                step = _solve_qp(H + lam2 * scale * np.eye(n), -(K.T @ r), np.zeros((0, n)), lo, hi)
-            except PrioritySolveError:
+                step = bounded_lsq(M, d, np.eye(n), lo, hi, start).z
+            except BoundedSolveError:
                 break
             trial = np.clip(theta + step, lower, upper)
             r2, err2, W2 = evaluate(trial)

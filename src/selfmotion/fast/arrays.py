@@ -14,7 +14,7 @@ from ..control.progress import p_deviation, yield_status
 from ..control.recovery import Recovery
 from ..coordinates import AnchorChain
 from ..errors import InvalidGoalError
-from .convert import MODE_NAMES, STATUS_NAMES, CompiledStep, buffer_to_state
+from .convert import MODE_NAMES, STATUS_NAMES, CompiledStep, buffer_to_state, priority_facts
 
 
 class StepArrays:
@@ -43,6 +43,8 @@ class StepArrays:
         n, m, k0 = lay.n, lay.m, lay.k0
         self._goal_object: ArmGoal | None = None
         self.reference_detail: str | None = None
+        #: (null_task, p_yield, p_deviation) of a step the reference ran (None: from codes).
+        self.reference_priority: tuple[str, str, float] | None = None
         #: The anchors passed (beside the buffer, not in it: while the chain holds any, the
         #: reference steps; :mod:`selfmotion.coordinates`, "The anchor chain").
         self.chain = AnchorChain()
@@ -50,16 +52,15 @@ class StepArrays:
         self.goal_moving = False
         #: The share of the last position step kept (the reference's ``chord_fraction``).
         self.chord_fraction = 1.0
-        #: The pose-first step runs toward this goal (``ControllerState.pose_first``, with its
-        #: ``escape_steps``): the reference steps.
-        self.pose_first = False
-        self.escape_steps = 0
-        #: Its recovery (``ControllerState.recovery``, control/recovery.py).
+        #: The recovery under way (``ControllerState.recovery``, control/recovery.py); the
+        #: pose-first mode and its escape steps sit in the state buffer (``pose_first``).
         self.recovery: Recovery | None = None
         #: The state before the last kernel step (a PRIORITY step restarts from it).
         self.saved_state = np.zeros(lay.state_size)
-        #: Steps the reference ran (PATH_REFERENCE), for benchmarks/bench_step.py.
+        #: Steps the reference ran (PATH_REFERENCE), for benchmarks/bench_step.py; of them,
+        #: the pose-first steps the kernel handed over (a rule it does not port: PRIORITY).
         self.reference_steps = 0
+        self.priority_fallbacks = 0
         out, st, sl = self.out, self.state, compiled.slot
         self.command = out[sl(k.O_VALUES)]
         self.theta_dot = out[sl(k.O_THETA_DOT)]
@@ -94,6 +95,8 @@ class StepArrays:
         self._i_anchors = idx(k.S_ANCHORS)
         self._i_steps = idx(k.S_STEPS)
         self._i_active = idx(k.G_ACTIVE)
+        self._i_pose_first = idx(k.S_POSE_FIRST)
+        self._i_escape = idx(k.S_ESCAPE)
         self._goal_T = self.goal[sl(k.G_T)]
         self._goal_p = self.goal[sl(k.G_P)]
 
@@ -237,14 +240,23 @@ class StepArrays:
         """The joints (0-based) stopped at a position limit in the last step."""
         return tuple(int(i) for i in np.flatnonzero(self._limited))
 
+    @property
+    def pose_first(self) -> bool:
+        """The pose-first step runs toward this goal (``ControllerState.pose_first``)."""
+        return bool(self.state[self._i_pose_first] != 0.0)
+
+    @property
+    def escape_steps(self) -> int:
+        """Its steps toward this goal whose null space served an objective
+        (``ControllerState.escape_steps``)."""
+        return int(self.state[self._i_escape])
+
     # ------------------------------------------------------------------ conversions
     def to_state(self) -> ControllerState:
         """The reference ``ControllerState`` of this workspace (for ``Controller.step``)."""
         state = buffer_to_state(self.compiled, self.state, self.chain)
-        if self.pose_first:
-            return replace(
-                state, pose_first=True, escape_steps=self.escape_steps, recovery=self.recovery
-            )
+        if self.recovery is not None:
+            return replace(state, recovery=self.recovery)
         return state
 
     def step_info(self) -> StepInfo:
@@ -252,6 +264,7 @@ class StepArrays:
         state = self.to_state()
         tracker = state.tracker
         status = self.status
+        _, null_task, p_yield = priority_facts(self.compiled, self.out)
         if status == "idle":
             detail = "no goal"
         elif self.reference_detail is not None:
@@ -266,7 +279,12 @@ class StepArrays:
                 self.compiled.options,
             )
             if status == "p_yielded":
-                _, detail = yield_status("unreachable", detail, 0.0, self.p_error, "")
+                _, detail = yield_status("unreachable", detail, 0.0, self.p_error, p_yield)
+        dev = p_deviation(status, self.p_error, None)
+        if p_yield and self.p_error.size:
+            dev = float(np.max(np.abs(self.p_error)))
+        if self.reference_priority is not None:
+            null_task, p_yield, dev = self.reference_priority
         return StepInfo(
             x=self.x.copy(),
             p=self.p.copy(),
@@ -287,7 +305,7 @@ class StepArrays:
             scale=self.scale,
             mode=self.mode,
             status=status,
-            p_deviation=p_deviation(status, self.p_error, None),
+            p_deviation=dev,
             detail=detail,
             limited_joints=self.limited_joints,
             step_fraction=self.step_fraction,
@@ -297,6 +315,9 @@ class StepArrays:
             anchor_depth=self.chain.depth,
             branch_kept=self.chain.kept,
             branch_detail=self.chain.reason,
+            null_task=null_task,
+            p_yield=p_yield,
+            recovery=self.recovery.detail if self.recovery is not None else "",
         )
 
 

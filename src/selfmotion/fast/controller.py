@@ -153,13 +153,13 @@ class FastController:
         check_state(state, self.robot, self.options)
         if (
             state.tracker.chain.passed
-            or state.pose_first
+            or state.recovery is not None
             or (isinstance(goal, ArmGoal) and (goal.moving or self._predicts))
         ):
-            # Anchors below the active one (the reference unwinds them, coordinates.py), the
-            # pose-first mode (priority.py), a goal with feed-forward (the reference's
-            # tracking law) or a law evaluated at the predicted θ̂ (prediction_s > 0): the
-            # reference steps.
+            # Anchors below the active one (the reference unwinds them, coordinates.py), a
+            # recovery under way or done toward this goal (control/recovery.py), a goal with
+            # feed-forward (the reference's tracking law) or a law evaluated at the predicted
+            # θ̂ (prediction_s > 0): the reference steps.
             return ref.step(state, goal, theta, dt)
         # The reference's joint check (the same errors, the same accepted values).
         th = np.ascontiguousarray(self.robot.check_joints(theta))
@@ -220,8 +220,6 @@ class FastController:
         ws = StepArrays(self.compiled)
         state_to_buffer(self.compiled, state, ws.state)
         ws.chain = state.tracker.chain
-        ws.pose_first = state.pose_first
-        ws.escape_steps = state.escape_steps
         ws.recovery = state.recovery
         return ws
 
@@ -233,8 +231,8 @@ class FastController:
         """
         if (
             arrays.chain.passed
+            or arrays.recovery is not None
             or arrays.goal_moving
-            or arrays.pose_first
             or (self._predicts and arrays.goal_active)
             or self._jumped(arrays, theta, dt)
         ):
@@ -252,6 +250,7 @@ class FastController:
             code = self._kernel(self._model, arrays.buffer, theta, hold if dt < hold else dt)
         if code < 10:
             arrays.reference_detail = None
+            arrays.reference_priority = None
             self._note_damping(arrays)
             arrays.chord_fraction = self._chord(arrays.buffer, theta)
             return code
@@ -296,6 +295,7 @@ class FastController:
     def _complete(self, arrays: StepArrays, code: int, theta: Any, dt: Any) -> int:
         k = self.compiled.kernels
         arrays.reference_detail = None
+        arrays.reference_priority = None
         if code == k.BAD_THETA or code == k.BAD_DT:
             self._coerce(theta, dt)
             raise InvalidInputError(f"theta: expected a finite ({self.robot.n},) vector")
@@ -307,22 +307,19 @@ class FastController:
                 return arrays.status_code
         if code == k.PRIORITY:
             np.copyto(arrays.state, arrays.saved_state)
+            arrays.priority_fallbacks += 1
         # OUTSIDE or PRIORITY: the reference step on the equivalent reference state.
-        state = replace(
-            buffer_to_state(self.compiled, arrays.state, arrays.chain),
-            pose_first=arrays.pose_first,
-            escape_steps=arrays.escape_steps,
-            recovery=arrays.recovery,
-        )
+        state = buffer_to_state(self.compiled, arrays.state, arrays.chain)
+        if arrays.recovery is not None:
+            state = replace(state, recovery=arrays.recovery)
         command, new_state, info = self.reference.step(state, arrays.goal_object, theta, dt)
         state_to_buffer(self.compiled, new_state, arrays.state)
         arrays.chain = new_state.tracker.chain
-        arrays.pose_first = new_state.pose_first
-        arrays.escape_steps = new_state.escape_steps
         arrays.recovery = new_state.recovery
         arrays.reference_steps += 1
         reference_to_out(self.compiled, command, new_state, info, arrays.out)
         arrays.reference_detail = info.detail
+        arrays.reference_priority = (info.null_task, info.p_yield, info.p_deviation)
         arrays.chord_fraction = info.chord_fraction
         return STATUS_NAMES.index(info.status)
 

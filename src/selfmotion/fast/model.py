@@ -2,9 +2,10 @@
 options packed for the kernels (:func:`build_model`), with the switch threshold they share.
 
 Everything comes through published names: ``Chain.packed()`` (the A-matrix data, Eq. 54),
-``JointBounds`` (the limits the reference's commands stay within), ``MAX_HALVINGS`` (the
-reference's line search), ``null_bound.MIN_STEP`` (the null bound's least step) and
-``lie.SMALL_ANGLE`` / ``lie.NEAR_PI`` (the logarithm's branches).
+``JointBounds`` (the limits the reference's commands stay within), ``JointRangeObjective``
+(the pose-first step's joint-range objective), ``MAX_HALVINGS`` (the reference's line search),
+``null_bound.MIN_STEP`` (the null bound's least step) and ``lie.SMALL_ANGLE`` /
+``lie.NEAR_PI`` (the logarithm's branches).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from ..control import ControllerOptions
 from ..control.descent import MAX_HALVINGS
 from ..control.limits import JointBounds
 from ..control.null_bound import MIN_STEP as NULL_MIN_STEP
+from ..control.objectives import JointRangeObjective
 from ..kinematics import Chain
 from ..lie import NEAR_PI, SMALL_ANGLE
 
@@ -65,6 +67,7 @@ def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[Float
         model[index] = value
     chain = robot.packed()
     bounds = JointBounds.of(robot, options.limit_margin)
+    joint_range = JointRangeObjective.from_limits(robot)
     arrays: dict[int, Any] = {
         k.H_ORIGINS: chain.origins,
         k.H_TOOL: chain.tool,
@@ -76,6 +79,11 @@ def build_model(robot: Chain, options: ControllerOptions, k: Any) -> tuple[Float
         k.H_UPPER: bounds.upper,
         k.H_AXIS_KIND: [axis_kind(axis) for axis in chain.axes],
         k.H_ACCEL: bounds.acceleration,
+        k.H_HOLD: options.command_hold_s,
+        k.H_JR_CENTRE: joint_range.centre,
+        k.H_JR_HALF: joint_range.half_range,
+        k.H_ZONE_LO: robot.position_limits[:, 0],
+        k.H_ZONE_HI: robot.position_limits[:, 1],
     }
     for key, values in arrays.items():
         offset, size = layout.slots[key]
