@@ -22,7 +22,12 @@ pytest.importorskip("numba", reason="the fast path needs numba (the 'fast' extra
 
 import selfmotion as sm
 from selfmotion.control.codes import ModeCode
-from selfmotion.control.descent import MAX_HALVINGS, descent_fraction, merit
+from selfmotion.control.descent import (
+    MAX_HALVINGS,
+    descent_fraction,
+    merit,
+    pose_first_fractions,
+)
 from selfmotion.control.finish import idle_step, joint_command, step_status
 from selfmotion.control.law import control_law, resolved_rate_matrix
 from selfmotion.control.limits import JointBounds, limit_acceleration, resolve_with_limits
@@ -466,6 +471,69 @@ def test_descent_fraction_equals_the_line_search(options_name: str) -> None:
     assert 2.0**-MAX_HALVINGS <= min(f for f in fractions if f > 0.0)
 
 
+@pytest.mark.parametrize("options_name", ["default", "whitney"])
+def test_pose_first_fractions_equals_the_line_search(options_name: str) -> None:
+    """_pose_first_fractions gives pose_first_fractions's (f, g): the null share cut first
+    (g = 1, g = 2⁻ʲ), else g = 0 and f the descent fraction of θ̇₁ h alone (f = 2⁻ʲ or 0),
+    and writes θ̇₁ + g (θ̇ − θ̇₁) (1e-10), on pose steps and null shares from small to far
+    too long, near the pose (the POSE_BALL) and far from it."""
+    robot = ROBOTS["rrc_k1207"]
+    options = OPTIONS[options_name]
+    cs = compiled(robot, options)
+    k = K
+    rng = np.random.default_rng(17)
+    kinds: dict[str, int] = {}
+    for state, _, goal in random_states(robot, options, 120, 18):
+        tracker = state.tracker
+        theta = tracker.theta
+        if rng.random() < 0.4:
+            # A goal within a few tolerances (the pose ball decides).
+            T_goal = tracker.T @ exp_se3(rng.normal(scale=2e-4, size=6))
+            goal = sm.ArmGoal(pose=T_goal, p=goal.p)
+        T_goal = goal.target_pose(robot)
+        Q = robot.task.error(T_goal, tracker.T)
+        dp = goal.p - tracker.p
+        J = tracker.J
+        pose_rate = np.linalg.lstsq(J, Q, rcond=None)[0] * float(rng.choice([0.5, 1.0, 40.0]))
+        null_rate = tracker.null.V @ rng.normal(size=tracker.null.V.shape[1])
+        null_rate = null_rate * 10.0 ** rng.uniform(-3, 1)
+        rate = pose_rate + null_rate
+        horizon = float(rng.choice([0.072, 1.0]))
+        buffer = np.zeros(cs.layout.buffer_size)
+        st, gl, out = cs.parts(buffer)
+        state_to_buffer(cs, state, st)
+        gl[cs.slot(k.G_T)] = T_goal.ravel()
+        gl[cs.slot(k.G_P)] = goal.p
+        out[cs.slot(k.O_Q)] = Q
+        out[cs.slot(k.O_DP)] = dp
+        out[cs.slot(k.O_THETA_DOT)] = rate
+        out[cs.slot(k.O_POSE_RATE)] = pose_rate
+        out[cs.index(k.O_HORIZON)] = horizon
+        out[cs.slot(k.O_T)] = tracker.T.ravel()
+        f = K._pose_first_fractions(cs.model, st, gl, theta.copy(), out)
+        null = rate - pose_rate
+        f_ref, g_ref = pose_first_fractions(
+            theta, pose_rate * horizon, null * horizon, T_goal, goal.p, tracker, Q, dp, options
+        )
+        assert f == f_ref
+        assert_close(out[cs.slot(k.O_THETA_DOT)], pose_rate + g_ref * null, "θ̇₁ + g (θ̇ − θ̇₁)")
+        kind = (
+            "g = 1"
+            if g_ref == 1.0
+            else "g = 2^-j"
+            if g_ref > 0.0
+            else "g = 0, f = 1"
+            if f_ref == 1.0
+            else "g = 0, f = 2^-j"
+            if f_ref > 0.0
+            else "g = 0, f = 0"
+        )
+        kinds[kind] = kinds.get(kind, 0) + 1
+    print(options_name, kinds)
+    assert {"g = 1", "g = 2^-j"} <= set(kinds)
+    assert any(key.startswith("g = 0") for key in kinds)
+
+
 def test_command_equals_joint_command() -> None:
     """_command gives joint_command's command: a stop once unreachable, θ + θ̇ h clipped to
     the bounds in position mode, θ̇ in velocity mode — and the reported θ̇ and fraction."""
@@ -557,7 +625,8 @@ def test_acceleration_equals_limit_acceleration() -> None:
 # ------------------------------------------------------------------------------ priority
 def test_priority_constants_are_the_kernels_literals() -> None:
     """The kernel's priority section copies control.priority's, control.bounded_ls's,
-    control.descent's POSE_BALL and control.recovery's STUCK_SHARE as literals (numba caches compiled code by value)."""
+    control.descent's POSE_BALL and control.recovery's STUCK_SHARE as literals (numba caches
+    compiled code by value)."""
     from selfmotion.control import bounded_ls, descent, priority, recovery
 
     pairs = {
