@@ -112,3 +112,52 @@ def test_pose_first_loops_equal_the_reference_on_every_arm(arm: str) -> None:
     seen = run_pose_first_loops(arm, 3, 100, 7)
     print(arm, dict(seen))
     assert seen["priority steps in the kernel"] > 0
+
+
+def test_recovery_steps_are_the_reference_s_and_equal_it() -> None:
+    """K-1207 goal 1 of test_priority's goals from mid-range (the pose-first step stuck on a
+    limit, the goal on another IK branch): the kernel hands over the step where the recovery
+    could start and every step while one is recorded (control/recovery.py), runs the other
+    pose-first steps itself (with pose_first_fractions' line search), and both fast APIs
+    equal Controller.step to 1e-10 on steps 580–699 (the recovery starts at 609; the steps
+    before are the reference's alone, to keep the test short)."""
+    from test_priority import _goals, _mid_range
+
+    robot = sm.models.rrc_k1207()
+    ref = sm.Controller(robot, OPTIONS)
+    fst = fast.FastController(robot, OPTIONS)
+    T, p = _goals(robot, 2)[1]
+    goal = sm.ArmGoal(pose=T, p=p)
+    theta = _mid_range(robot)
+    state = ref.start(theta)
+    seen: Counter[str] = Counter()
+    dt = 1 / 60
+    for step in range(700):
+        expected = ref.step(state, goal, theta, dt)
+        if step < 580:
+            command, state, info = expected
+            theta = theta + command.values * dt if command.mode == "velocity" else command.values
+            continue
+        got = fst.step(state, goal, theta, dt)
+        assert_step_equal(got, expected, (ref, goal, theta, dt))
+        ws = fst.arrays_from_state(state)
+        ws.set_goal(goal)
+        fst.step_arrays(ws, theta, dt)
+        info = expected[2]
+        assert ws.status == info.status
+        if ws.step_fraction == info.step_fraction:
+            assert_close(ws.command, expected[0].values, "command")
+        assert ws.step_info().recovery == info.recovery
+        on_kernel = ws.reference_steps == 0
+        seen["steps"] += 1
+        seen["recovery steps"] += bool(info.recovery)
+        seen["recovery steps on the kernel"] += bool(info.recovery) and on_kernel
+        seen["pose-first steps on the kernel"] += bool(info.null_task) and on_kernel
+        command, state, _ = expected
+        if command.mode == "velocity":
+            theta = theta + command.values * dt
+        elif command.mode == "position":
+            theta = command.values.copy()
+    print(dict(seen), info.status)
+    assert seen["recovery steps"] > 0 and seen["recovery steps on the kernel"] == 0
+    assert seen["pose-first steps on the kernel"] > 0

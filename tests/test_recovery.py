@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pytest
 
 import selfmotion as sm
 from selfmotion.control.recovery import (
@@ -21,8 +20,6 @@ from selfmotion.control.recovery import (
     should_recover,
     solve_ik,
 )
-
-pytest.importorskip("daqp", reason="the IK search solves bounded least squares with DAQP")
 
 
 def _limits(robot: sm.Chain) -> tuple[np.ndarray, np.ndarray]:

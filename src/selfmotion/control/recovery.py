@@ -60,8 +60,8 @@ import numpy as np
 
 from .._validate import FloatArray
 from ..kinematics import Chain
-from .options import ControllerOptions
 from .bounded_ls import BoundedSolveError, bounded_lsq
+from .options import ControllerOptions
 from .priority import STALL_SHARE, pose_weight
 from .progress import pose_error, pose_errors
 

@@ -1293,10 +1293,10 @@ def _pose_first_rates(
     T: FloatArray,
 ) -> tuple[FloatArray, int, int, FloatArray, FloatArray, bool, FloatArray]:
     """``control.priority.pose_first_rates``: (θ̇, null-task code, p-yield code, the joints the
-    yield names, the bound joints, ok, θ̇₁ level 1's rate — ``PriorityStep.pose_rate``).  ok false: the reference runs the step — where the
-    null space would climb the manipulability (``_p_lowers`` and that objective are not
-    ported: their central differences of J agree between the paths only to ~1e-9) or where the
-    reference raises."""
+    yield names, the bound joints, ok, θ̇₁ level 1's rate — ``PriorityStep.pose_rate``).  ok
+    false: the reference runs the step — where the null space would climb the manipulability
+    (``_p_lowers`` and that objective are not ported: their central differences of J agree
+    between the paths only to ~1e-9) or where the reference raises."""
     m, n = J.shape
     _, s, Vt = np.linalg.svd(J, full_matrices=False)
     r = m
@@ -1528,7 +1528,8 @@ def _pose_first_fractions(
         g *= 0.5
     for i in range(n):
         out[o_td + i] = out[o_pr + i] + 0.0 * null_rate[i]
-    return _descent_fraction(model, state, goal, theta, out, False)
+    f: float = _descent_fraction(model, state, goal, theta, out, False)
+    return f
 
 
 @njit(**_JIT)
