@@ -176,6 +176,7 @@ class PCycle:
     statuses: tuple[str, str]
     min_ratio: float  # the least σ_min / σ_max of J over the cycle
     unwind_ratio: float  # the largest |Δp| / |Δθ| on a step that unwound (and did not push)
+    recovered: bool = False  # the recovery stage (control/recovery.py) moved the arm
 
     @property
     def error(self) -> float:
@@ -203,6 +204,7 @@ def p_cycle(
     state = controller.start(theta0)
     theta = theta0.copy()
     unwinds, unwind_ratio, min_ratio = 0, 0.0, math.inf
+    recovered = False
     statuses = []
     for p_goal in (p_top, 0.0):
         goal = sm.ArmGoal(pose=pose, p=[p_goal])
@@ -211,6 +213,7 @@ def p_cycle(
             depth, anchors = state.tracker.chain.depth, state.tracker.anchors
             p_before, theta_before = state.p.copy(), state.theta.copy()
             command, state, info = controller.step(state, goal, theta, DT)
+            recovered |= bool(info.recovery)
             sv = state.tracker.null.singular_values
             min_ratio = min(min_ratio, float(sv[-1] / sv[0]))
             if info.anchor_depth < depth and info.anchors == anchors:  # unwound, no new anchor
@@ -237,6 +240,7 @@ def p_cycle(
         statuses=(statuses[0], statuses[1]),
         min_ratio=min_ratio,
         unwind_ratio=unwind_ratio,
+        recovered=recovered,
     )
 
 
@@ -294,9 +298,12 @@ def fast_controller(arm: str, limits: str) -> FastController:
 def check_random_p_cycles(arm: str, cycles: list[PCycle]) -> None:
     """Every well-conditioned cycle (J undamped at every step) returns to θ₀ within 1e-6 rad
     with its chain unwound, p continuous at every unwind (|Δp| ≤ |Δθ|) and the branch reported
-    kept; a cycle that ends elsewhere passed the damped band of J and reports branch_kept =
-    False — none ends elsewhere silently.  The numbers of each kind are printed."""
-    good = [c for c in cycles if c.well_conditioned]
+    kept; a cycle that ends elsewhere passed the damped band of J, or its pose-first step got
+    stuck and the recovery stage moved the arm to another IK solution on purpose
+    (control/recovery.py), and reports branch_kept = False — none ends elsewhere silently.
+    The numbers of each kind are printed."""
+    moved = [c for c in cycles if c.recovered]
+    good = [c for c in cycles if c.well_conditioned and not c.recovered]
     off = [c for c in cycles if c.error >= CHAIN_RETURN_TOL]
     print(
         f"{arm}: {len(cycles)} cycles p 0 → 2 → 0, {sum(c.anchors > 0 for c in cycles)} "
@@ -307,14 +314,15 @@ def check_random_p_cycles(arm: str, cycles: list[PCycle]) -> None:
         f"off θ₀ overall {len(off)}, flagged branch_kept = False "
         f"{sum(not c.branch_kept for c in off)}, "
         f"ending unreachable {sum('unreachable' in c.statuses for c in off)}; "
-        f"max |Δp|/|Δθ| at an unwind {max((c.unwind_ratio for c in good), default=0.0):.3f}"
+        f"max |Δp|/|Δθ| at an unwind {max((c.unwind_ratio for c in good), default=0.0):.3f}; "
+        f"moved by the recovery stage {len(moved)}"
     )
     for c in good:
         assert c.error < CHAIN_RETURN_TOL, (arm, c)
         assert c.depth_end == 0 and c.branch_kept
         assert c.unwind_ratio <= 1.0 + 1e-12
     for c in off:
-        assert not c.well_conditioned and not c.branch_kept, (arm, c)
+        assert (c.recovered or not c.well_conditioned) and not c.branch_kept, (arm, c)
 
 
 @pytest.mark.parametrize("limits", LIMITS)

@@ -510,12 +510,12 @@ def test_pose_first_fractions_equals_the_line_search(options_name: str) -> None:
         out[cs.slot(k.O_POSE_RATE)] = pose_rate
         out[cs.index(k.O_HORIZON)] = horizon
         out[cs.slot(k.O_T)] = tracker.T.ravel()
-        f = K._pose_first_fractions(cs.model, st, gl, theta.copy(), out)
+        f, g = K._pose_first_fractions(cs.model, st, gl, theta.copy(), out)
         null = rate - pose_rate
         f_ref, g_ref = pose_first_fractions(
             theta, pose_rate * horizon, null * horizon, T_goal, goal.p, tracker, Q, dp, options
         )
-        assert f == f_ref
+        assert (f, g) == (f_ref, g_ref)
         assert_close(out[cs.slot(k.O_THETA_DOT)], pose_rate + g_ref * null, "θ̇₁ + g (θ̇ − θ̇₁)")
         kind = (
             "g = 1"

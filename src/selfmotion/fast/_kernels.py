@@ -1484,11 +1484,17 @@ def _may_recover(model: FloatArray, out: FloatArray, stale: float) -> bool:
 @njit(**_JIT)
 def _pose_first_fractions(
     model: FloatArray, state: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
-) -> float:
+) -> tuple[float, float]:
     """``control.descent.pose_first_fractions`` on the pose-first step (θ̇ in O_THETA_DOT,
     θ̇₁ in O_POSE_RATE): g the largest 2⁻ʲ (j ≤ MAX_HALVINGS) for which θ + θ̇₁ h + g (θ̇ − θ̇₁) h
     keeps the pose merit Φ_x ≤ max(Φ_x0, POSE_BALL) (1 + rtol), and f = 1; else g = 0 and f
-    the descent fraction of θ̇₁ h alone.  Writes θ̇₁ + g (θ̇ − θ̇₁) into O_THETA_DOT, returns f."""
+    the descent fraction of θ̇₁ h alone.  Writes θ̇₁ + g (θ̇ − θ̇₁) into O_THETA_DOT, returns
+    (f, g).
+
+    Where g < 1 the command depends on θ̇₁ itself, not only on θ̇: θ̇₁'s part in the null space
+    of J is fixed by level 1's tiny regularisation μ alone, so the two paths' θ̇₁ agree only to
+    ~1e-9 where J is damped (level 2 absorbs that part: θ̇ agrees to 1e-15).  ``_finish``
+    therefore runs only g = 1 steps in the kernel and hands the others to the reference."""
     n = int(model[H_N])
     m = int(model[H_M])
     k0 = int(model[H_K0])
@@ -1524,12 +1530,12 @@ def _pose_first_fractions(
         if _merit(model, trans1, rot1, dp, k0, False) <= bound:
             for i in range(n):
                 out[o_td + i] = out[o_pr + i] + g * null_rate[i]
-            return 1.0
+            return 1.0, g
         g *= 0.5
     for i in range(n):
         out[o_td + i] = out[o_pr + i] + 0.0 * null_rate[i]
     f: float = _descent_fraction(model, state, goal, theta, out, False)
-    return f
+    return f, 0.0
 
 
 @njit(**_JIT)
@@ -1584,7 +1590,11 @@ def _finish(
                 state[int(model[S_ESCAPE])] += 1.0
             status = _yield_status(model, out, int(_status(model, state, out)))
             out[int(model[O_STATUS])] = status
-            fraction = _pose_first_fractions(model, state, goal, theta, out)
+            fraction, share = _pose_first_fractions(model, state, goal, theta, out)
+            if share < 1.0:
+                # The null share cut: the command follows θ̇₁, whose null-space part the paths
+                # agree on only to ~1e-9 (_pose_first_fractions) — the reference runs the step.
+                return PRIORITY
     o_td = int(model[O_THETA_DOT])
     for i in range(int(model[H_N])):
         out[o_td + i] *= fraction
