@@ -107,7 +107,7 @@ recovery    :func:`~.recovery.should_recover`,              where the pose-first
             :func:`~.recovery.find_target`,                 short of the pose: an IK solution
             :func:`~.recovery.move_rate`                    of the goal and a joint-space move
                                                             there (reference only: the kernel
-                                                            hands pose-first steps over)
+                                                            hands these steps over)
 accel.      :func:`~.limits.limit_acceleration`             |θ̇ − θ̇_prev| ≤ a dt (velocity mode)
 command     :func:`~.finish.joint_command`                  the joint command (position steps
                                                             bounded by their chord)

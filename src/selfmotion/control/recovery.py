@@ -47,8 +47,10 @@ pose-first step resumes with a fresh progress record.  Every step of the move re
 ``StepInfo.recovery`` (what and why) and status ``moving``; the branch is reported lost (the
 arm changes IK branch on purpose).
 
-The fast kernel has no such stage: it runs only outside the pose-first mode, where the
-reference steps (``FastController`` hands every pose-first step to it).
+The fast kernel has no such stage: it hands the step to the reference where this stage could
+start (``_may_recover``: the pose not reached, no progress for the trigger count) and
+``FastController`` every step with a recovery recorded (``ControllerState.recovery``,
+``StepArrays.recovery``).
 """
 
 from __future__ import annotations

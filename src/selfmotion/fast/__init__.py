@@ -47,6 +47,12 @@ priority    ``bounded_ls.pose_level``, ``null_level``,         ``_pose_level``,
             ``bounded_lsq``                                    ``_null_level``,
                                                                ``_bounded_lsq``
 status      ``progress.yield_status`` (p yields)               ``_yield_status``
+descent     ``descent.pose_first_fractions`` (the null         ``_pose_first_fractions``; where
+            share cut first)                                   it cuts the null share (g < 1):
+                                                               the reference
+recovery    ``recovery.should_recover`` (the trigger)          ``_may_recover``: the reference;
+                                                               a recorded recovery: Python
+                                                               runs the reference
 accel.      ``limits.limit_acceleration``                      ``_acceleration``
 command     ``finish.joint_command``                           ``_command``; a position step
             (``finish.position_target``: the chord rule)       the chord rule cuts: Python
