@@ -350,16 +350,18 @@ def test_damped_band_step_uses_the_svd_and_equals_the_reference() -> None:
 
 
 def test_binding_joint_limit_is_resolved_by_the_reference_code() -> None:
-    """A step that would carry joint 4 past its limit runs the kernel's own pose-first stage
-    (its bounded solve; the reference's limit re-solve, whose θ̇ that stage replaces, is
-    skipped) and equals the reference: the joint is reported and stopped."""
+    """A step that would carry joint 4 past its limit goes to the pose-first stage (the
+    reference's limit re-solve, whose θ̇ that stage replaces, is skipped) and equals the
+    reference: the joint is reported and stopped.  With joint 4 held at its limit next to the
+    straight elbow the other joints' columns of W J are singular (level 1's θ̇₁ is then fixed
+    by μ alone, ~1e-9 between the paths): the kernel hands that step over (PRIORITY)."""
     robot = ROBOTS["panda"]
     theta = np.array([0.0, 0.2, 0.0, -0.0698 - 1e-4, 0.0, 1.5, 0.0])
     toward = theta.copy()
     toward[3] = -0.5
     pose = robot.fk(theta) @ np.linalg.inv(robot.fk(toward)) @ robot.fk(theta)
     expected, _, ws = step_both("panda", theta, sm.ArmGoal(pose=pose, p=[0.0]))
-    assert ws.path != fast.PATH_REFERENCE
+    assert ws.priority_fallbacks == 1
     assert expected[2].null_task != "" and ws.step_info().null_task == expected[2].null_task
     assert 3 in expected[2].limited_joints
     assert ws.limited_joints == expected[2].limited_joints

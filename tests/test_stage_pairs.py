@@ -753,9 +753,17 @@ def test_pose_first_rates_equals_the_reference(options_name: str) -> None:
             p_rate, lo, hi, pose_err, scale, escape, tracker.T.ravel().copy(),
         )  # fmt: skip
         falls_back = damped and (not controlled or (pose_err > 1.0 and escape))
-        assert ok == (not falls_back)
+        WJ = weight @ tracker.J if weight is not None else tracker.J
+        held = K._bound_joints(rate1, lo, hi) != 0.0
+        free = np.linalg.svd(WJ[:, ~held], compute_uv=False) if (~held).any() else np.zeros(1)
+        rank = min(WJ.shape[0], int((~held).sum()))
+        ill = bool(held.any()) and (
+            rank == 0 or free.size < rank or free[rank - 1] < K._FREE_RATIO * np.linalg.norm(WJ, 2)
+        )
+        assert ok == (not (falls_back or ill))
         if not ok:
-            seen["reference (manipulability)"] = seen.get("reference (manipulability)", 0) + 1
+            key = "reference (manipulability)" if falls_back else "reference (free columns)"
+            seen[key] = seen.get(key, 0) + 1
             continue
         assert_close(rate, ref.theta_dot, "θ̇")
         assert_close(rate1, ref.pose_rate, "θ̇₁")

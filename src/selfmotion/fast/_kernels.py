@@ -1023,6 +1023,8 @@ _STEP_RTOL = 1e-12
 # control.descent.POSE_BALL and control.recovery.STUCK_SHARE (the same test).
 _POSE_BALL = 0.5
 _STUCK_SHARE = 2
+# The hand-over of _free_columns_ill_conditioned (the kernel's own: no reference constant).
+_FREE_RATIO = 1e-2
 #: O_NULL_TASK: no priority stage in this step; the stage ran with "" (no null space), "p",
 #: "joint_range" (the kernel hands "manipulability" steps to the reference).
 NULL_NONE, NULL_EMPTY, NULL_P, NULL_JOINT_RANGE = -1, 0, 1, 2
@@ -1277,6 +1279,38 @@ def _bound_joints(rate: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArra
 
 
 @njit(**_JIT)
+def _free_columns_ill_conditioned(
+    WJ: FloatArray, rate1: FloatArray, lo: FloatArray, hi: FloatArray
+) -> bool:
+    """True where level 1 holds joints at a bound and the free joints' columns of W J have
+    σ_min < _FREE_RATIO σ_max(W J): θ̇₁ is then fixed in those directions by the tiny
+    regularisation μ alone, and the two paths' θ̇₁ (and level 2 over it) agree only to ~1e-9
+    — the reference runs the step (a hand-over, no rule of the reference)."""
+    m, n = WJ.shape
+    held = _bound_joints(rate1, lo, hi)
+    count = 0
+    for i in range(n):
+        if held[i] == 0.0:
+            count += 1
+    if count == n:
+        return False
+    if count == 0:
+        return True
+    WF = np.empty((m, count))
+    c = 0
+    for i in range(n):
+        if held[i] == 0.0:
+            WF[:, c] = WJ[:, i]
+            c += 1
+    _, s_full, _ = np.linalg.svd(np.ascontiguousarray(WJ), full_matrices=False)
+    _, s_free, _ = np.linalg.svd(WF, full_matrices=False)
+    rank = min(m, count)
+    smallest = s_free[rank - 1] if s_free.size >= rank else 0.0
+    ill: bool = smallest < _FREE_RATIO * s_full[0]
+    return ill
+
+
+@njit(**_JIT)
 def _pose_first_rates(
     model: FloatArray,
     theta: FloatArray,
@@ -1323,7 +1357,7 @@ def _pose_first_rates(
         Wv = task_rate.copy()
     rate1, ok = _pose_level(WJ, Wv, Vr, lam2, mu, lo, hi)
     none = np.zeros(n)
-    if not ok:
+    if not ok or _free_columns_ill_conditioned(WJ, rate1, lo, hi):
         return rate1, NULL_EMPTY, YIELD_NONE, none, none, False, rate1
     k = N.shape[1]
     if k == 0:
