@@ -24,12 +24,10 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import selfmotion as sm
-from test_priority import ARMS, _fast, _goal_outcome, _goals, _path, _path_outcome
+from test_priority import ARMS, _fast, _goal_outcome, _goals, path_counts
 
 
 def goals(arm: str, count: int) -> None:
@@ -61,12 +59,7 @@ def paths(arm: str, count: int) -> None:
     robot = getattr(sm.models, arm)()
     ctrl = _fast(robot)
     for kind in ("circle", "line"):
-        rng = np.random.default_rng(5)
-        stalls, worst, final = 0, 0.0, 0.0
-        for _ in range(count):
-            stalled, w, f = _path_outcome(ctrl, *_path(robot, rng, kind))
-            stalls += stalled
-            worst, final = max(worst, w), max(final, f)
+        stalls, worst, final = path_counts(ctrl, robot, kind, count)
         print(
             f"{arm:10s} {kind}s {count}: stalled {stalls}, worst intermediate {worst:.2e} m, "
             f"worst final {final:.2e}",

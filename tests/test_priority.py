@@ -286,6 +286,18 @@ PATHS_IN_SUITE = 20
 
 
 @pytest.mark.slow
+def path_counts(ctrl: object, robot: sm.Chain, kind: str, count: int) -> tuple[int, float, float]:
+    """(stalls, worst intermediate error [m], worst final error) over ``count`` random paths of
+    ``kind`` ("circle" or "line", seed 5), as the test below and bench_priority.py count them."""
+    rng = np.random.default_rng(5)
+    stalls, worst, final = 0, 0.0, 0.0
+    for _ in range(count):
+        stalled, w, f = _path_outcome(ctrl, *_path(robot, rng, kind))
+        stalls += stalled
+        worst, final = max(worst, w), max(final, f)
+    return stalls, worst, final
+
+
 @pytest.mark.parametrize("arm", ARMS)
 def test_circles_and_lines_at_constant_p_do_not_stall(arm: str) -> None:
     """20 random 8 cm circles and 20 random 20 cm lines per arm (:data:`PATHS_IN_SUITE`) from
@@ -295,12 +307,7 @@ def test_circles_and_lines_at_constant_p_do_not_stall(arm: str) -> None:
     robot = _robot(arm)
     ctrl = _fast(robot)
     for kind in ("circle", "line"):
-        rng = np.random.default_rng(5)
-        stalls, worst, final = 0, 0.0, 0.0
-        for _ in range(PATHS_IN_SUITE):
-            stalled, w, f = _path_outcome(ctrl, *_path(robot, rng, kind))
-            stalls += stalled
-            worst, final = max(worst, w), max(final, f)
+        stalls, worst, final = path_counts(ctrl, robot, kind, PATHS_IN_SUITE)
         print(
             f"{arm} {kind}s {PATHS_IN_SUITE}: stalled {stalls}, worst intermediate {worst:.2e} m, "
             f"worst final {final:.2e}"
