@@ -6,6 +6,8 @@ parallel rows)."""
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
@@ -249,6 +251,101 @@ def test_parallel_rows_held_at_the_start_do_not_cycle() -> None:
         worst_kkt = max(worst_kkt, kkt_residual(M, d, G, lo, hi, sol))
     print(f"parallel rows: max |z − DAQP| {worst:.2e}, KKT {worst_kkt:.2e}")
     assert worst < 1e-8 and worst_kkt < 1e-10
+
+
+def brute_force_minimum(M, d, G, lo, hi, slack=1e-11):
+    """The least ½‖M z − d‖² over every point where a set of at most k rows of G sits on one
+    of its bounds (the equality-constrained least squares on that set) and which keeps every
+    bound to ``slack``: the exact minimum of a small strictly convex problem, by enumeration
+    (an oracle independent of any active-set bookkeeping)."""
+    from itertools import combinations, product
+
+    k = M.shape[1]
+    best = np.inf
+    for size in range(k + 1):
+        for rows in combinations(range(G.shape[0]), size):
+            for sides in product((0, 1), repeat=size):
+                bounds = np.array([(lo, hi)[s][i] for s, i in zip(sides, rows, strict=True)])
+                if not np.all(np.isfinite(bounds)):
+                    continue
+                A = G[list(rows)]
+                # min ‖M z − d‖ s.t. A z = bounds, by the KKT system (least squares on it).
+                K = np.block([[M.T @ M, A.T], [A, np.zeros((size, size))]])
+                rhs = np.concatenate([M.T @ d, bounds])
+                z = np.linalg.lstsq(K, rhs, rcond=None)[0][:k]
+                Gz = G @ z
+                if np.all(Gz >= lo - slack) and np.all(Gz <= hi + slack):
+                    best = min(best, 0.5 * float(np.sum((M @ z - d) ** 2)))
+    return best
+
+
+def test_a_row_parallel_to_a_held_one_to_rounding_does_not_cycle() -> None:
+    """A level-2 problem of the iiwa14 at a rank-5 J (k = 2) from the random-step harness on
+    which the reference step raised BoundedSolveError: rows 0 and 1 of N are parallel to
+    2.4e-12 rad (row 1 has norm 3e-5: its direction is rounding-limited), both have the start
+    on their lower bound, and the pair entered and left the working set for ever.
+
+    With STEP_RTOL = 1e-9 and the row that has just left not blocking the next step at that
+    bound, the solver ends, on the reference and in the kernel (equal to 1e-12), at a KKT
+    point to 1e-9 and, up to 1e-6 relative, no higher than the minimum over the points that
+    keep every bound to 1e-11 (by enumeration of the active sets; that slack itself buys
+    ~1e-11/‖G_i‖ along a tiny row).  So it does on 300 random problems built the same way: a
+    tiny row parallel to a large one up to a relative perturbation of 1e-14 … 1e-10, both
+    with the start on their lower bound."""
+    M = np.array(
+        [
+            [0.24881232186127894, 0.9685517169929543],
+            [1.991977188036836e-05, 0.0],
+            [0.0, 1.991977188036836e-05],
+        ]
+    )
+    d = np.array([1.9975455920993652, 0.0, 0.0])
+    G = np.array([[0.7985926622700137, -0.1715807903138616],
+                  [-3.1433282235100764e-05, 6.753564943439696e-06],
+                  [-0.25025727894778804, 0.7770122312616441],
+                  [0.006471903022764117, -0.0013905139477790448],
+                  [-0.547327301975681, -0.6056480312100186],
+                  [0.0008544952891878893, -0.00018359169068935747],
+                  [0.003355880685627085, -0.0007210242310544025]])  # fmt: skip
+    third = 1.0 / 3.0
+    lo = np.array([0.0, 0.0, 0.0, -0.29909003593503836, 0.0, -third, 0.0])
+    hi = np.array([third, third, third, 0.03424329739829496, third, 0.0, third])
+    cases = [(M, d, G, lo, hi)]
+    rng = np.random.default_rng(21)
+    for _ in range(300):
+        k = int(rng.integers(2, 4))
+        big = rng.normal(size=k)
+        wobble = 1 + rng.normal(size=k) * 10.0 ** rng.uniform(-14, -10)
+        tiny = -big * 10.0 ** rng.uniform(-6, -3) * wobble
+        G = np.vstack([big, tiny, rng.normal(size=(int(rng.integers(1, 4)), k))])
+        c = G.shape[0]
+        lo = np.where(rng.random(c) < 0.5, 0.0, -rng.random(c))
+        hi = rng.random(c)
+        lo[:2] = 0.0
+        M = np.vstack([rng.normal(size=(1, k)), 2e-5 * np.eye(k)])
+        cases.append((M, 3 * rng.normal(size=k + 1), G, lo, hi))
+    kernel = None
+    if importlib.util.find_spec("numba") is not None:
+        from selfmotion.fast._numba import load_kernels
+
+        kernel = load_kernels()._bounded_lsq
+    worst_gap = worst_kkt = worst_kernel = 0.0
+    for M, d, G, lo, hi in cases:
+        k = M.shape[1]
+        sol = bounded_lsq(M, d, G, lo, hi, np.zeros(k))
+        value = 0.5 * float(np.sum((M @ sol.z - d) ** 2))
+        best = brute_force_minimum(M, d, G, lo, hi)
+        worst_gap = max(worst_gap, (value - best) / max(1.0, best))  # ≤ 0: ours is lower
+        worst_kkt = max(worst_kkt, kkt_residual(M, d, G, lo, hi, sol))
+        if kernel is not None:
+            z, ok = kernel(M, d, G, lo, hi, np.zeros(k))
+            assert ok
+            worst_kernel = max(worst_kernel, float(np.max(np.abs(z - sol.z))))
+    print(
+        f"rounding-parallel rows: objective − exact minimum {worst_gap:.2e} (relative), "
+        f"KKT {worst_kkt:.2e}, |kernel − reference| {worst_kernel:.2e}"
+    )
+    assert worst_gap < 1e-6 and worst_kkt < 1e-9 and worst_kernel < 1e-12
 
 
 def test_the_pose_first_step_works_without_daqp(monkeypatch: pytest.MonkeyPatch) -> None:

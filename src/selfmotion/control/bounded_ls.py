@@ -21,7 +21,7 @@ bounds (linearly independent by construction):
 2. if z + p leaves a bound, step to the first bound it meets (the smallest ratio, ties to the
    lowest row) and add that row to 𝒲 (a zero row, ‖G_i‖ ≤ :data:`ZERO_ROW_RTOL` max ‖G_j‖,
    never blocks: its value cannot move, nor a row p moves by less than :data:`STEP_RTOL`
-   of ‖G_i‖ ‖p‖, parallel to a held row);
+   of ‖G_i‖ ‖p‖, parallel to a held row, nor the row that has just left 𝒲 — see below);
 3. else z ← z + p, and the multipliers λ solve G_𝒲ᵀ λ = Mᵀ(M z − d) (least squares; for a
    box the gradient's held components): a row
    at its lower bound needs λ ≥ 0, at its upper bound λ ≤ 0 (KKT).  If all signs hold, z is
@@ -31,6 +31,16 @@ Each full step lowers the objective strictly and no working set repeats, so the 
 after finitely many steps with the exact active set; the signs are judged to
 :data:`MULTIPLIER_RTOL` of the gradient's scale (a multiplier at rounding level is zero: a
 degenerate constraint).  The fast kernel's ``_bounded_lsq`` is this function line for line.
+
+**The row that has just left.**  Where row i leaves 𝒲 for a wrong-signed λ_i, the next step
+p (on 𝒲 without i) moves G_i z off its bound into the range: in exact arithmetic G_i p has
+the sign of the bound's inward side (Nocedal & Wright, Theorem 16.5).  So that row does not
+block that one step at the bound it left (it may at its other bound).  Without the rule, a
+row parallel to a held one to rounding (angles of 1e-12 rad between rows of N at a rank-
+deficient J; N's rows carry absolute errors of ε ‖N‖, so a row of norm 3e-5 has a direction
+known only to ~3e-12) can see the computed G_i p with the wrong sign and zero length: it
+re-enters 𝒲 at once, the near-dependent pair's multipliers (a near-singular G_𝒲ᵀ) push it
+out again, and the method cycles.  The bound is broken by at most that rounding.
 """
 
 from __future__ import annotations
@@ -51,8 +61,11 @@ MULTIPLIER_RTOL = 1e-12
 ZERO_ROW_RTOL = 1e-12
 #: A row moves along a step p only where |G_i p| > STEP_RTOL ‖G_i‖ ‖p‖; else p lies in its
 #: null space to rounding (a row parallel to a held one) and it does not block — else a
-#: dependent row would enter 𝒲 with a zero step and the method cycle.
-STEP_RTOL = 1e-12
+#: dependent row would enter 𝒲 with a zero step and the method cycle.  Rows of N at a rank-
+#: deficient J come out parallel only to ~1e-12 … 1e-10 rad (a row of norm 1e-6 ‖N‖ has its
+#: direction to ~1e-10), so the cut is 1e-9: a row not blocking breaks its bound by at most
+#: 1e-9 ‖G_i‖ ‖Δz‖.
+STEP_RTOL = 1e-9
 #: Most iterations per problem, per constraint row and unknown (a guard, never reached).
 MAX_ITERATIONS_PER_ROW = 4
 
@@ -110,6 +123,7 @@ def bounded_lsq(
     scale_m = float(np.linalg.norm(M))
     norm_d = float(np.linalg.norm(d))
     limit = MAX_ITERATIONS_PER_ROW * (c + k) + 10
+    left, left_side = -1, 0  # the row that has just left 𝒲, and its bound: not blocking
     for iteration in range(1, limit + 1):
         Z = _null_basis(G[rows], k, rows, box)
         if Z.shape[1]:
@@ -134,11 +148,14 @@ def bounded_lsq(
                 side = 1
             else:
                 continue
+            if i == left and side == left_side:
+                continue
             ratio = max(ratio, 0.0)
             if ratio < alpha:
                 alpha, block, block_side = ratio, i, side
         z = z + alpha * p
         Gz = G @ z
+        left, left_side = -1, 0
         if block >= 0:
             rows.append(block)
             sides.append(block_side)
@@ -161,6 +178,7 @@ def bounded_lsq(
         if leave < 0:
             active = tuple((rows[j], sides[j]) for j in range(len(rows)))
             return BoundedSolution(z, active, iteration)
+        left, left_side = rows[leave], sides[leave]
         del rows[leave]
         del sides[leave]
     raise BoundedSolveError(f"bounded_lsq: no solution after {limit} iterations")

@@ -1019,7 +1019,7 @@ _STALL_SHARE = 3
 _MULTIPLIER_RTOL = 1e-12
 _MAX_ITERATIONS_PER_ROW = 4
 _ZERO_ROW_RTOL = 1e-12
-_STEP_RTOL = 1e-12
+_STEP_RTOL = 1e-9
 # control.descent.POSE_BALL and control.recovery.STUCK_SHARE (the same test).
 _POSE_BALL = 0.5
 _STUCK_SHARE = 2
@@ -1092,6 +1092,8 @@ def _bounded_lsq(
     scale_m = math.sqrt(np.sum(M * M))
     norm_d = math.sqrt(np.sum(d * d))
     limit = _MAX_ITERATIONS_PER_ROW * (c + k) + 10
+    left = -1  # the row that has just left the working set, and the bound it left: these do
+    left_side = 0  # not block the next step (bounded_ls, "The row that has just left")
     for _ in range(limit):
         Z = _bl_null_basis(G, rows, w, k, box)
         if Z.shape[1] > 0:
@@ -1120,11 +1122,15 @@ def _bounded_lsq(
                 side = 1
             else:
                 continue
+            if i == left and side == left_side:
+                continue
             ratio = max(ratio, 0.0)
             if ratio < alpha:
                 alpha, block, block_side = ratio, i, side
         z = z + alpha * p
         Gz = G @ z
+        left = -1
+        left_side = 0
         if block >= 0:
             rows[w] = block
             sides[w] = block_side
@@ -1151,6 +1157,8 @@ def _bounded_lsq(
                 worst, leave = signed, j
         if leave < 0:
             return z, True
+        left = int(rows[leave])
+        left_side = int(sides[leave])
         for j in range(leave, w - 1):
             rows[j] = rows[j + 1]
             sides[j] = sides[j + 1]
