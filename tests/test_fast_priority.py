@@ -161,3 +161,63 @@ def test_recovery_steps_are_the_reference_s_and_equal_it() -> None:
     print(dict(seen), info.status)
     assert seen["recovery steps"] > 0 and seen["recovery steps on the kernel"] == 0
     assert seen["pose-first steps on the kernel"] > 0
+
+
+def run_random_situations(arm: str, count: int, seed: int) -> Counter[str]:
+    """``count`` situations of the random-step harness (tests/test_random_steps.py: θ near
+    limits and singularities, a fresh state, a random goal), two steps each: FastController.
+    step equals Controller.step to 1e-10 at both; returns the counts (the pose-first steps,
+    those in the kernel, those with every joint at a bound of the box)."""
+    from test_random_steps import random_situations
+
+    robot = getattr(sm.models, arm)()
+    ref = sm.Controller(robot, OPTIONS)
+    fst = fast.FastController(robot, OPTIONS)
+    rng = np.random.default_rng(seed)
+    sit = random_situations(robot, rng, count)
+    seen: Counter[str] = Counter()
+    dt = 1 / 60
+    for i in range(count):
+        theta = sit.theta[i].copy()
+        goal = sm.ArmGoal(pose=sit.T_goal[i], p=sit.p_goal[i])
+        state = ref.start(theta)
+        for _ in range(2):
+            expected = ref.step(state, goal, theta, dt)
+            ws = fst.arrays_from_state(state)
+            ws.set_goal(goal)
+            before = ws.reference_steps
+            got = fst.step(state, goal, theta, dt)
+            assert_step_equal(got, expected, (ref, goal, theta, dt))
+            fst.step_arrays(ws, theta, dt)
+            assert ws.status == expected[2].status
+            info = expected[2]
+            seen["steps"] += 1
+            if info.null_task:
+                seen["pose-first steps"] += 1
+                on_kernel = ws.reference_steps == before
+                seen["pose-first steps in the kernel"] += on_kernel
+                rate = info.theta_dot
+                bounds = ref.bounds
+                all_held = bool(
+                    np.all(np.abs(rate - state.rate) >= bounds.acceleration * dt * (1 - 1e-9))
+                )
+                seen["in the kernel, every joint at its acceleration bound"] += (
+                    on_kernel and all_held
+                )
+            command, state, _ = expected
+            if command.mode == "velocity":
+                theta = theta + command.values * dt
+            elif command.mode == "position":
+                theta = command.values.copy()
+    return seen
+
+
+@pytest.mark.parametrize("arm", ["rrc_k1207", "iiwa14"])
+def test_random_situations_equal_the_reference(arm: str) -> None:
+    """60 situations of the random-step harness per arm (two steps from a fresh state): every
+    step equal to the reference to 1e-10, and the kernel runs pose-first steps whose box
+    holds every joint at its acceleration bound (a vertex of the box: θ̇₁ is the bounds,
+    which it used to hand to the reference)."""
+    seen = run_random_situations(arm, 60, 31)
+    print(arm, dict(seen))
+    assert seen["in the kernel, every joint at its acceleration bound"] > 0

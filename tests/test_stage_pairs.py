@@ -757,9 +757,13 @@ def test_pose_first_rates_equals_the_reference(options_name: str) -> None:
         held = K._bound_joints(rate1, lo, hi) != 0.0
         free = np.linalg.svd(WJ[:, ~held], compute_uv=False) if (~held).any() else np.zeros(1)
         rank = min(WJ.shape[0], int((~held).sum()))
-        ill = bool(held.any()) and (
-            rank == 0 or free.size < rank or free[rank - 1] < K._FREE_RATIO * np.linalg.norm(WJ, 2)
+        # Every joint held (a vertex of the box: θ̇₁ is the bounds) is not ill conditioned.
+        ill = (
+            bool(held.any())
+            and rank > 0
+            and (free.size < rank or free[rank - 1] < K._FREE_RATIO * np.linalg.norm(WJ, 2))
         )
+        seen["every joint held"] = seen.get("every joint held", 0) + (rank == 0)
         assert ok == (not (falls_back or ill))
         if not ok:
             key = "reference (manipulability)" if falls_back else "reference (free columns)"

@@ -1300,10 +1300,11 @@ def _free_columns_ill_conditioned(
     for i in range(n):
         if held[i] == 0.0:
             count += 1
-    if count == n:
+    if count == n or count == 0:
+        # Nothing held, or every joint held at a bound of the box (a vertex: θ̇₁ is the
+        # bounds themselves, μ fixes nothing — common where the acceleration budget a·dt
+        # makes the box tiny).
         return False
-    if count == 0:
-        return True
     WF = np.empty((m, count))
     c = 0
     for i in range(n):
