@@ -111,9 +111,11 @@ def situations(draw: st.DrawFn):
 @given(situations())
 def test_no_velocity_command_exceeds_a_speed_or_acceleration_limit(situation) -> None:
     """For any state, last rate and goal: |θ̇_i| ≤ θ̇max_i, and a velocity command is within
-    a_i dt of the last rate on every joint — except a joint the uniformly scaled rate would
-    have carried past a position limit within the look-ahead (the documented rule: the
-    position limit wins there, the joint keeps the limits stage's rate)."""
+    a_i dt of the last rate on every joint — except a joint whose acceleration budget
+    [θ̇_prev ± a dt] misses its position bounds [(θ_min − θ)/h, (θ_max − θ)/h] (the
+    documented rule: the position limit wins there; the bounds are the step's, drawn in to
+    where the joint can still brake: a random last rate toward a near limit may already be
+    beyond what the acceleration limit can stop in time)."""
     robot, options, theta, last, goal, dt = situation
     ctrl = sm.Controller(robot, options)
     state = dataclasses.replace(ctrl.start(theta), last_rate=last)
@@ -127,10 +129,14 @@ def test_no_velocity_command_exceeds_a_speed_or_acceleration_limit(situation) ->
     if over.any():
         alpha = info.acceleration_scale
         scaled = last + alpha * (v - last)
-        reach = theta + scaled * max(dt, options.command_hold_s)
-        lim = robot.position_limits
-        crosses = (reach > lim[:, 1]) | (reach < lim[:, 0])
-        assert 0.0 < alpha < 1.0 and np.all(crosses[over])
+        horizon = max(dt, options.command_hold_s)
+        step = ctrl.bounds.braking(theta, horizon, dt)
+        budget = robot.acceleration_limits * dt
+        lo = np.maximum((step.lower - theta) / horizon, last - budget)
+        hi = np.minimum((step.upper - theta) / horizon, last + budget)
+        reach = theta + scaled * horizon
+        crosses = (reach > step.upper) | (reach < step.lower)
+        assert 0.0 < alpha < 1.0 and np.all((crosses & (lo > hi))[over])
 
 
 # ---------------------------------------------------------------- the simulated arm

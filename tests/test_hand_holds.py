@@ -173,3 +173,53 @@ def test_report_says_what_changed_in_goal_mode_from_the_run() -> None:
     assert "holds its pose" in text
     worse = prose._goal_mode(dataclasses.replace(facts, max_hand_error_m=0.0137))
     assert "does not hold its pose" in worse and "14 mm" in worse
+
+
+def test_a_p_cycle_that_runs_a_joint_into_its_limit_brakes_and_holds_the_hand() -> None:
+    """Start 2 of the K-1207's random p-cycles (tests/test_closed_cycles.py: p 0 → 2 → 0 at a
+    fixed pose, the model's 1.8 rad/s² acceleration limits, 60 Hz, FastController).  Joint 1
+    runs toward its limit at 0.48 rad/s, which needs 0.064 rad to stop.  Before the braking
+    bounds (control.limits.JointBounds.braking) it arrived 0.04 rad short of the limit at
+    that speed and was stopped within a few steps: 9 velocity commands broke an acceleration
+    limit (up to 14-fold), the other joints could not follow, the hand left its pose by 35 mm,
+    and the recovery stage moved the arm to another IK solution 5.9 rad away.  Now the joint
+    slows along its braking curve: every velocity command keeps its a dt, the hand (FK of
+    the joints against the start pose) stays within 1 mm, no recovery runs, and the cycle
+    returns to θ₀."""
+    pytest.importorskip("numba")
+    from selfmotion.fast import FastController
+
+    robot = sm.models.rrc_k1207()
+    ctrl = FastController(robot)
+    bounds = ctrl.reference.bounds
+    theta0 = robot.random_configurations(12, np.random.default_rng(16), margin=0.1)[2]
+    pose = robot.fk(theta0)
+    state = ctrl.start(theta0)
+    theta = theta0.copy()
+    dt = 1 / 60
+    worst_accel = hand = 0.0
+    recovery_steps = 0
+    top = 0.0
+    for p_goal in (2.0, 0.0):
+        goal = sm.ArmGoal(pose=pose, p=[p_goal])
+        for _ in range(480):
+            last = state.rate.copy()
+            command, state, info = ctrl.step(state, goal, theta, dt)
+            recovery_steps += bool(info.recovery)
+            if command.mode == "velocity":
+                change = np.abs(command.values - last) / (bounds.acceleration * dt)
+                worst_accel = max(worst_accel, float(np.max(change)))
+                theta = theta + command.values * dt
+            elif command.mode == "position":
+                theta = command.values.copy()
+            hand = max(hand, float(np.linalg.norm(robot.fk(theta)[:3, 3] - pose[:3, 3])))
+            top = max(top, float(info.p[0]))
+    error = float(np.max(np.abs(theta - theta0)))
+    print(
+        f"K-1207 start 2: largest |Δθ̇| / (a dt) {worst_accel:.3f}, hand {hand * 1e3:.3f} mm, "
+        f"recovery steps {recovery_steps}, p reached {top:.3f} of 2, |θ_end − θ₀| {error:.1e}"
+    )
+    assert worst_accel <= 1.0 + 1e-9
+    assert hand < MAX_TRANSLATION
+    assert recovery_steps == 0
+    assert error < 1e-9

@@ -244,9 +244,67 @@ def test_damped_solve_equals_resolved_rate_matrix() -> None:
 
 
 # ------------------------------------------------------------------------------ limits
+def test_step_bounds_equal_joint_bounds_braking() -> None:
+    """_step_bounds gives JointBounds.braking's drawn-in limits on a velocity step (θ near
+    and on its limits and beyond them, continuous joints, joints without an acceleration
+    limit, several periods and look-aheads) and the limits themselves on a position step;
+    braking_speed meets its own definition: from v_b(d), braking by a dt per period stops
+    within d (on 2000 random d, a, dt; how much short is printed)."""
+    from selfmotion.control.limits import braking_speed
+
+    base = ROBOTS["panda"]
+    rng = np.random.default_rng(51)
+    lim = base.position_limits.copy()
+    lim[6] = (-np.inf, np.inf)  # a continuous joint
+    accel = base.acceleration_limits.copy()
+    accel[5] = np.inf  # a joint without an acceleration limit
+    robot = base.with_limits(position_limits=lim, acceleration_limits=accel)
+    cs = compiled(robot, OPTIONS["default"])
+    bounds = JointBounds.of(robot, 0.0)
+    drawn = 0
+    for t in range(300):
+        theta = robot.random_configurations(1, rng)[0]
+        pick = rng.random(robot.n) < 0.4
+        side = np.where(rng.random(robot.n) < 0.5, lim[:, 0], lim[:, 1])
+        off = rng.choice([0.0, 1e-4, 1e-2, 0.1, -1e-3], size=robot.n)
+        near = np.where(np.isfinite(side), side - np.sign(side) * off, theta)
+        theta = np.where(pick, near, theta)
+        dt = float(rng.choice([1e-3, 1 / 60, 0.05]))
+        horizon = max(dt, float(rng.choice([0.0, 0.072])))
+        velocity = t % 5 != 0
+        out = np.zeros(cs.layout.out_size)
+        out[cs.index(K.O_DT)] = dt
+        out[cs.index(K.O_HORIZON)] = horizon
+        out[cs.index(K.O_NEAR)] = 0.0 if velocity else 1.0
+        K._step_bounds(cs.model, theta, out)
+        ref = bounds.braking(theta, horizon, dt) if velocity else bounds
+        for got, want in ((out[cs.slot(K.O_LOWER_STEP)], ref.lower),
+                          (out[cs.slot(K.O_UPPER_STEP)], ref.upper)):  # fmt: skip
+            finite = np.isfinite(want)
+            assert np.array_equal(got[~finite], want[~finite])
+            assert_close(got[finite], want[finite], "step bounds")
+        drawn += int(np.sum(ref.upper < bounds.upper) + np.sum(ref.lower > bounds.lower))
+    assert drawn > 0
+    # braking_speed against the braking sequence itself
+    worst_slack = 0.0
+    for _ in range(2000):
+        a = float(10.0 ** rng.uniform(-1, 2))
+        dt = float(rng.choice([1e-3, 1 / 60, 0.05]))
+        d = float(10.0 ** rng.uniform(-6, 0))
+        v = float(braking_speed(np.array([d]), np.array([a]), dt)[0])
+        steps = np.maximum(0.0, v - a * dt * np.arange(int(v / (a * dt)) + 2))
+        path = float(np.sum(steps) * dt)
+        assert path <= d * (1 + 1e-12) + 1e-15
+        worst_slack = max(worst_slack, (d - path) / d)
+    print(f"braking_speed: the path from v_b(d) stays within d (up to {worst_slack:.2f} d short)")
+    assert float(braking_speed(np.array([-1.0]), np.array([2.0]), 0.01)[0]) == 0.0
+    assert np.isinf(braking_speed(np.array([1.0, np.inf]), np.array([np.inf, 2.0]), 0.01)).all()
+
+
 def test_limits_bind_equals_resolve_with_limits() -> None:
     """_limits_bind scales θ̇ to the speed limits as resolve_with_limits does, and reports a
-    binding limit exactly where resolve_with_limits locks a joint (θ̇ equal where none does)."""
+    binding limit exactly where resolve_with_limits locks a joint (θ̇ equal where none does),
+    on the step's bounds (a velocity step's drawn in for braking, _step_bounds)."""
     robot = ROBOTS["panda"]
     cs = compiled(robot, OPTIONS["default"])
     k = K
@@ -257,16 +315,21 @@ def test_limits_bind_equals_resolve_with_limits() -> None:
         theta = robot.random_configurations(1, rng)[0]
         first = rng.normal(scale=10.0 ** rng.uniform(-2, 1), size=robot.n)
         horizon = float(rng.choice([0.072, 0.5, 1.0]))
+        velocity = bool(rng.random() < 0.5)
+        step = bounds.braking(theta, horizon, 1 / 60) if velocity else bounds
         J = robot.task_jacobian(theta)
         Q = rng.normal(size=robot.m)
         null_motion = rng.normal(size=robot.n)
         v, limited = resolve_with_limits(
-            theta, J, Q, null_motion, first, bounds.lower, bounds.upper, bounds.speed,
+            theta, J, Q, null_motion, first, step.lower, step.upper, bounds.speed,
             horizon, 1e-9, 0.01,
         )  # fmt: skip
         out = np.zeros(cs.layout.out_size)
         out[cs.slot(k.O_FIRST)] = first
         out[cs.index(k.O_HORIZON)] = horizon
+        out[cs.index(k.O_DT)] = 1 / 60
+        out[cs.index(k.O_NEAR)] = 0.0 if velocity else 1.0
+        K._step_bounds(cs.model, theta, out)
         binds = bool(K._limits_bind(cs.model, theta, out))
         assert binds == bool(limited)
         if not binds:
@@ -606,13 +669,15 @@ def test_acceleration_equals_limit_acceleration() -> None:
         out[cs.index(k.O_NEAR)] = 0.0 if velocity else 1.0
         if locked:
             out[cs.slot(k.O_LIMITED)][0] = 1.0
+        K._step_bounds(cs.model, theta, out)
         K._acceleration(cs.model, state, theta.copy(), out, 1, fraction, prio)
         if not velocity:
             assert_close(state[cs.slot(k.S_RATE)], measured, "last rate (position)")
             assert out[cs.index(k.O_ACCEL_SCALE)] == 1.0
             continue
         null_part = None if locked or prio else (fraction / scale) * null
-        v, factor, _ = limit_acceleration(theta, rate, null_part, last, bounds, horizon, dt)
+        braked = bounds.braking(theta, horizon, dt)
+        v, factor, _ = limit_acceleration(theta, rate, null_part, last, braked, horizon, dt)
         assert_close(out[cs.slot(k.O_THETA_DOT)], v, "θ̇")
         assert_close(out[cs.index(k.O_ACCEL_SCALE)], factor, "acceleration_scale")
         assert_close(state[cs.slot(k.S_RATE)], v, "last rate")

@@ -314,15 +314,17 @@ class Controller:
         if at is not tracker:
             Q, dp = robot.task.error(T_goal, tracker.T), goal.p - tracker.p
             Q_base, dp_base = Q, dp
-        # ---- limits: speed scaling, joints stopped at a position limit, re-solve
+        # ---- limits: speed scaling, joints stopped at a position limit, re-solve; a velocity
+        # step's limits drawn in to where each joint can still brake (JointBounds.braking)
+        step_bounds = bounds.braking(base, horizon, dt) if law.mode == "velocity" else bounds
         theta_dot, limited = resolve_with_limits(
             base,
             at.J,
             law.task_rate,
             law.null_motion,
             law.first,
-            bounds.lower,
-            bounds.upper,
+            step_bounds.lower,
+            step_bounds.upper,
             bounds.speed,
             horizon,
             opts.tracker.rank_rtol,
@@ -387,7 +389,7 @@ class Controller:
                     # ---- priority: the paper's step stalls; the pose first, p yields
                     escape = may_escape(stale, opts.stall_steps, escape_steps)
                     prio, limited = self._pose_first(
-                        th, tracker, law, pose_err, dt, escape, state.rate
+                        th, tracker, law, pose_err, dt, escape, state.rate, step_bounds
                     )
                     escape_steps += prio.null_task not in ("p", "")
                     theta_dot = prio.theta_dot
@@ -421,8 +423,9 @@ class Controller:
                 if opts.self_motion_gain > 0.0:
                     EQ = EQ - at.F[:, : at.k0] @ law.p_error
                 null_part = (fraction / speed_scale) * (law.first - opts.gain * EQ)
+            braked = step_bounds if mode_now == law.mode else bounds.braking(th, horizon, dt)
             theta_dot, accel, _ = limit_acceleration(
-                th, theta_dot, null_part, state.rate, bounds, horizon, dt
+                th, theta_dot, null_part, state.rate, braked, horizon, dt
             )
         # ---- command: stop, position θ + θ̇ h or velocity θ̇
         chord = PositionChord.of(at_base, T_goal, Q_base, opts)
@@ -536,10 +539,13 @@ class Controller:
         dt: float,
         escape: bool,
         last_rate: FloatArray,
+        step_bounds: JointBounds,
     ) -> tuple[PriorityStep, tuple[int, ...]]:
         """The priority stage's rate (:func:`~.priority.pose_first_rates`) and the joints held
         at a position limit by its box; a velocity step's box also keeps
-        |θ̇ − θ̇_prev| ≤ a dt (the acceleration stage's bound, ``last_rate`` θ̇_prev [rad/s])."""
+        |θ̇ − θ̇_prev| ≤ a dt (the acceleration stage's bound, ``last_rate`` θ̇_prev [rad/s])
+        and its position bounds are ``step_bounds``' (drawn in for braking,
+        :meth:`~.limits.JointBounds.braking`)."""
         opts = self.options
         bounds = self.bounds
         h = law.horizon
@@ -547,7 +553,7 @@ class Controller:
         if law.mode == "velocity":
             budget = bounds.acceleration * dt
             box = (last_rate - budget, last_rate + budget)
-        lo, hi = rate_box(theta, bounds.lower, bounds.upper, bounds.speed, h, box)
+        lo, hi = rate_box(theta, step_bounds.lower, step_bounds.upper, bounds.speed, h, box)
         B = tracker.F[:, : tracker.k0].T
         prio = pose_first_rates(
             self.robot,

@@ -23,9 +23,13 @@ with the β nearest 1 that meets every joint's acceleration, speed and position 
 (:func:`self_motion_scale`): a time scaling along the self-motion manifold that keeps the
 task correction's gain, so the hand holds its pose while the elbow speeds up or reverses.
 Only where no β does (or joints were locked at a position limit) is the whole change scaled
-by α; a joint that α would carry past a position limit within the look-ahead then keeps its
-rate (the position limit wins; the hardware cannot brake faster either;
-``acceleration_scale`` < 1 reports the step).  The fast kernel's
+by α; a joint that α would carry past a position bound within the look-ahead takes the
+nearest rate within both its bound and its a dt, and only where none is (it cannot brake in
+time) keeps its rate (the position limit wins; the hardware cannot brake faster either;
+``acceleration_scale`` < 1 reports the step).  A velocity step's position bounds are drawn
+in to where each joint can still brake (:meth:`JointBounds.braking`), so a joint that
+approaches its limit slows in time and that last case needs a state that was already
+moving too fast.  The fast kernel's
 ``_acceleration`` computes the same.
 """
 
@@ -65,6 +69,29 @@ class JointBounds:
             acceleration=robot.acceleration_limits,
         )
 
+    def braking(self, theta: FloatArray, horizon: float, dt: float) -> JointBounds:
+        """These bounds for a velocity step from θ (look-ahead ``horizon`` [s], control period
+        ``dt`` [s]) with the position limits drawn in so that every joint can still brake
+        before its limit: θ_max,i ← min(θ_max,i, θ_i + h v_b(θ_max,i − θ_i)) and
+        θ_min,i ← max(θ_min,i, θ_i − h v_b(θ_i − θ_min,i)), v_b :func:`braking_speed`.
+
+        The rate bounds (θ_max − θ)/h of the limits stage, the pose-first box and the
+        acceleration stage then read min((θ_max − θ)/h, v_b): a joint approaching its limit
+        slows along a braking curve its acceleration limit can follow, instead of arriving
+        at speed and being stopped within one step (which broke the acceleration limit
+        24-fold and, with the other joints unable to follow, let the hand drift off its pose
+        while only the elbow was to move).  Joints without an acceleration limit keep theirs.
+        """
+        theta = np.asarray(theta, dtype=np.float64)
+        room_up = braking_speed(self.upper - theta, self.acceleration, dt)
+        room_down = braking_speed(theta - self.lower, self.acceleration, dt)
+        return JointBounds(
+            lower=np.maximum(self.lower, theta - horizon * room_down),
+            upper=np.minimum(self.upper, theta + horizon * room_up),
+            speed=self.speed,
+            acceleration=self.acceleration,
+        )
+
     def check(self, robot: Chain, limit_margin: float) -> JointBounds:
         """These bounds, or :class:`OptionsError` where the margin leaves a joint no room or
         a joint has no speed limit (the controller needs both)."""
@@ -84,6 +111,27 @@ class JointBounds:
                 "mode rest on them): build the chain with speed_limits or use with_limits()"
             )
         return self
+
+
+def braking_speed(distance: FloatArray, acceleration: FloatArray, dt: float) -> FloatArray:
+    """v_b(d) = a dt (√(1 + 2d/(a dt²)) − 1) = 2d / (dt (√(1 + x) + 1)), x = 2d/(a dt²): the
+    largest rate [rad/s] toward a limit d [rad] away from which a joint braking by a dt per
+    control period (v, v − a dt, …, sampled every dt) stops before the limit.
+
+    v_b solves v²/(2a) + v dt = d, which bounds that sequence's path dt Σ_k max(0, v − k a dt)
+    from above (by (f² + m)/2 a dt², v = (m + f) a dt); and a joint at v_b(d) that moves
+    v_b dt may brake to v_b − a dt, which is below v_b(d − v_b dt) (viability: the acceleration
+    limit can follow the curve).  0 where d ≤ 0; inf where a or d is inf (no acceleration
+    limit, or no position limit: a continuous joint)."""
+    d = np.maximum(np.asarray(distance, dtype=np.float64), 0.0)
+    a = np.asarray(acceleration, dtype=np.float64)
+    finite = np.isfinite(a) & np.isfinite(d)  # no acceleration limit, or no position limit
+    a_safe = np.where(finite, a, 1.0)
+    d_safe = np.where(finite, d, 0.0)
+    x = 2.0 * d_safe / (a_safe * dt * dt)
+    v = 2.0 * d_safe / (dt * (np.sqrt(1.0 + x) + 1.0))
+    out: FloatArray = np.where(finite, v, np.inf)
+    return out
 
 
 def resolve_with_limits(
@@ -149,8 +197,12 @@ def limit_acceleration(
     F q̇ and a moving setpoint's feed-forward — (None where the limits stage re-solved for
     locked joints).  Returns the rate, the factor reported as ``acceleration_scale`` (β on
     the self-motion, or α on the whole change; 1: no limit binds) and the joints (0-based)
-    that kept their rate because the scaled one would cross a position limit within
-    ``horizon`` [s].
+    that kept their rate because the scaled one would cross a position bound within
+    ``horizon`` [s] and no rate within a dt of the last one keeps it.  A joint the scaled
+    rate would carry past its bound but whose acceleration budget [θ̇_prev − a dt,
+    θ̇_prev + a dt] meets its position bounds [(θ_min − θ)/h, (θ_max − θ)/h] takes the rate
+    of that intersection nearest the scaled one (a descent-shortened rate, say, that braked
+    harder than a dt allows).
     """
     budget = bounds.acceleration * dt
     change = theta_dot - last_rate
@@ -166,9 +218,13 @@ def limit_acceleration(
     v = last_rate + alpha * change
     reach = theta + v * horizon
     over = (reach > bounds.upper) | (reach < bounds.lower)
-    if over.any():
-        v = np.where(over, theta_dot, v)
-    return v, alpha, tuple(int(i) for i in np.flatnonzero(over))
+    if not over.any():
+        return v, alpha, ()
+    lo = np.maximum((bounds.lower - theta) / horizon, last_rate - budget)
+    hi = np.minimum((bounds.upper - theta) / horizon, last_rate + budget)
+    fits = lo <= hi
+    v = np.where(over, np.where(fits, np.minimum(np.maximum(v, lo), hi), theta_dot), v)
+    return v, alpha, tuple(int(i) for i in np.flatnonzero(over & ~fits))
 
 
 def self_motion_scale(
@@ -231,6 +287,7 @@ def measured_rate(
 
 __all__ = [
     "JointBounds",
+    "braking_speed",
     "limit_acceleration",
     "measured_rate",
     "resolve_with_limits",

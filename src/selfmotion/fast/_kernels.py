@@ -140,7 +140,10 @@ H_HOLD, H_JR_CENTRE, H_JR_HALF, H_ZONE_LO, H_ZONE_HI = 94, 95, 96, 97, 98
 S_POSE_FIRST, S_ESCAPE, O_NULL_TASK, O_P_YIELD, O_YIELD_JOINTS = 99, 100, 101, 102, 103
 # The pose-first step's level-1 rate θ̇₁ (out; control.descent.pose_first_fractions).
 O_POSE_RATE = 104
-HEADER_SIZE = 105
+# The step's position bounds: a velocity step's drawn in for braking (out;
+# control.limits.JointBounds.braking), a position step's the limits themselves.
+O_LOWER_STEP, O_UPPER_STEP = 105, 106
+HEADER_SIZE = 107
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -208,7 +211,7 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
          (O_NEAR, 1), (O_MODE, 1), (O_STATUS, 1), (O_FRACTION, 1), (O_DAMPED, 1), (O_PATH, 1),
          (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work), (O_RATE, n), (O_ACCEL_SCALE, 1),
          (O_DT, 1), (O_NULL_FACTOR, 1), (O_NULL_TASK, 1), (O_P_YIELD, 1), (O_YIELD_JOINTS, n),
-         (O_POSE_RATE, n)],
+         (O_POSE_RATE, n), (O_LOWER_STEP, n), (O_UPPER_STEP, n)],
         0,
     )
     # fmt: on
@@ -1461,7 +1464,9 @@ def _pose_first(
     last = state[int(model[S_RATE]) : int(model[S_RATE]) + n]
     velocity = out[int(model[O_NEAR])] == 0.0
     budget = accel * dt
-    lo, hi = _rate_box(theta, lo_b, up_b, speed, h, velocity, last - budget, last + budget)
+    lo_s = out[int(model[O_LOWER_STEP]) : int(model[O_LOWER_STEP]) + n]
+    up_s = out[int(model[O_UPPER_STEP]) : int(model[O_UPPER_STEP]) + n]
+    lo, hi = _rate_box(theta, lo_s, up_s, speed, h, velocity, last - budget, last + budget)
     o_j = int(model[O_J])
     J = out[o_j : o_j + m * n].copy().reshape((m, n))
     o_v = int(model[O_V])
@@ -1681,8 +1686,8 @@ def _acceleration(
     s_rate = int(model[S_RATE])
     acc = int(model[H_ACCEL])
     ss = int(model[H_SPEED])
-    lo = int(model[H_LOWER])
-    up = int(model[H_UPPER])
+    lo = int(model[O_LOWER_STEP])  # the step's (braking) bounds, in out
+    up = int(model[O_UPPER_STEP])
     dt = out[int(model[O_DT])]
     horizon = out[int(model[O_HORIZON])]
     velocity = out[int(model[O_NEAR])] == 0.0 and status != STATUS_UNREACHABLE
@@ -1715,8 +1720,8 @@ def _acceleration(
                 low, high = _interval(centre - budget, centre + budget, c, low, high)
                 low, high = _interval(-task - model[ss + i], -task + model[ss + i], c, low, high)
                 low, high = _interval(
-                    (model[lo + i] - theta[i]) / horizon - task,
-                    (model[up + i] - theta[i]) / horizon - task,
+                    (out[lo + i] - theta[i]) / horizon - task,
+                    (out[up + i] - theta[i]) / horizon - task,
                     c,
                     low,
                     high,
@@ -1733,8 +1738,15 @@ def _acceleration(
                 td = out[o_td + i]
                 v = state[s_rate + i] + alpha * (td - state[s_rate + i])
                 reach = theta[i] + v * horizon
-                if not (reach > model[up + i] or reach < model[lo + i]):
+                if not (reach > out[up + i] or reach < out[lo + i]):
                     out[o_td + i] = v
+                    continue
+                # Past its bound: the rate of [bound] ∩ [last ± a dt] nearest v, if any.
+                budget = model[acc + i] * dt
+                low = max((out[lo + i] - theta[i]) / horizon, state[s_rate + i] - budget)
+                high = min((out[up + i] - theta[i]) / horizon, state[s_rate + i] + budget)
+                if low <= high:
+                    out[o_td + i] = min(max(v, low), high)
             out[int(model[O_ACCEL_SCALE])] = alpha
     for i in range(n):
         state[s_rate + i] = out[o_td + i]
@@ -1749,8 +1761,8 @@ def _limits_bind(model: FloatArray, theta: FloatArray, out: FloatArray) -> bool:
     o_first = int(model[O_FIRST])
     o_td = int(model[O_THETA_DOT])
     ss = int(model[H_SPEED])
-    lo = int(model[H_LOWER])
-    up = int(model[H_UPPER])
+    lo = int(model[O_LOWER_STEP])  # the step's (braking) bounds, in out
+    up = int(model[O_UPPER_STEP])
     horizon = out[int(model[O_HORIZON])]
     vscale = 1.0
     for i in range(n):
@@ -1760,9 +1772,41 @@ def _limits_bind(model: FloatArray, theta: FloatArray, out: FloatArray) -> bool:
         v = out[o_first + i] / vscale
         out[o_td + i] = v
         reach = theta[i] + v * horizon
-        if reach > model[up + i] or reach < model[lo + i]:
+        if reach > out[up + i] or reach < out[lo + i]:
             binds = True
     return binds
+
+
+@njit(**_JIT)
+def _step_bounds(model: FloatArray, theta: FloatArray, out: FloatArray) -> None:
+    """``control.limits.JointBounds.braking`` into O_LOWER_STEP / O_UPPER_STEP for a velocity
+    step (look-ahead O_HORIZON, control period O_DT); the position limits for a position
+    step.  v_b(d) = 2d / (dt (√(1 + x) + 1)), x = 2d / (a dt²) (``braking_speed``)."""
+    n = int(model[H_N])
+    lo = int(model[H_LOWER])
+    up = int(model[H_UPPER])
+    acc = int(model[H_ACCEL])
+    o_lo = int(model[O_LOWER_STEP])
+    o_up = int(model[O_UPPER_STEP])
+    near = out[int(model[O_NEAR])] != 0.0
+    horizon = out[int(model[O_HORIZON])]
+    dt = out[int(model[O_DT])]
+    for i in range(n):
+        lower = model[lo + i]
+        upper = model[up + i]
+        a = model[acc + i]
+        out[o_lo + i] = lower
+        out[o_up + i] = upper
+        if near or not math.isfinite(a):
+            continue
+        d_up = max(upper - theta[i], 0.0)
+        d_down = max(theta[i] - lower, 0.0)
+        if math.isfinite(d_up):
+            v_up = 2.0 * d_up / (dt * (math.sqrt(1.0 + 2.0 * d_up / (a * dt * dt)) + 1.0))
+            out[o_up + i] = min(upper, theta[i] + horizon * v_up)
+        if math.isfinite(d_down):
+            v_down = 2.0 * d_down / (dt * (math.sqrt(1.0 + 2.0 * d_down / (a * dt * dt)) + 1.0))
+            out[o_lo + i] = max(lower, theta[i] - horizon * v_down)
 
 
 @njit(**_JIT)
@@ -2166,7 +2210,9 @@ def _step(
     out[int(model[O_HORIZON])] = horizon
     out[int(model[O_MODE])] = MODE_POSITION if near else MODE_VELOCITY
 
-    # ---- limits: speed scaling; does a position limit bind within h (re-solved in Python)
+    # ---- limits: speed scaling; does a position limit bind within h (re-solved in Python);
+    # a velocity step's limits drawn in to where each joint can still brake
+    _step_bounds(model, theta, out)
     binds = _limits_bind(model, theta, out)
 
     # ---- progress: pose and p errors, the stall rule (independent of θ̇)
@@ -2192,7 +2238,10 @@ def _step(
         # the locked joints — the re-solve in Python would be discarded.
         for i in range(n):
             reach = theta[i] + out[o_td + i] * horizon
-            if reach > model[int(model[H_UPPER]) + i] or reach < model[int(model[H_LOWER]) + i]:
+            if (
+                reach > out[int(model[O_UPPER_STEP]) + i]
+                or reach < out[int(model[O_LOWER_STEP]) + i]
+            ):
                 out[o_lim + i] = 1.0
         binds = False
     if binds:

@@ -375,8 +375,8 @@ class FastController:
             opts.gain * out[sl(k.O_Q)],
             out[sl(k.O_NULL_MOTION)].copy(),
             out[sl(k.O_FIRST)].copy(),
-            bounds.lower,
-            bounds.upper,
+            out[sl(k.O_LOWER_STEP)].copy(),  # the step's bounds (JointBounds.braking)
+            out[sl(k.O_UPPER_STEP)].copy(),
             bounds.speed,
             float(out[cs.index(k.O_HORIZON)]),
             opts.tracker.rank_rtol,
