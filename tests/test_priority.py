@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import selfmotion as sm
+from _yield_oracle import check_yield
 from selfmotion.control.objectives import JointRangeObjective, manipulability_gradient
 from selfmotion.control.priority import pose_first_rates, pose_weight, rate_box
 
@@ -170,12 +171,22 @@ def test_pose_weight_measures_the_hand_point_velocity() -> None:
 #: main ended "unreachable" on before the recovery stage (measured on main): K-1207 1, 3, 7
 #: (of its first ten; 6 too, the slowest, left to the benchmark), Panda 11 and 22, iiwa14 4
 #: and 11; and on the Gen3, which main reached on all 100, goal 0 (reached) and 1 (p_yielded).
+#: K-1207 21 and Panda 5 end p_yielded (joints 1 and 7 on a limit), so the yield oracle runs
+#: on every arm (iiwa14 11 and Gen3 1 are the others).
 GOALS_IN_SUITE: dict[str, tuple[int, ...]] = {
-    "rrc_k1207": (1, 3, 7),
-    "panda": (11, 22),
+    "rrc_k1207": (1, 3, 7, 21),
+    "panda": (5, 11, 22),
     "iiwa14": (4, 11),
     "gen3": (0, 1),
 }
+
+#: [steps] each goal's budget at 60 Hz (60 s).  The slowest of the issue's 100 per arm is
+#: K-1207 goal 24: its pose is reached at step ~1950 after a recovery, and p then still has
+#: 1.7 rad to go, at 0.05–0.2 rad/s (the pose-first line search halves the null share on
+#: most steps, and the velocity box lets a rate grow by only a·dt = 0.03 rad/s a step); it
+#: reaches p at step 3013 — "moving" at the old budget of 3000 (50 s).  K-1207 goal 85 takes
+#: 2680.  The budget ends only runs still moving: every other goal stops earlier.
+GOAL_STEPS = 3600
 
 
 def _goals(robot: sm.Chain, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -189,12 +200,20 @@ def _goals(robot: sm.Chain, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def _goal_outcome(ctrl, robot: sm.Chain, T: np.ndarray, p: np.ndarray) -> dict[str, object]:
-    """One goal from mid-range for up to 50 s (:func:`_run`): what the issue's table counts."""
+def _goal_outcome(
+    ctrl, robot: sm.Chain, T: np.ndarray, p: np.ndarray, steps: int = GOAL_STEPS
+) -> dict[str, object]:
+    """One goal from mid-range for up to ``steps`` steps (:func:`_run`): what the
+    issue's table counts, and for a p_yielded end the oracle's verdict (tests/_yield_oracle.py:
+    is the yield forced by the limits, with the deviation reported?)."""
     theta0 = _mid_range(robot)
-    _, theta, info, recovered = _run(
-        ctrl, ctrl.start(theta0), sm.ArmGoal(pose=T, p=p), theta0, 3000
+    state, theta, info, recovered = _run(
+        ctrl, ctrl.start(theta0), sm.ArmGoal(pose=T, p=p), theta0, steps
     )
+    check = None
+    if info.status == "p_yielded":
+        margin = ctrl.options.limit_margin
+        check = check_yield(robot, state.tracker, T, float(p[0]), info.p_deviation, margin)
     return {
         "pose": info.translation_error < 1e-4 and info.orientation_error < 1e-4,
         "status": info.status,
@@ -202,6 +221,8 @@ def _goal_outcome(ctrl, robot: sm.Chain, T: np.ndarray, p: np.ndarray) -> dict[s
         "p_deviation": info.p_deviation,
         "recovered": recovered,
         "within_limits": robot.within_position_limits(theta),
+        "steps": state.steps,
+        "yield_check": check,
     }
 
 
@@ -210,31 +231,37 @@ def _goal_outcome(ctrl, robot: sm.Chain, T: np.ndarray, p: np.ndarray) -> dict[s
 def test_random_reachable_pose_goals_reach_the_pose(arm: str) -> None:
     """Goals = FK of a configuration inside the limits, p^G random in [−1, 1], from mid-range,
     on an ideal arm at 60 Hz with the model's speed and acceleration limits (the K-1207's
-    estimated 1.8 rad/s²), for up to 50 s: the pose is reached (1e-4 m, 1e-4 rad) on every goal
+    estimated 1.8 rad/s²), for up to 60 s: the pose is reached (1e-4 m, 1e-4 rad) on every goal
     of :data:`GOALS_IN_SUITE` — among them those main stalled on, held by joint limits with the
     goal on another IK branch, which the recovery stage (control/recovery.py) now reaches; p is
-    reached too, or the status is p_yielded with the deviation and the reason."""
+    reached too, or the status is p_yielded with the deviation and the reason, and the yield
+    oracle (tests/_yield_oracle.py) confirms it: the self-motion arc toward p^G meets a joint
+    limit first, where the arm rests, with that deviation."""
     robot = _robot(arm)
     ctrl = _fast(robot)
     goals = _goals(robot, max(GOALS_IN_SUITE[arm]) + 1)
-    counts = {"pose": 0, "reached": 0, "p_yielded": 0, "recovered": 0}
+    counts = {"pose": 0, "reached": 0, "p_yielded": 0, "recovered": 0, "confirmed": 0}
     for index in GOALS_IN_SUITE[arm]:
         out = _goal_outcome(ctrl, robot, *goals[index])
-        print(arm, index, out)
+        check = out.pop("yield_check")
+        print(arm, index, out, check.reason if check is not None else "")
         assert out["within_limits"]
         assert out["pose"], f"goal {index}: {out}"
         assert out["status"] in ("reached", "p_yielded")
         if out["status"] == "p_yielded":
             assert out["p_deviation"] > 1e-4 and "p deviates" in str(out["detail"])
+            assert check is not None and check.confirmed, f"goal {index}: {check}"
+            counts["confirmed"] += 1
         for key in ("pose", "recovered"):
             counts[key] += bool(out[key])
         counts[str(out["status"])] += 1
     count = len(GOALS_IN_SUITE[arm])
     print(
         f"{arm}: pose reached {counts['pose']}/{count}, p too {counts['reached']}, p yielded "
-        f"{counts['p_yielded']}, recovered {counts['recovered']}"
+        f"{counts['p_yielded']} (forced by the limits by the oracle: {counts['confirmed']}), "
+        f"recovered {counts['recovered']}"
     )
-    assert counts["pose"] == count
+    assert counts["pose"] == count and counts["confirmed"] == counts["p_yielded"] > 0
 
 
 def _path(robot: sm.Chain, rng: np.random.Generator, kind: str) -> tuple[np.ndarray, list]:
