@@ -25,7 +25,8 @@ controller reports):
    oriented by continuity, then Newton corrections Δθ = J⁺ Q back onto T^G; the tracker is
    updated at every point (its p and its B, re-anchoring where C and B part).  A step that
    leaves the limits is bisected on its length until the joint sits on its limit (to
-   1e-10 rad); a step past p^G stops the trace (``reachable``).  A singular value of J
+   1e-10 rad); a step past p^G stops the trace (``reachable``), one on which p moves away
+   from p^G (the trace left the tracker's branch) stops it undecided.  A singular value of J
    below :data:`SINGULAR` σ_max (the self-motion curves of nearby poses meet there and the
    continuation's branch is a choice) or an arc longer than :data:`MAX_ARC` stops it
    undecided.
@@ -39,7 +40,7 @@ projection: the curve through θ_f itself), one at T^G.  A yield is confirmed wh
   the p of that arc: p is 1-Lipschitz in θ, |p(θ') − p(θ)| ≤ ‖θ' − θ‖);
 * at T^G a limit blocks the arc too, and the reported deviation is |p^G − p(θ_L)| at that
   limit point θ_L to :data:`MATCH_TOLERANCE` + ``projection`` + ``arc`` (θ_f is at most that
-  far from θ_L; the projection is about pose error / σ_min, 1e-4 to 5e-3 rad in the
+  far from θ_L; the projection is about pose error / σ_min, up to 5e-3 rad in the
   issue's goals).
 
 A box rate that keeps θ + θ̇ h inside the limits closes a joint's gap to its limit with the
@@ -78,11 +79,12 @@ class YieldTrace:
     """What the continuation found (units rad).
 
     ``outcome``: "limit" (a joint reached its limit first: the yield is forced), "reachable"
-    (p reached p^G within the limits: the controller should have), "singular" or "too_long"
-    (undecided).  ``joint`` the 0-based joint on its limit ("limit"), ``p_end`` p where the
-    trace ended, ``deviation`` |p^G − p_end|, ``arc`` the arc length traced [rad],
-    ``projection`` ‖θ_projected − θ_final‖ [rad], ``blocked_at_start`` the local test,
-    ``theta_end`` the configuration where the trace ended, ``sign`` σ.
+    (p reached p^G within the limits: the controller should have), "singular", "too_long" or
+    "p_turned" (p moved away from p^G along the arc: undecided).  ``joint`` the 0-based joint
+    on its limit ("limit"), ``p_end`` p where the trace ended, ``deviation`` |p^G − p_end|,
+    ``arc`` the arc length traced [rad], ``projection`` ‖θ_projected − θ_final‖ [rad],
+    ``blocked_at_start`` the local test, ``theta_end`` the configuration where the trace
+    ended, ``sign`` σ.
     """
 
     outcome: str
@@ -228,7 +230,12 @@ def trace_yield(
             return done("limit", joint, arc)
         arc += float(np.linalg.norm(nxt - th))
         th, direction = nxt, v
+        before = float(tr.p[0])
         tr = tr.update(th)
+        if sign * (float(tr.p[0]) - before) < 0.0:
+            # dp/ds = C·B > 0 along +B: p turning back says the trace left the tracker's
+            # branch (an unwind, a fold), and the arc no longer decides.
+            return done("p_turned", None, arc)
         h = step
     return done("too_long", None, arc)
 
