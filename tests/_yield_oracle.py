@@ -51,6 +51,7 @@ smallest deviation of the issue's yields.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,7 +81,8 @@ class YieldTrace:
 
     ``outcome``: "limit" (a joint reached its limit first: the yield is forced), "reachable"
     (p reached p^G within the limits: the controller should have), "singular", "too_long" or
-    "p_turned" (p moved away from p^G along the arc: undecided).  ``joint`` the 0-based joint
+    "p_turned" (p moved away from p^G along the arc: undecided); "off_pose" where θ does
+    not project onto the pose.  ``joint`` the 0-based joint
     on its limit ("limit"), ``p_end`` p where the trace ended, ``deviation`` |p^G − p_end|,
     ``arc`` the arc length traced [rad], ``projection`` ‖θ_projected − θ_final‖ [rad],
     ``blocked_at_start`` the local test, ``theta_end`` the configuration where the trace
@@ -165,7 +167,11 @@ def trace_yield(
         raise ValueError(f"the oracle needs a 1-D self-motion (n − m = 1), got {robot.n - robot.m}")
     lower, upper = _limits(robot, margin)
     theta0 = tracker.theta
-    th = project_onto_pose(robot, T_goal, theta0, lower, upper)
+    try:
+        th = project_onto_pose(robot, T_goal, theta0, lower, upper)
+    except AssertionError:
+        p = float(tracker.p[0])
+        return YieldTrace("off_pose", None, p, abs(p_goal - p), 0.0, math.inf, False, theta0, 0.0)
     projection = float(np.linalg.norm(th - theta0))
     tr = tracker.update(th)
     p = float(tr.p[0])

@@ -89,3 +89,14 @@ def test_a_limit_part_way_along_the_arc_fixes_the_deviation() -> None:
     at_limit = tracker.update(trace.theta_end)
     assert check_yield(held, at_limit, T, 0.3, trace.deviation).confirmed
     assert not check_yield(held, at_limit, T, 0.3, trace.deviation + 3 * MATCH_TOLERANCE).confirmed
+
+
+def test_an_arm_off_the_goal_pose_is_not_confirmed() -> None:
+    """A goal 5 m away (outside the workspace): θ does not project onto it, the trace says
+    "off_pose" and the yield is not confirmed."""
+    robot, tracker, T = _case()
+    far = T.copy()
+    far[:3, 3] += [5.0, 0.0, 0.0]
+    check = check_yield(robot, tracker, far, 0.3, 0.3)
+    print(check.reason)
+    assert check.goal.outcome == "off_pose" and not check.confirmed
