@@ -130,7 +130,7 @@ def test_no_velocity_command_exceeds_a_speed_or_acceleration_limit(situation) ->
         alpha = info.acceleration_scale
         scaled = last + alpha * (v - last)
         horizon = max(dt, options.command_hold_s)
-        step = ctrl.bounds.braking(theta, horizon, dt)
+        step = ctrl.bounds.braking(theta, horizon, dt, last)
         budget = robot.acceleration_limits * dt
         lo = np.maximum((step.lower - theta) / horizon, last - budget)
         hi = np.minimum((step.upper - theta) / horizon, last + budget)

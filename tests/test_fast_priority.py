@@ -119,7 +119,7 @@ def test_recovery_steps_are_the_reference_s_and_equal_it() -> None:
     limit, the goal on another IK branch): the kernel hands over the step where the recovery
     could start and every step while one is recorded (control/recovery.py), runs the other
     pose-first steps itself (with pose_first_fractions' line search), and both fast APIs
-    equal Controller.step to 1e-10 on steps 680–799 (the recovery starts at 710 — at 609
+    equal Controller.step to 1e-10 on steps 640–759 (the recovery starts at 671 — at 609
     before the braking bounds; the steps before are the reference's alone, to keep the test
     short)."""
     from test_priority import _goals, _mid_range
@@ -133,9 +133,9 @@ def test_recovery_steps_are_the_reference_s_and_equal_it() -> None:
     state = ref.start(theta)
     seen: Counter[str] = Counter()
     dt = 1 / 60
-    for step in range(800):
+    for step in range(760):
         expected = ref.step(state, goal, theta, dt)
-        if step < 680:
+        if step < 640:
             command, state, info = expected
             theta = theta + command.values * dt if command.mode == "velocity" else command.values
             continue

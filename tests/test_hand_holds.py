@@ -175,24 +175,43 @@ def test_report_says_what_changed_in_goal_mode_from_the_run() -> None:
     assert "does not hold its pose" in worse and "14 mm" in worse
 
 
-def test_a_p_cycle_that_runs_a_joint_into_its_limit_brakes_and_holds_the_hand() -> None:
-    """Start 2 of the K-1207's random p-cycles (tests/test_closed_cycles.py: p 0 → 2 → 0 at a
-    fixed pose, the model's 1.8 rad/s² acceleration limits, 60 Hz, FastController).  Joint 1
-    runs toward its limit at 0.48 rad/s, which needs 0.064 rad to stop.  Before the braking
-    bounds (control.limits.JointBounds.braking) it arrived 0.04 rad short of the limit at
-    that speed and was stopped within a few steps: 9 velocity commands broke an acceleration
-    limit (up to 14-fold), the other joints could not follow, the hand left its pose by 35 mm,
-    and the recovery stage moved the arm to another IK solution 5.9 rad away.  Now the joint
-    slows along its braking curve: every velocity command keeps its a dt, the hand (FK of
-    the joints against the start pose) stays within 1 mm, no recovery runs, and the cycle
-    returns to θ₀."""
+#: p-cycles of tests/test_closed_cycles.py (p 0 → 2 → 0 at a fixed pose, the model's
+#: acceleration limits, 60 Hz, FastController) that ran a joint into its limit, with what
+#: they did before the braking bounds: (arm, start, hand bound [m], before).
+BRAKING_CYCLES = [
+    ("rrc_k1207", 2, 1e-3, "9 commands beyond an acceleration limit (14×), hand 35 mm, recovery"),
+    (
+        "rrc_k1207",
+        4,
+        1.5e-3,
+        "2 beyond an acceleration limit, hand 476 mm, recovery to θ 1.9 rad away",
+    ),
+    ("rrc_k1207", 10, 1.5e-3, "2 beyond, hand 879 mm, recovery to θ 3.8 rad away"),
+    ("iiwa14", 7, 1e-3, "1 beyond (5×), hand 439 mm, recovery to θ 2.4 rad away"),
+]
+
+
+@pytest.mark.parametrize(("arm", "start", "hand_bound", "before"), BRAKING_CYCLES)
+def test_a_p_cycle_that_runs_a_joint_into_its_limit_brakes_and_holds_the_hand(
+    arm: str, start: int, hand_bound: float, before: str
+) -> None:
+    """A random p-cycle whose self-motion runs a joint toward its limit.  K-1207 start 2:
+    joint 1 comes at 0.48 rad/s and needs 0.064 rad to stop; it used to arrive 0.04 rad short
+    at that speed and be stopped within a few steps, the other joints could not follow, and
+    the hand left its pose (the recovery stage then moved the arm to another IK solution).
+    Now every velocity step's position bounds are drawn in to where each joint, and the
+    whole arm slowing together, can still brake (control.limits.JointBounds.braking), and a
+    pose-first step is never cut below what its acceleration box allows
+    (control.descent.box_floor): every velocity command keeps its a dt, the hand (FK of the
+    joints against the start pose) stays within ``hand_bound``, no recovery runs, and the
+    cycle returns to θ₀."""
     pytest.importorskip("numba")
     from selfmotion.fast import FastController
 
-    robot = sm.models.rrc_k1207()
+    robot = getattr(sm.models, arm)()
     ctrl = FastController(robot)
     bounds = ctrl.reference.bounds
-    theta0 = robot.random_configurations(12, np.random.default_rng(16), margin=0.1)[2]
+    theta0 = robot.random_configurations(12, np.random.default_rng(16), margin=0.1)[start]
     pose = robot.fk(theta0)
     state = ctrl.start(theta0)
     theta = theta0.copy()
@@ -216,10 +235,11 @@ def test_a_p_cycle_that_runs_a_joint_into_its_limit_brakes_and_holds_the_hand() 
             top = max(top, float(info.p[0]))
     error = float(np.max(np.abs(theta - theta0)))
     print(
-        f"K-1207 start 2: largest |Δθ̇| / (a dt) {worst_accel:.3f}, hand {hand * 1e3:.3f} mm, "
-        f"recovery steps {recovery_steps}, p reached {top:.3f} of 2, |θ_end − θ₀| {error:.1e}"
+        f"{arm} start {start}: largest |Δθ̇| / (a dt) {worst_accel:.3f}, hand {hand * 1e3:.3f} "
+        f"mm, recovery steps {recovery_steps}, p reached {top:.3f} of 2, |θ_end − θ₀| "
+        f"{error:.1e} (before: {before})"
     )
     assert worst_accel <= 1.0 + 1e-9
-    assert hand < MAX_TRANSLATION
+    assert hand < hand_bound
     assert recovery_steps == 0
     assert error < 1e-9

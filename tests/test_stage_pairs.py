@@ -245,7 +245,8 @@ def test_damped_solve_equals_resolved_rate_matrix() -> None:
 
 # ------------------------------------------------------------------------------ limits
 def test_step_bounds_equal_joint_bounds_braking() -> None:
-    """_step_bounds gives JointBounds.braking's drawn-in limits on a velocity step (θ near
+    """_step_bounds gives JointBounds.braking's drawn-in limits (last rate at rest or random) on
+    a velocity step (θ near
     and on its limits and beyond them, continuous joints, joints without an acceleration
     limit, several periods and look-aheads) and the limits themselves on a position step;
     braking_speed meets its own definition: from v_b(d), braking by a dt per period stops
@@ -276,8 +277,11 @@ def test_step_bounds_equal_joint_bounds_braking() -> None:
         out[cs.index(K.O_DT)] = dt
         out[cs.index(K.O_HORIZON)] = horizon
         out[cs.index(K.O_NEAR)] = 0.0 if velocity else 1.0
-        K._step_bounds(cs.model, theta, out)
-        ref = bounds.braking(theta, horizon, dt) if velocity else bounds
+        last = rng.uniform(-1, 1, robot.n) * robot.speed_limits * float(rng.choice([0.0, 1.0]))
+        state = np.zeros(cs.layout.state_size)
+        state[cs.slot(K.S_RATE)] = last
+        K._step_bounds(cs.model, state, theta, out)
+        ref = bounds.braking(theta, horizon, dt, last) if velocity else bounds
         for got, want in ((out[cs.slot(K.O_LOWER_STEP)], ref.lower),
                           (out[cs.slot(K.O_UPPER_STEP)], ref.upper)):  # fmt: skip
             finite = np.isfinite(want)
@@ -329,7 +333,7 @@ def test_limits_bind_equals_resolve_with_limits() -> None:
         out[cs.index(k.O_HORIZON)] = horizon
         out[cs.index(k.O_DT)] = 1 / 60
         out[cs.index(k.O_NEAR)] = 0.0 if velocity else 1.0
-        K._step_bounds(cs.model, theta, out)
+        K._step_bounds(cs.model, np.zeros(cs.layout.state_size), theta, out)
         binds = bool(K._limits_bind(cs.model, theta, out))
         assert binds == bool(limited)
         if not binds:
@@ -669,14 +673,14 @@ def test_acceleration_equals_limit_acceleration() -> None:
         out[cs.index(k.O_NEAR)] = 0.0 if velocity else 1.0
         if locked:
             out[cs.slot(k.O_LIMITED)][0] = 1.0
-        K._step_bounds(cs.model, theta, out)
+        K._step_bounds(cs.model, state, theta, out)
         K._acceleration(cs.model, state, theta.copy(), out, 1, fraction, prio)
         if not velocity:
             assert_close(state[cs.slot(k.S_RATE)], measured, "last rate (position)")
             assert out[cs.index(k.O_ACCEL_SCALE)] == 1.0
             continue
         null_part = None if locked or prio else (fraction / scale) * null
-        braked = bounds.braking(theta, horizon, dt)
+        braked = bounds.braking(theta, horizon, dt, last)
         v, factor, _ = limit_acceleration(theta, rate, null_part, last, braked, horizon, dt)
         assert_close(out[cs.slot(k.O_THETA_DOT)], v, "θ̇")
         assert_close(out[cs.index(k.O_ACCEL_SCALE)], factor, "acceleration_scale")

@@ -157,7 +157,7 @@ from ..coordinates import SelfMotionTracker
 from ..errors import InvalidGoalError, InvalidInputError, OptionsError
 from ..kinematics import Chain
 from .codes import StatusName
-from .descent import descent_fraction, pose_first_fractions
+from .descent import box_floor, descent_fraction, pose_first_fractions
 from .finish import PositionChord, idle_step, joint_command, step_status
 from .law import Law, control_law, damped_detail
 from .limits import JointBounds, limit_acceleration, measured_rate, resolve_with_limits
@@ -316,7 +316,9 @@ class Controller:
             Q_base, dp_base = Q, dp
         # ---- limits: speed scaling, joints stopped at a position limit, re-solve; a velocity
         # step's limits drawn in to where each joint can still brake (JointBounds.braking)
-        step_bounds = bounds.braking(base, horizon, dt) if law.mode == "velocity" else bounds
+        step_bounds = (
+            bounds.braking(base, horizon, dt, state.rate) if law.mode == "velocity" else bounds
+        )
         theta_dot, limited = resolve_with_limits(
             base,
             at.J,
@@ -388,7 +390,7 @@ class Controller:
                 else:
                     # ---- priority: the paper's step stalls; the pose first, p yields
                     escape = may_escape(stale, opts.stall_steps, escape_steps)
-                    prio, limited = self._pose_first(
+                    prio, limited, box = self._pose_first(
                         th, tracker, law, pose_err, dt, escape, state.rate, step_bounds
                     )
                     escape_steps += prio.null_task not in ("p", "")
@@ -406,6 +408,7 @@ class Controller:
                         Q,
                         dp,
                         opts,
+                        box_floor(prio.pose_rate, *box) if law.mode == "velocity" else 0.0,
                     )
                     theta_dot = prio.pose_rate + null_share * null_rate
             theta_dot = fraction * theta_dot
@@ -423,7 +426,9 @@ class Controller:
                 if opts.self_motion_gain > 0.0:
                     EQ = EQ - at.F[:, : at.k0] @ law.p_error
                 null_part = (fraction / speed_scale) * (law.first - opts.gain * EQ)
-            braked = step_bounds if mode_now == law.mode else bounds.braking(th, horizon, dt)
+            braked = (
+                step_bounds if mode_now == law.mode else bounds.braking(th, horizon, dt, state.rate)
+            )
             theta_dot, accel, _ = limit_acceleration(
                 th, theta_dot, null_part, state.rate, braked, horizon, dt
             )
@@ -540,12 +545,12 @@ class Controller:
         escape: bool,
         last_rate: FloatArray,
         step_bounds: JointBounds,
-    ) -> tuple[PriorityStep, tuple[int, ...]]:
+    ) -> tuple[PriorityStep, tuple[int, ...], tuple[FloatArray, FloatArray]]:
         """The priority stage's rate (:func:`~.priority.pose_first_rates`) and the joints held
         at a position limit by its box; a velocity step's box also keeps
         |θ̇ − θ̇_prev| ≤ a dt (the acceleration stage's bound, ``last_rate`` θ̇_prev [rad/s])
         and its position bounds are ``step_bounds``' (drawn in for braking,
-        :meth:`~.limits.JointBounds.braking`)."""
+        :meth:`~.limits.JointBounds.braking`).  Also returns that box (lo, hi) [rad/s]."""
         opts = self.options
         bounds = self.bounds
         h = law.horizon
@@ -580,7 +585,7 @@ class Controller:
         reach = theta + prio.theta_dot * h
         at_limit = (reach >= bounds.upper - 1e-9) | (reach <= bounds.lower + 1e-9)
         limited = tuple(i for i in prio.bound_joints if at_limit[i])
-        return prio, limited
+        return prio, limited, (lo, hi)
 
 
 __all__ = ["Controller", "ControllerOptions", "ControllerState", "Status", "StepInfo"]

@@ -23,6 +23,8 @@ allows) is not cut by the last bits of forward kinematics.  The fast kernel's se
 
 from __future__ import annotations
 
+import math
+
 from .._validate import FloatArray
 from ..coordinates import SelfMotionTracker
 from .options import ControllerOptions
@@ -68,27 +70,52 @@ def descent_fraction(
     dp: FloatArray,
     options: ControllerOptions,
     with_p: bool = True,
+    floor: float = 0.0,
 ) -> float:
     """The largest 2⁻ʲ (j ≤ :data:`MAX_HALVINGS`) for which θ + 2⁻ʲ ``step`` keeps
     Φ ≤ Φ₀ (1 + :data:`DESCENT_RTOL`), Φ₀ its value at θ (``Q``, ``dp``); else 0.
 
     p(θ') = p + C (θ' − θ) exactly (Eq. 28 between anchors); T(θ') by forward kinematics
     (Eq. 54) on the tracker's robot.  ``with_p`` False judges the pose alone (pose first).
+
+    ``floor`` > 0: no fraction below it can be commanded (a velocity step whose rate must stay
+    within a dt of the last one: below ``floor`` it leaves that box, and the acceleration stage
+    would turn it back into the last rate, braked — the arm's momentum, not the pose rate).
+    The search then stops at ``floor``, and where no fraction ≥ ``floor`` keeps Φ from rising,
+    it returns the one with the least Φ: the smallest rise the acceleration limits allow.
     """
     robot = tracker.robot
     task = robot.task
     phi0 = merit(*pose_errors(T_goal, tracker.T, Q, task), dp, options, with_p)
     bound = phi0 * (1.0 + DESCENT_RTOL)
     fraction = 1.0
+    best, best_phi = 0.0, math.inf
     for _ in range(MAX_HALVINGS + 1):
+        if fraction < floor:
+            break
         trial = theta + fraction * step
         T1 = robot.partial_products(trial)[-1] @ robot.tool
         Q1 = task.error(T_goal, T1)
         dp1 = p_goal - (tracker.p + tracker.C @ (trial - theta))
-        if merit(*pose_errors(T_goal, T1, Q1, task), dp1, options, with_p) <= bound:
+        phi = merit(*pose_errors(T_goal, T1, Q1, task), dp1, options, with_p)
+        if phi <= bound:
             return fraction
+        if phi < best_phi:
+            best, best_phi = fraction, phi
         fraction *= 0.5
-    return 0.0
+    return best if floor > 0.0 else 0.0
+
+
+def box_floor(step: FloatArray, lower: FloatArray, upper: FloatArray) -> float:
+    """The least f ∈ [0, 1] with lower ≤ f ``step`` ≤ upper on every joint, for a ``step``
+    within [lower, upper] (0 where the box holds 0; 1 where only the whole step fits)."""
+    low = 0.0
+    for s, lo, hi in zip(step, lower, upper, strict=True):
+        if s > 0.0:
+            low = max(low, lo / s)
+        elif s < 0.0:
+            low = max(low, hi / s)
+    return min(1.0, low)
 
 
 def pose_first_fractions(
@@ -101,6 +128,7 @@ def pose_first_fractions(
     Q: FloatArray,
     dp: FloatArray,
     options: ControllerOptions,
+    floor: float = 0.0,
 ) -> tuple[float, float]:
     """The pose-first step's line search (:mod:`~.priority`): (f, g) for the step
     θ + f (``pose_step`` + g ``null_step``), the pose step θ̇₁ h of level 1 and the null
@@ -108,7 +136,9 @@ def pose_first_fractions(
     cut first: g the largest 2⁻ʲ (j ≤ :data:`MAX_HALVINGS`) with f = 1 for which the pose merit
     Φ_x (Φ without p) stays ≤ max(Φ_x,0, :data:`POSE_BALL`) (1 + :data:`DESCENT_RTOL`) — it does
     not rise, or stays within half the tolerances, where p may trade the last bits of the pose
-    for its own progress; else g = 0 and f = :func:`descent_fraction` of the pose step alone."""
+    for its own progress; else g = 0 and f = :func:`descent_fraction` of the pose step alone
+    (``floor``: its least commandable fraction, :func:`box_floor` of the step's rate box).  The
+    fast kernel runs only g = 1 (f = 1) itself."""
     robot = tracker.robot
     task = robot.task
     phi0 = merit(*pose_errors(T_goal, tracker.T, Q, task), dp, options, False)
@@ -121,7 +151,7 @@ def pose_first_fractions(
         if merit(*pose_errors(T_goal, T1, Q1, task), dp, options, False) <= bound:
             return 1.0, g
         g *= 0.5
-    f = descent_fraction(theta, pose_step, T_goal, p_goal, tracker, Q, dp, options, False)
+    f = descent_fraction(theta, pose_step, T_goal, p_goal, tracker, Q, dp, options, False, floor)
     return f, 0.0
 
 
@@ -129,6 +159,7 @@ __all__ = [
     "DESCENT_RTOL",
     "MAX_HALVINGS",
     "POSE_BALL",
+    "box_floor",
     "descent_fraction",
     "merit",
     "pose_first_fractions",

@@ -69,7 +69,13 @@ class JointBounds:
             acceleration=robot.acceleration_limits,
         )
 
-    def braking(self, theta: FloatArray, horizon: float, dt: float) -> JointBounds:
+    def braking(
+        self,
+        theta: FloatArray,
+        horizon: float,
+        dt: float,
+        last_rate: FloatArray | None = None,
+    ) -> JointBounds:
         """These bounds for a velocity step from θ (look-ahead ``horizon`` [s], control period
         ``dt`` [s]) with the position limits drawn in so that every joint can still brake
         before its limit: θ_max,i ← min(θ_max,i, θ_i + h v_b(θ_max,i − θ_i)) and
@@ -80,11 +86,25 @@ class JointBounds:
         slows along a braking curve its acceleration limit can follow, instead of arriving
         at speed and being stopped within one step (which broke the acceleration limit
         24-fold and, with the other joints unable to follow, let the hand drift off its pose
-        while only the elbow was to move).  Joints without an acceleration limit keep theirs.
+        while only the elbow was to move).  A joint without an acceleration limit has no braking
+        curve of its own (v_b = inf) but takes part in the uniform stop below.
+
+        With ``last_rate`` θ̇_prev the whole arm must be able to stop together: a self-motion
+        (or any coordinated motion) can only slow as a whole, in the uniform stop time
+        T = max_j |θ̇_prev,j| / a_j (:func:`uniform_stop_time`), over which joint i travels
+        about |θ̇_i| (T/2 + dt); so also |θ̇_i| ≤ d_i / (T/2 + dt) toward each limit.  Without
+        it a joint braking alone on its own curve forces the others, which move faster for
+        their acceleration limits, to decelerate faster than they can while keeping the pose.
         """
         theta = np.asarray(theta, dtype=np.float64)
         room_up = braking_speed(self.upper - theta, self.acceleration, dt)
         room_down = braking_speed(theta - self.lower, self.acceleration, dt)
+        if last_rate is not None:
+            stop = uniform_stop_time(last_rate, self.acceleration)
+            up = np.maximum(self.upper - theta, 0.0)
+            down = np.maximum(theta - self.lower, 0.0)
+            room_up = np.minimum(room_up, up / (0.5 * stop + dt))
+            room_down = np.minimum(room_down, down / (0.5 * stop + dt))
         return JointBounds(
             lower=np.maximum(self.lower, theta - horizon * room_down),
             upper=np.minimum(self.upper, theta + horizon * room_up),
@@ -132,6 +152,16 @@ def braking_speed(distance: FloatArray, acceleration: FloatArray, dt: float) -> 
     v = 2.0 * d_safe / (dt * (np.sqrt(1.0 + x) + 1.0))
     out: FloatArray = np.where(finite, v, np.inf)
     return out
+
+
+def uniform_stop_time(last_rate: FloatArray, acceleration: FloatArray) -> float:
+    """T = max_j |θ̇_j| / a_j [s] over the joints with an acceleration limit: the time the
+    rate θ̇ needs to come to rest when every joint slows by the same factor (0: at rest)."""
+    a = np.asarray(acceleration, dtype=np.float64)
+    finite = np.isfinite(a)
+    if not finite.any():
+        return 0.0
+    return float(np.max(np.abs(np.asarray(last_rate)[finite]) / a[finite]))
 
 
 def resolve_with_limits(
@@ -292,4 +322,5 @@ __all__ = [
     "measured_rate",
     "resolve_with_limits",
     "self_motion_scale",
+    "uniform_stop_time",
 ]

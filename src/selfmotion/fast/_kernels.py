@@ -1778,10 +1778,12 @@ def _limits_bind(model: FloatArray, theta: FloatArray, out: FloatArray) -> bool:
 
 
 @njit(**_JIT)
-def _step_bounds(model: FloatArray, theta: FloatArray, out: FloatArray) -> None:
-    """``control.limits.JointBounds.braking`` into O_LOWER_STEP / O_UPPER_STEP for a velocity
-    step (look-ahead O_HORIZON, control period O_DT); the position limits for a position
-    step.  v_b(d) = 2d / (dt (√(1 + x) + 1)), x = 2d / (a dt²) (``braking_speed``)."""
+def _step_bounds(model: FloatArray, state: FloatArray, theta: FloatArray, out: FloatArray) -> None:
+    """``control.limits.JointBounds.braking`` (with the last rate S_RATE) into O_LOWER_STEP /
+    O_UPPER_STEP for a velocity step (look-ahead O_HORIZON, control period O_DT); the position
+    limits for a position step.  v_b(d) = 2d / (dt (√(1 + x) + 1)), x = 2d / (a dt²)
+    (``braking_speed``), and d / (T/2 + dt), T = max_j |θ̇_prev,j| / a_j
+    (``uniform_stop_time``)."""
     n = int(model[H_N])
     lo = int(model[H_LOWER])
     up = int(model[H_UPPER])
@@ -1791,21 +1793,32 @@ def _step_bounds(model: FloatArray, theta: FloatArray, out: FloatArray) -> None:
     near = out[int(model[O_NEAR])] != 0.0
     horizon = out[int(model[O_HORIZON])]
     dt = out[int(model[O_DT])]
+    s_rate = int(model[S_RATE])
+    stop = 0.0
+    for j in range(n):
+        if math.isfinite(model[acc + j]):
+            stop = max(stop, abs(state[s_rate + j]) / model[acc + j])
     for i in range(n):
         lower = model[lo + i]
         upper = model[up + i]
         a = model[acc + i]
         out[o_lo + i] = lower
         out[o_up + i] = upper
-        if near or not math.isfinite(a):
+        if near:
             continue
         d_up = max(upper - theta[i], 0.0)
         d_down = max(theta[i] - lower, 0.0)
         if math.isfinite(d_up):
-            v_up = 2.0 * d_up / (dt * (math.sqrt(1.0 + 2.0 * d_up / (a * dt * dt)) + 1.0))
+            v_up = math.inf
+            if math.isfinite(a):
+                v_up = 2.0 * d_up / (dt * (math.sqrt(1.0 + 2.0 * d_up / (a * dt * dt)) + 1.0))
+            v_up = min(v_up, d_up / (0.5 * stop + dt))
             out[o_up + i] = min(upper, theta[i] + horizon * v_up)
         if math.isfinite(d_down):
-            v_down = 2.0 * d_down / (dt * (math.sqrt(1.0 + 2.0 * d_down / (a * dt * dt)) + 1.0))
+            v_down = math.inf
+            if math.isfinite(a):
+                v_down = 2.0 * d_down / (dt * (math.sqrt(1.0 + 2.0 * d_down / (a * dt * dt)) + 1.0))
+            v_down = min(v_down, d_down / (0.5 * stop + dt))
             out[o_lo + i] = max(lower, theta[i] - horizon * v_down)
 
 
@@ -2212,7 +2225,7 @@ def _step(
 
     # ---- limits: speed scaling; does a position limit bind within h (re-solved in Python);
     # a velocity step's limits drawn in to where each joint can still brake
-    _step_bounds(model, theta, out)
+    _step_bounds(model, state, theta, out)
     binds = _limits_bind(model, theta, out)
 
     # ---- progress: pose and p errors, the stall rule (independent of θ̇)
