@@ -1,63 +1,65 @@
 """Random single steps per arm (issue 11 §3): commands beyond a speed, acceleration or
-position limit and NaN, counted over many random states near the limits and singularities
-toward random goals.
+position limit, NaN commands and steps that raised, counted over many random states near the
+limits and singularities toward random goals.
 
-    PYTHONPATH=src python benchmarks/bench_random_steps.py                          # 10⁶ fast
+    PYTHONPATH=src python benchmarks/bench_random_steps.py                       # 10⁶ fast
     PYTHONPATH=src python benchmarks/bench_random_steps.py --steps 10000 --reference
+    PYTHONPATH=src python benchmarks/bench_random_steps.py --arms rrc_k1207 --workers 2
 
-Prints, per arm, the counts (all must be 0), the steps per second and the share of steps the
-fast path handed to the reference (outside its domain, the anchor chain, the manipulability
-objective of the pose-first step).  The situations, the harness and the checks are those of
-tests/test_random_steps.py.
+Prints, per arm, the counts (all must be 0; the names of the steps that raised, with their
+seed, chunk and situation), the steps per second and the share of steps the fast path handed
+to the reference (outside its domain, the anchor chain; of them, the pose-first stage's
+hand-overs).  Exits 1 if any count is not 0.  The situations, the harness and the checks are
+those of tests/test_random_steps.py (tests/_random_steps_harness.py); ``--workers`` shares
+the chunks out over that many processes (the counts do not depend on it).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-import selfmotion as sm
-from test_random_steps import ARMS, run_fast_random_steps, run_random_steps
+from _random_steps_harness import ARMS, count_random_steps, pool_workers, step_pool
+
+#: The seed of the benchmark's runs (the suite's are 11 and 12).
+SEED = 2026
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=1_000_000, help="steps per arm")
     parser.add_argument("--reference", action="store_true", help="the reference Controller")
-    parser.add_argument("--arms", nargs="*", default=list(ARMS))
+    parser.add_argument("--arms", nargs="*", default=list(ARMS), choices=ARMS)
+    parser.add_argument(
+        "--workers", type=int, default=pool_workers(), help="worker processes (0: this one)"
+    )
     args = parser.parse_args()
+    path = "reference" if args.reference else "fast"
+    print(
+        f"{path} path, {args.steps} steps per arm, seed {SEED}, {args.workers} workers, "
+        f"load {os.getloadavg()[0]:.2f}",
+        flush=True,
+    )
     failed = False
-    for arm in args.arms:
-        robot = getattr(sm.models, arm)()
-        start = time.perf_counter()
-        if args.reference:
-            broken = run_random_steps(sm.Controller(robot), robot, max(1, args.steps // 2), 2026)
-            label, fallback = "reference", ""
-        else:
-            from selfmotion.fast import FastController
-
-            controller = FastController(robot)
+    with step_pool(args.workers) as pool:
+        for arm in args.arms:
             start = time.perf_counter()
-            broken = run_fast_random_steps(controller, robot, max(1, args.steps // 2), 2026)
-            label = "fast"
-            fallback = (
-                f", {100 * broken.pop('reference') / broken['steps']:.2f} % on the reference, "
-                f"{100 * broken.pop('priority fallback') / broken['steps']:.2f} % for a "
-                "pose-first rule"
+            counts = count_random_steps(arm, path, args.steps, SEED, pool)
+            elapsed = time.perf_counter() - start
+            failed |= not counts.clean or counts.steps != 2 * max(1, args.steps // 2)
+            print(
+                f"{arm:10s} {path:9s} {counts.summary()}  ({counts.steps / elapsed:.0f} "
+                f"steps/s, {elapsed:.0f} s wall, {counts.seconds:.0f} s in the chunks)",
+                flush=True,
             )
-        elapsed = time.perf_counter() - start
-        steps = broken.pop("steps")
-        failed |= any(broken.values())
-        print(
-            f"{arm:10s} {label:9s} {steps:8d} steps: NaN {broken['NaN']}, beyond speed "
-            f"{broken['speed']}, beyond acceleration {broken['acceleration']}, beyond position "
-            f"{broken['position']}  ({steps / elapsed:8.0f} steps/s{fallback})",
-            flush=True,
-        )
+            for failure in counts.failures:
+                print("  raised:", failure, flush=True)
+    print("FAILED: a count is not 0" if failed else "all counts 0", flush=True)
     sys.exit(1 if failed else 0)
 
 

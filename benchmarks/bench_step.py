@@ -30,6 +30,7 @@ import tempfile
 import time
 from collections import Counter
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,9 @@ import numpy as np
 import selfmotion as sm
 from _peers import TIP, mink_panda, pinocchio_panda  # benchmarks/_peers.py
 from selfmotion import fast
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from _random_steps_reasons import REASONS, handover_reason
 
 THETA0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
 DT = 1e-3
@@ -135,14 +139,16 @@ def random_states(ctrl: fast.FastController, count: int = 2000) -> dict[str, tup
 
 
 def pose_first_share(
-    ctrl: fast.FastController, goals: int = 5, steps: int = 600
+    ctrl: fast.FastController, goals: int = 5, steps: int = 600, reasons: Counter[str] | None = None
 ) -> dict[str, float]:
     """Random reachable goals (FK of a configuration in the limits, p^G in [−1, 1]) from
     mid-range on an ideal arm (θ += θ̇ dt): the share of the steps the reference ran, the
     share in the pose-first mode, the shares of those the reference ran (any reason: outside
     the kernel's domain, anchors passed) and the kernel handed over for a pose-first rule it
     does not port (the manipulability objective), and median µs of a kernel step, a kernel
-    pose-first step and a reference step."""
+    pose-first step and a reference step.  ``reasons``, where given, counts each step the
+    reference ran by why (tests/_random_steps_reasons.py; "unexplained" where the workspace
+    counted a reference step the classifier did not, or the other way round)."""
     robot = ctrl.robot
     rng = np.random.default_rng(3)
     lim = robot.position_limits
@@ -156,9 +162,14 @@ def pose_first_share(
         ws.set_goal(goal)
         theta = mid.copy()
         for _ in range(steps):
+            why = handover_reason(ctrl, ws, theta, 1 / 60) if reasons is not None else None
+            before = ws.reference_steps
             start = time.perf_counter()
             ctrl.step_arrays(ws, theta, 1 / 60)
             elapsed = time.perf_counter() - start
+            if reasons is not None and (why is not None or ws.reference_steps > before):
+                ran = ws.reference_steps > before
+                reasons[why if (why is not None) == ran else "unexplained"] += 1
             rows.append((ws.path == fast.PATH_REFERENCE, ws.pose_first, elapsed))
             theta = ws.command.copy() if ws.mode == "position" else theta + ws.command / 60
         handed += ws.priority_fallbacks
@@ -360,6 +371,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000, help="steps of the recorded run")
     parser.add_argument("--blocks", type=int, default=15, help="replays per median")
     parser.add_argument("--no-warm-up", action="store_true", help="skip the compile timing")
+    parser.add_argument("--reason-goals", type=int, default=20, help="goals per arm (reasons)")
+    parser.add_argument("--reason-steps", type=int, default=600, help="steps per goal (reasons)")
     args = parser.parse_args()
 
     robot = sm.models.panda()
@@ -435,6 +448,11 @@ def main() -> None:
         f"  median µs: kernel step {pf['us_kernel']:8.2f}, kernel pose-first step "
         f"{pf['us_kernel_pose_first']:8.2f}, reference step {pf['us_reference']:8.2f}"
     )
+    print(
+        f"\nwhy the reference ran, per arm ({args.reason_goals} random reachable goals from "
+        f"mid-range x {args.reason_steps} steps at 60 Hz; share of all steps, %):"
+    )
+    handover_shares(args.reason_goals, args.reason_steps)
     print("\ngoal mode as the experiments ship it (issue 10 §1), experiment 3 on the K-1207:")
     goal_mode_shares()
 
@@ -462,6 +480,30 @@ def main() -> None:
         if times:
             print(f"\nwarm_up(): {times[0]:.1f} s compiling on an empty cache, "
                   f"{times[1]:.2f} s loading from it")  # fmt: skip
+
+
+def handover_shares(goals: int, steps: int) -> None:
+    """Per arm: the share of the steps the reference ran (pose_first_share's runs), by why
+    (tests/_random_steps_reasons.py), the PRIORITY reasons first summed."""
+    arms = ("rrc_k1207", "panda", "iiwa14", "gen3")
+    rows = {}
+    for arm in arms:
+        ctrl = fast.FastController(getattr(sm.models, arm)())
+        reasons: Counter[str] = Counter()
+        pf = pose_first_share(ctrl, goals, steps, reasons)
+        rows[arm] = (reasons, goals * steps, pf["reference"])
+    print(f"  {'reason':46s}" + "".join(f"{arm:>11s}" for arm in arms))
+    names = [r for r in REASONS if any(rows[a][0][r] for a in arms)]
+    priority = [r for r in names if r.startswith("PRIORITY")]
+    lines = [("all steps on the reference", None), ("PRIORITY, all reasons", priority)]
+    lines += [(r, [r]) for r in names]
+    for label, keys in lines:
+        cells = []
+        for arm in arms:
+            reasons, total, share = rows[arm]
+            value = share if keys is None else sum(reasons[r] for r in keys) / total
+            cells.append(f"{100 * value:10.2f}%")
+        print(f"  {label:46s}" + " ".join(cells))
 
 
 def goal_mode_shares() -> None:
