@@ -152,7 +152,8 @@ def pose_first_share(
     robot = ctrl.robot
     rng = np.random.default_rng(3)
     lim = robot.position_limits
-    mid = np.where(np.isfinite(lim).all(axis=1), lim.mean(axis=1), 0.0)
+    with np.errstate(invalid="ignore"):  # inf − inf of an unlimited joint, not used
+        mid = np.where(np.isfinite(lim).all(axis=1), lim.mean(axis=1), 0.0)
     rows = []  # (on the reference, pose-first, seconds)
     handed = 0
     for _ in range(goals):

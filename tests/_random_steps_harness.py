@@ -25,6 +25,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import time
+from collections import Counter
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
@@ -52,8 +53,9 @@ class StepCounts:
     """What a run found: ``steps`` taken, commands that were NaN or beyond a speed,
     acceleration or position limit, steps that ``raised`` (named in ``failures``), and on the
     fast path the steps the reference ran (``reference``; ``priority`` of them handed over by
-    the kernel's pose-first stage, PRIORITY).  ``seconds``: the chunks' own run times summed
-    (the CPU time a pool shared out)."""
+    the kernel's pose-first stage, PRIORITY) and, where asked, why (``reasons``: (reason,
+    steps) pairs, tests/_random_steps_reasons.py).  ``seconds``: the chunks' own run times
+    summed (the CPU time a pool shared out)."""
 
     steps: int = 0
     nan: int = 0
@@ -65,12 +67,18 @@ class StepCounts:
     priority: int = 0
     failures: tuple[str, ...] = ()
     seconds: float = 0.0
+    reasons: tuple[tuple[str, int], ...] = ()
 
     def __add__(self, other: StepCounts) -> StepCounts:
         values: dict[str, Any] = {}
         for f in fields(self):
             a, b = getattr(self, f.name), getattr(other, f.name)
-            values[f.name] = (a + b)[:KEEP_FAILURES] if f.name == "failures" else a + b
+            if f.name == "failures":
+                values[f.name] = (a + b)[:KEEP_FAILURES]
+            elif f.name == "reasons":
+                values[f.name] = tuple(sorted((Counter(dict(a)) + Counter(dict(b))).items()))
+            else:
+                values[f.name] = a + b
         return StepCounts(**values)
 
     def broken(self) -> dict[str, int]:
@@ -196,10 +204,18 @@ def _failure(seed: int, chunk: int, index: int, step: int, exc: Exception) -> st
 
 
 def fast_chunk(
-    controller: Any, robot: sm.Chain, seed: int, chunk: int, size: int = CHUNK
+    controller: Any,
+    robot: sm.Chain,
+    seed: int,
+    chunk: int,
+    size: int = CHUNK,
+    reasons: bool = False,
 ) -> StepCounts:
     """Chunk ``chunk`` of a run with ``seed``: ``size`` situations, two steps each, on
-    ``FastController.step_arrays`` (module docstring)."""
+    ``FastController.step_arrays`` (module docstring); ``reasons``: also count why each step
+    the reference ran did (:func:`_random_steps_reasons.handover_reason`, a replay of the
+    kernel per step: slower)."""
+    from _random_steps_reasons import handover_reason
     from selfmotion.fast.batched import jacobians_and_null_vectors
 
     started = time.perf_counter()
@@ -227,6 +243,7 @@ def fast_chunk(
     lasts = np.zeros((2 * size, n))
     steps = raised = 0
     failures: list[str] = []
+    why: Counter[str] = Counter()
     for i in range(size):
         theta = sit.theta[i].copy()
         state[:] = template
@@ -242,12 +259,17 @@ def fast_chunk(
             lasts[j] = state[s_rate]
             thetas[j] = theta
             steps += 1
+            reason = handover_reason(controller, ws, theta, DT) if reasons else None
+            before = ws.reference_steps
             try:
                 step(ws, theta, DT)
             except Exception as exc:  # counted and named: the run fails on it
                 raised += 1
                 failures.append(_failure(seed, chunk, i, j - 2 * i + 1, exc))
                 break
+            ran = ws.reference_steps > before
+            if reasons and (ran or reason is not None):
+                why[reason if ran and reason is not None else "unexplained"] += 1
             mode = int(out[i_mode])
             modes[j] = mode
             values[j] = command
@@ -267,6 +289,7 @@ def fast_chunk(
         priority=ws.priority_fallbacks,
         failures=tuple(failures[:KEEP_FAILURES]),
         seconds=time.perf_counter() - started,
+        reasons=tuple(sorted(why.items())),
     )
 
 
@@ -340,12 +363,15 @@ class _Arms:
 _ARMS = _Arms()
 
 
-def run_chunk(arm: str, path: str, seed: int, chunk: int, size: int) -> StepCounts:
+def run_chunk(
+    arm: str, path: str, seed: int, chunk: int, size: int, reasons: bool = False
+) -> StepCounts:
     """One chunk of ``arm`` on ``path`` ("fast" or "reference"), with this process's
-    controller for the arm (what a pool worker runs)."""
+    controller for the arm (what a pool worker runs); ``reasons`` as in :func:`fast_chunk`."""
     controller, robot = _ARMS.get(arm, path)
-    run = fast_chunk if path == "fast" else reference_chunk
-    return run(controller, robot, seed, chunk, size)
+    if path == "fast":
+        return fast_chunk(controller, robot, seed, chunk, size, reasons)
+    return reference_chunk(controller, robot, seed, chunk, size)
 
 
 def count_random_steps(
@@ -355,20 +381,23 @@ def count_random_steps(
     seed: int,
     pool: Executor | None = None,
     chunk: int = CHUNK,
+    reasons: bool = False,
 ) -> StepCounts:
     """``steps`` random steps (``steps`` // 2 situations) of ``arm`` on ``path`` ("fast":
     ``FastController.step_arrays``, "reference": ``Controller.step``), in chunks on ``pool``
     (or in this process) of ``chunk`` situations: the summed counts — the same for any
-    pool."""
+    pool; ``reasons`` as in :func:`fast_chunk`."""
     sizes = chunk_sizes(max(1, steps // 2), chunk)
     if path == "fast":
         _ARMS.get(arm, path)  # compiles the kernels on a cold cache before workers load them
     if pool is None:
         parts: Sequence[StepCounts] = [
-            run_chunk(arm, path, seed, c, size) for c, size in enumerate(sizes)
+            run_chunk(arm, path, seed, c, size, reasons) for c, size in enumerate(sizes)
         ]
     else:
-        futures = [pool.submit(run_chunk, arm, path, seed, c, s) for c, s in enumerate(sizes)]
+        futures = [
+            pool.submit(run_chunk, arm, path, seed, c, s, reasons) for c, s in enumerate(sizes)
+        ]
         parts = [f.result() for f in futures]
     total = StepCounts()
     for part in parts:

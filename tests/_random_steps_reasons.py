@@ -57,7 +57,7 @@ def _pose_first_reason(ctrl: Any, buffer: np.ndarray, theta: np.ndarray) -> str:
     k = cs.kernels
     model = cs.model
     state, _, out = cs.parts(buffer)
-    n, m = cs.layout.n, cs.layout.m
+    n, m, k0 = cs.layout.n, cs.layout.m, cs.layout.k0
     h = out[cs.index(k.O_HORIZON)]
     dt = out[cs.index(k.O_DT)]
     last = state[cs.slot(k.S_RATE)]
@@ -73,12 +73,26 @@ def _pose_first_reason(ctrl: Any, buffer: np.ndarray, theta: np.ndarray) -> str:
         last + budget,
     )
     J = out[cs.slot(k.O_J)].reshape(m, n).copy()
+    N = out[cs.slot(k.O_V)].reshape(n, k0).copy()
+    B = out[cs.slot(k.O_B)].reshape(k0, n).copy()
     scale = out[cs.index(k.O_SCALE)]
     task_rate = model[k.H_GAIN] * out[cs.slot(k.O_Q)] / scale
+    p_rate = (B @ out[cs.slot(k.O_NULL_MOTION)]) / scale
     pose_err = max(
         out[cs.index(k.O_TRANS_ERR)] / model[k.H_POS_TOL],
         out[cs.index(k.O_ROT_ERR)] / model[k.H_ROT_TOL],
     )
+    escape = k._may_escape(
+        state[cs.index(k.S_STALE)], model[k.H_STALL], state[cs.index(k.S_ESCAPE)]
+    )
+    T = out[cs.slot(k.O_T)].copy()
+    objective_scale = min(1.0, max(dt, model[k.H_HOLD]) / h)
+    # These are _pose_first's inputs: its rates must refuse the step here too.
+    ok = k._pose_first_rates(
+        model, theta, J, N, B, task_rate, p_rate, lo, hi, pose_err, objective_scale, escape, T
+    )[5]
+    if ok:
+        return "unexplained"
     _, s, Vt = np.linalg.svd(J, full_matrices=False)
     s_max = s[0] if s[0] > 0.0 else 1.0
     mu = k._REGULARISATION * s_max * s_max
@@ -87,7 +101,7 @@ def _pose_first_reason(ctrl: Any, buffer: np.ndarray, theta: np.ndarray) -> str:
     lam2 = np.maximum(0.0, (threshold * s_max) ** 2 - s[:m] ** 2)
     damped = bool(np.any(lam2 > 0.0))
     if int(model[k.H_KIND]) == k.TASK_SPATIAL:
-        W = k._pose_weight(out[cs.slot(k.O_T)].copy(), model[k.H_POS_TOL], model[k.H_ROT_TOL])
+        W = k._pose_weight(T, model[k.H_POS_TOL], model[k.H_ROT_TOL])
         WJ = W @ J
         Wv = W @ task_rate
         _, sw, Vwt = np.linalg.svd(WJ, full_matrices=False)
@@ -100,9 +114,6 @@ def _pose_first_reason(ctrl: Any, buffer: np.ndarray, theta: np.ndarray) -> str:
         return "PRIORITY: level-1 solve fails"
     if k._free_columns_ill_conditioned(np.ascontiguousarray(WJ), rate1, lo, hi):
         return "PRIORITY: free columns ill-conditioned"
-    escape = k._may_escape(
-        state[cs.index(k.S_STALE)], model[k.H_STALL], state[cs.index(k.S_ESCAPE)]
-    )
     p_controlled = model[k.H_SMG] > 0.0
     if damped and (not p_controlled or (pose_err > 1.0 and escape)):
         return "PRIORITY: damped J, manipulability rules"
