@@ -372,7 +372,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=3000, help="steps of the recorded run")
     parser.add_argument("--blocks", type=int, default=15, help="replays per median")
     parser.add_argument("--no-warm-up", action="store_true", help="skip the compile timing")
-    parser.add_argument("--reason-goals", type=int, default=20, help="goals per arm (reasons)")
+    parser.add_argument("--reason-goals", type=int, default=10, help="goals per arm (reasons)")
     parser.add_argument("--reason-steps", type=int, default=600, help="steps per goal (reasons)")
     args = parser.parse_args()
 

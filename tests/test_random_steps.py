@@ -32,6 +32,9 @@ from _random_steps_harness import (
 #: Steps per arm in the suite (--run-slow), as issue 11 asks: fast path and reference.
 FAST_STEPS = 100_000
 REFERENCE_STEPS = 10_000
+#: Situations per chunk in the suite: small enough that a test's last chunks keep both workers
+#: busy to within about half a second.
+SUITE_CHUNK = 250
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +61,7 @@ def test_random_reference_steps_keep_every_limit(arm: str, pool: Executor | None
     """REFERENCE_STEPS (10⁴) random steps per arm on the reference Controller: 0 commands
     beyond a speed, acceleration or position limit, 0 NaN, 0 raised."""
     start = time.perf_counter()
-    counts = count_random_steps(arm, "reference", REFERENCE_STEPS, 11, pool)
+    counts = count_random_steps(arm, "reference", REFERENCE_STEPS, 11, pool, SUITE_CHUNK)
     _report(arm, "reference", counts, time.perf_counter() - start)
     _assert_clean(counts, REFERENCE_STEPS)
 
@@ -71,7 +74,7 @@ def test_random_fast_steps_keep_every_limit(arm: str, pool: Executor | None) -> 
     acceleration or position limit, 0 NaN, 0 raised."""
     pytest.importorskip("numba")
     start = time.perf_counter()
-    counts = count_random_steps(arm, "fast", FAST_STEPS, 12, pool)
+    counts = count_random_steps(arm, "fast", FAST_STEPS, 12, pool, SUITE_CHUNK)
     _report(arm, "fast", counts, time.perf_counter() - start)
     _assert_clean(counts, FAST_STEPS)
 
