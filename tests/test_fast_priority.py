@@ -164,11 +164,11 @@ def test_recovery_steps_are_the_reference_s_and_equal_it() -> None:
 
 
 def run_random_situations(arm: str, count: int, seed: int) -> Counter[str]:
-    """``count`` situations of the random-step harness (tests/test_random_steps.py: θ near
+    """``count`` situations of the random-step harness (tests/_random_steps_harness.py: θ near
     limits and singularities, a fresh state, a random goal), two steps each: FastController.
     step equals Controller.step to 1e-10 at both; returns the counts (the pose-first steps,
     those in the kernel, those with every joint at a bound of the box)."""
-    from test_random_steps import random_situations
+    from _random_steps_harness import random_situations
 
     robot = getattr(sm.models, arm)()
     ref = sm.Controller(robot, OPTIONS)
