@@ -204,3 +204,56 @@ def test_a_position_command_is_left_to_its_servo_and_not_counted() -> None:
     arm.advance(2.0)
     assert arm.acceleration_saturations == 0
     np.testing.assert_allclose(arm.read().theta, THETA0 + 0.2, atol=1e-3)
+
+
+def test_box_floor_is_the_least_fraction_the_box_keeps() -> None:
+    """descent.box_floor: the least f with lo ≤ f s ≤ hi on every joint — 0 where the box
+    holds 0, the binding joint's ratio where the arm's momentum keeps the box away from 0 —
+    checked against a fine scan of f."""
+    from selfmotion.control.descent import box_floor
+
+    rng = np.random.default_rng(61)
+    for _ in range(300):
+        last = rng.normal(size=5) * rng.choice([0.0, 0.01, 1.0])
+        half = rng.uniform(0.01, 0.2, 5)
+        lo, hi = last - half, last + half
+        step = rng.uniform(lo, hi)
+        f = box_floor(step, lo, hi)
+        scan = np.linspace(0.0, 1.0, 20001)
+        inside = np.all(
+            (scan[:, None] * step >= lo - 1e-12) & (scan[:, None] * step <= hi + 1e-12), axis=1
+        )
+        assert 0.0 <= f <= 1.0
+        assert abs(f - scan[inside].min()) <= 1e-4 + 1e-9
+        assert np.all(f * step >= lo - 1e-12) and np.all(f * step <= hi + 1e-12)
+
+
+def test_a_floored_line_search_returns_the_least_rise_the_box_allows() -> None:
+    """descent.descent_fraction with a floor: where no fraction lowers Φ it returns the tried
+    fraction (≥ the floor) with the least Φ rather than 0 (the momentum the acceleration stage
+    would restore); without a floor it returns 0 as before."""
+    from selfmotion.control.descent import descent_fraction, merit
+    from selfmotion.control.progress import pose_errors
+
+    robot = sm.models.panda()
+    options = sm.ControllerOptions()
+    tracker = (
+        sm.Controller(robot, options).start(np.array([0.1, -0.4, 0.2, -2.0, 0.1, 1.7, 0.5])).tracker
+    )
+    T_goal = tracker.T.copy()  # the pose is reached: any step raises Φ_x
+    Q = robot.task.error(T_goal, tracker.T)
+    dp = np.zeros(1)
+    step = np.array([0.02, -0.01, 0.03, 0.01, -0.02, 0.01, 0.02])
+    args = (tracker.theta, step, T_goal, np.zeros(1), tracker, Q, dp, options, False)
+    assert descent_fraction(*args) == 0.0
+    got = descent_fraction(*args, floor=0.2)
+
+    def phi(f: float) -> float:
+        T1 = robot.fk(tracker.theta + f * step)
+        return merit(
+            *pose_errors(T_goal, T1, robot.task.error(T_goal, T1), robot.task), dp, options, False
+        )
+
+    tried = [1.0, 0.5, 0.25]  # the halvings down to the floor 0.2
+    print(f"floored line search: f = {got}, Φ at the tried fractions {[phi(f) for f in tried]}")
+    assert got == min(tried, key=phi) and got >= 0.2
