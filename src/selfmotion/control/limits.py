@@ -145,7 +145,7 @@ def braking_speed(distance: FloatArray, acceleration: FloatArray, dt: float) -> 
     limit, or no position limit: a continuous joint)."""
     d = np.maximum(np.asarray(distance, dtype=np.float64), 0.0)
     a = np.asarray(acceleration, dtype=np.float64)
-    finite = np.isfinite(a) & np.isfinite(d)  # no acceleration limit, or no position limit
+    finite = np.isfinite(a) & np.isfinite(d)  # both an acceleration and a position limit
     a_safe = np.where(finite, a, 1.0)
     d_safe = np.where(finite, d, 0.0)
     x = 2.0 * d_safe / (a_safe * dt * dt)
