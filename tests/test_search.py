@@ -9,22 +9,7 @@ import numpy as np
 import pytest
 
 from selfmotion.plan.search import band_pairs, cell_pairs, cheapest_path
-
-
-def _dense(layers, costs, bound, closed):  # type: ignore[no-untyped-def]
-    """Every pair of every layer from every start (no band, no cells, no bounds)."""
-    best = math.inf
-    for s in range(layers[0].shape[0]):
-        V = np.full(layers[0].shape[0], np.inf)
-        V[s] = costs[0][s]
-        for w in range(len(layers) - 1):
-            d = layers[w + 1][None, :, :] - layers[w][:, None, :]
-            E = np.where(np.all(np.abs(d) <= bound, axis=-1), np.sum(d * d, axis=-1), np.inf)
-            V = np.min(V[:, None] + E, axis=0) + costs[w + 1]
-        if closed:
-            V = np.where(np.max(np.abs(layers[-1] - layers[0][s]), axis=1) <= 1e-6, V, np.inf)
-        best = min(best, float(np.min(V)))
-    return best
+from test_plan import _dense_dp
 
 
 def _layers(rng, W, k, n, h):  # type: ignore[no-untyped-def]
@@ -61,7 +46,7 @@ def test_lazy_cell_dp_finds_the_dense_optimum_with_fewer_evaluations(closed: boo
         if closed:
             layers[-1], index[-1], costs[-1] = layers[0].copy(), index[0].copy(), costs[0] * 0
         band = np.ceil(np.abs(C) @ bound / h).astype(int) + 1
-        want = _dense(layers, costs, bound, closed)
+        want = _dense_dp(layers, costs, bound, closed)
         result = cheapest_path(layers, index, costs, bound, band, 1.0, closed, grid_spacing=h)
         plain = cheapest_path(layers, index, costs, bound, band, 1.0, closed)
         if result is None:
