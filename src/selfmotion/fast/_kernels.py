@@ -1806,20 +1806,22 @@ def _step_bounds(model: FloatArray, state: FloatArray, theta: FloatArray, out: F
         out[o_up + i] = upper
         if near:
             continue
-        d_up = max(upper - theta[i], 0.0)
-        d_down = max(theta[i] - lower, 0.0)
-        if math.isfinite(d_up):
-            v_up = math.inf
-            if math.isfinite(a):
-                v_up = 2.0 * d_up / (dt * (math.sqrt(1.0 + 2.0 * d_up / (a * dt * dt)) + 1.0))
-            v_up = min(v_up, d_up / (0.5 * stop + dt))
-            out[o_up + i] = min(upper, theta[i] + horizon * v_up)
-        if math.isfinite(d_down):
-            v_down = math.inf
-            if math.isfinite(a):
-                v_down = 2.0 * d_down / (dt * (math.sqrt(1.0 + 2.0 * d_down / (a * dt * dt)) + 1.0))
-            v_down = min(v_down, d_down / (0.5 * stop + dt))
-            out[o_lo + i] = max(lower, theta[i] - horizon * v_down)
+        v_up = _braking_room(max(upper - theta[i], 0.0), a, dt, stop)
+        v_down = _braking_room(max(theta[i] - lower, 0.0), a, dt, stop)
+        out[o_up + i] = min(upper, theta[i] + horizon * v_up)
+        out[o_lo + i] = max(lower, theta[i] - horizon * v_down)
+
+
+@njit(**_JIT)
+def _braking_room(d: float, a: float, dt: float, stop: float) -> float:
+    """The rate [rad/s] toward a limit d ≥ 0 away: min(v_b(d), d / (T/2 + dt)) of
+    ``JointBounds.braking`` (v_b = inf without an acceleration limit; inf where d is)."""
+    if not math.isfinite(d):
+        return math.inf
+    v = math.inf
+    if math.isfinite(a):
+        v = 2.0 * d / (dt * (math.sqrt(1.0 + 2.0 * d / (a * dt * dt)) + 1.0))
+    return min(v, d / (0.5 * stop + dt))
 
 
 @njit(**_JIT)
