@@ -104,6 +104,31 @@ def kernel_step(
     return code, buffer
 
 
+def line_search_parts(
+    cs: CompiledStep,
+    state: sm.ControllerState,
+    T_goal: np.ndarray,
+    p_goal: np.ndarray,
+    Q: np.ndarray,
+    dp: np.ndarray,
+    rate: np.ndarray,
+    horizon: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The (state, goal, out) buffers a line search of the kernel reads: the reference state,
+    T^G and p^G, Q, p^G − p, θ̇, the look-ahead h [s] and the tracker's T."""
+    k = cs.kernels
+    st, gl, out = cs.parts(np.zeros(cs.layout.buffer_size))
+    state_to_buffer(cs, state, st)
+    gl[cs.slot(k.G_T)] = T_goal.ravel()
+    gl[cs.slot(k.G_P)] = p_goal
+    out[cs.slot(k.O_Q)] = Q
+    out[cs.slot(k.O_DP)] = dp
+    out[cs.slot(k.O_THETA_DOT)] = rate
+    out[cs.index(k.O_HORIZON)] = horizon
+    out[cs.slot(k.O_T)] = state.tracker.T.ravel()
+    return st, gl, out
+
+
 def random_states(
     robot: sm.Chain, options: sm.ControllerOptions, count: int, seed: int
 ) -> list[tuple[sm.ControllerState, np.ndarray, sm.ArmGoal]]:
@@ -506,7 +531,6 @@ def test_descent_fraction_equals_the_line_search(options_name: str) -> None:
     robot = ROBOTS["rrc_k1207"]
     options = OPTIONS[options_name]
     cs = compiled(robot, options)
-    k = K
     rng = np.random.default_rng(11)
     fractions = set()
     for state, _, goal in random_states(robot, options, 80, 12):
@@ -517,16 +541,7 @@ def test_descent_fraction_equals_the_line_search(options_name: str) -> None:
         dp = goal.p - tracker.p
         rate = rng.normal(scale=10.0 ** rng.uniform(-2, 1), size=robot.n)
         horizon = float(rng.choice([0.072, 1.0]))
-        buffer = np.zeros(cs.layout.buffer_size)
-        st, gl, out = cs.parts(buffer)
-        state_to_buffer(cs, state, st)
-        gl[cs.slot(k.G_T)] = T_goal.ravel()
-        gl[cs.slot(k.G_P)] = goal.p
-        out[cs.slot(k.O_Q)] = Q
-        out[cs.slot(k.O_DP)] = dp
-        out[cs.slot(k.O_THETA_DOT)] = rate
-        out[cs.index(k.O_HORIZON)] = horizon
-        out[cs.slot(k.O_T)] = tracker.T.ravel()
+        st, gl, out = line_search_parts(cs, state, T_goal, goal.p, Q, dp, rate, horizon)
         with_p = bool(rng.random() < 0.7)
         got = K._descent_fraction(cs.model, st, gl, theta.copy(), out, with_p)
         ref = descent_fraction(
@@ -566,17 +581,8 @@ def test_pose_first_fractions_equals_the_line_search(options_name: str) -> None:
         null_rate = null_rate * 10.0 ** rng.uniform(-3, 1)
         rate = pose_rate + null_rate
         horizon = float(rng.choice([0.072, 1.0]))
-        buffer = np.zeros(cs.layout.buffer_size)
-        st, gl, out = cs.parts(buffer)
-        state_to_buffer(cs, state, st)
-        gl[cs.slot(k.G_T)] = T_goal.ravel()
-        gl[cs.slot(k.G_P)] = goal.p
-        out[cs.slot(k.O_Q)] = Q
-        out[cs.slot(k.O_DP)] = dp
-        out[cs.slot(k.O_THETA_DOT)] = rate
+        st, gl, out = line_search_parts(cs, state, T_goal, goal.p, Q, dp, rate, horizon)
         out[cs.slot(k.O_POSE_RATE)] = pose_rate
-        out[cs.index(k.O_HORIZON)] = horizon
-        out[cs.slot(k.O_T)] = tracker.T.ravel()
         f, g = K._pose_first_fractions(cs.model, st, gl, theta.copy(), out)
         null = rate - pose_rate
         f_ref, g_ref = pose_first_fractions(
