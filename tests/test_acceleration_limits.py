@@ -257,3 +257,17 @@ def test_a_floored_line_search_returns_the_least_rise_the_box_allows() -> None:
     tried = [1.0, 0.5, 0.25]  # the halvings down to the floor 0.2
     print(f"floored line search: f = {got}, Φ at the tried fractions {[phi(f) for f in tried]}")
     assert got == min(tried, key=phi) and got >= 0.2
+
+
+@pytest.mark.parametrize("dt", [0.0, -0.01, float("nan"), float("inf")])
+def test_braking_refuses_a_period_that_is_not_a_finite_positive_time(dt: float) -> None:
+    """braking_speed / JointBounds.braking: a dt that is not a finite period > 0 raises
+    InvalidInputError (a SelfMotionError) instead of dividing by it."""
+    from selfmotion.control.limits import braking_speed
+    from selfmotion.errors import InvalidInputError, SelfMotionError
+
+    bounds = JointBounds.of(sm.models.panda(), 0.0)
+    with pytest.raises(InvalidInputError, match="dt must be"):
+        braking_speed(np.ones(3), np.ones(3), dt)
+    with pytest.raises(SelfMotionError):
+        bounds.braking(np.zeros(7), 0.072, dt)

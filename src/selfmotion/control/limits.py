@@ -35,12 +35,13 @@ moving too fast.  The fast kernel's
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._validate import FloatArray
-from ..errors import OptionsError
+from ..errors import InvalidInputError, OptionsError
 from ..kinematics import Chain
 from ..nullspace import null_space_unchecked
 from .law import resolved_rate_matrix
@@ -142,7 +143,10 @@ def braking_speed(distance: FloatArray, acceleration: FloatArray, dt: float) -> 
     from above (by (f² + m)/2 a dt², v = (m + f) a dt); and a joint at v_b(d) that moves
     v_b dt may brake to v_b − a dt, which is below v_b(d − v_b dt) (viability: the acceleration
     limit can follow the curve).  0 where d ≤ 0; inf where a or d is inf (no acceleration
-    limit, or no position limit: a continuous joint)."""
+    limit, or no position limit: a continuous joint).  :class:`InvalidInputError` for a dt
+    that is not a finite period > 0."""
+    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0.0):
+        raise InvalidInputError(f"dt must be a finite period > 0 [s], got {dt!r}")
     d = np.maximum(np.asarray(distance, dtype=np.float64), 0.0)
     a = np.asarray(acceleration, dtype=np.float64)
     finite = np.isfinite(a) & np.isfinite(d)  # both an acceleration and a position limit
