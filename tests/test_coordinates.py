@@ -782,6 +782,45 @@ def test_p_is_single_valued_out_past_a_reanchoring_and_back() -> None:
     assert 0.0 < ratio <= 1.0
 
 
+def test_a_restarted_chain_keeps_p_and_the_active_anchor_and_drops_the_anchors_passed() -> None:
+    """with_chain_restarted (a move that follows no self-motion, the controller's recovery):
+    at the end of issue 16's walk out (one anchor passed) C, θ*, p* and p stay bit for bit,
+    the chain is empty and the branch reported lost with the reason given (a second call
+    keeps the first reason and returns the tracker itself); walking back, no anchor unwinds:
+    p is the active anchor's map p* + C (θ − θ*) (Eq. 28) until the paper's rule re-anchors,
+    so back at θ₀ p ≠ 0 — what the chain would have undone, had it been kept."""
+    robot = sm.models.rrc_k1207()
+    T0 = robot.fk(ISSUE16_THETA0)
+    start = sm.SelfMotionTracker.start(robot, ISSUE16_THETA0)
+    walk = walk_self_motion(start, T0, p_grid(0.0, 2.0, 100))
+    end = walk[-1]
+    assert end.chain.depth >= 1 and end.branch_kept
+    restarted = end.with_chain_restarted("a joint-space move")
+    assert restarted.chain.depth == 0 and not restarted.branch_kept
+    assert restarted.chain.reason == "a joint-space move"
+    for name in ("C", "theta_anchor", "p_anchor", "p", "q", "B", "theta"):
+        np.testing.assert_array_equal(getattr(restarted, name), getattr(end, name))
+    assert restarted.anchors == end.anchors
+    again = restarted.with_chain_restarted("another reason")
+    assert again is restarted and again.chain.reason == "a joint-space move"
+    tr = restarted
+    for point in reversed(walk[:-1]):
+        before = tr
+        tr = tr.update(point.theta)
+        assert tr.chain.depth <= 1
+        if tr.anchors == before.anchors:
+            expected = before.p_anchor + before.C @ (point.theta - before.theta_anchor)
+            np.testing.assert_array_equal(tr.p, expected)
+    kept = walk[-1]
+    for point in reversed(walk[:-1]):
+        kept = kept.update(point.theta)
+    print(
+        f"back at θ₀: p = {tr.p[0]:.4f} after the restart ({tr.anchors - end.anchors} new "
+        f"anchors), {kept.p[0]:.1e} with the chain kept"
+    )
+    assert abs(float(kept.p[0])) < 1e-15 < abs(float(tr.p[0]))
+
+
 def test_an_anchor_pushed_right_after_an_unwind_takes_the_unwound_side() -> None:
     """Step back across the crease by a hair (where cos μ against C₀ is still below the
     threshold): the tracker unwinds and at once re-anchors — on the side of the anchor it

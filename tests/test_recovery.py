@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 import selfmotion as sm
 from selfmotion.control.recovery import (
@@ -121,3 +122,46 @@ def test_recovery_runs_only_when_stuck_short_of_the_pose() -> None:
     spent = Recovery(None, MAX_ATTEMPTS)
     assert not should_recover(50.0, 150, 180, spent)
     assert should_recover(50.0, 150, 180, Recovery(None, MAX_ATTEMPTS - 1))
+
+
+@pytest.mark.slow
+def test_after_a_recovery_no_anchor_is_left_to_thrash_and_the_goal_is_reached() -> None:
+    """K-1207 goal 97 of test_priority's goals from mid-range, on the reference controller:
+    the recovery's joint-space move re-anchored six times with the hand off its pose, and
+    those anchors stayed in the chain; on the way along the goal pose's self-motion curve the
+    arm met one of their creases at the fold of the anchor below (cos μ ≈ 0), so every step
+    unwound it and pushed a new anchor at once (1665 such steps, 1673 anchors in 60 s) and p
+    stood still until the stall rule ended the run p_yielded, which the yield oracle refuted.
+    Now the chain restarts on every step of the move (coordinates, *a move that follows no
+    self-motion*): no anchor is passed during it, no step unwinds and pushes, and the goal
+    (pose and p) is reached within the budget."""
+    from test_priority import GOAL_STEPS, _goals, _mid_range
+
+    robot = sm.models.rrc_k1207()
+    ctrl = sm.Controller(robot)
+    T, p = _goals(robot, 98)[97]
+    goal = sm.ArmGoal(pose=T, p=p)
+    theta = _mid_range(robot)
+    state = ctrl.start(theta)
+    move_steps_seen = deepest_in_move = unwind_and_push = 0
+    for _ in range(GOAL_STEPS):
+        before = state.tracker
+        command, state, info = ctrl.step(state, goal, theta, 1 / 60)
+        theta = theta + command.values / 60 if command.mode == "velocity" else command.values
+        tracker = state.tracker
+        if state.recovery is not None and state.recovery.target is not None:
+            move_steps_seen += 1
+            deepest_in_move = max(deepest_in_move, tracker.chain.depth)
+        unwind_and_push += (
+            tracker.anchors > before.anchors and 0 < tracker.chain.depth == before.chain.depth
+        )
+        if info.status in ("reached", "unreachable"):
+            break
+    print(
+        f"status {info.status} at step {state.steps}, anchors {tracker.anchors}, recovery "
+        f"move steps {move_steps_seen} (deepest chain on them {deepest_in_move}), steps that "
+        f"unwound and pushed {unwind_and_push}, pose error {info.translation_error:.1e} m"
+    )
+    assert move_steps_seen > 0 and deepest_in_move == 0
+    assert unwind_and_push <= 5
+    assert info.status == "reached" and robot.within_position_limits(theta)

@@ -118,6 +118,16 @@ C₁ = B₀ = B(t*), the paper's rule.
   is the one the self-motion moves into, and there no self-motion says which (the arm held at
   a joint limit moves by what the pose needs), so the way back need not unwind it.  Once it
   is unwound the doubt is gone (``AnchorChain.unsure``).
+* A move that follows no self-motion: the controller's recovery, which moves the arm in joint
+  space to another IK solution of the goal on purpose (:mod:`selfmotion.control.recovery`).
+  The hand leaves its pose on the way, so the creases of anchors pushed there lie on no
+  self-motion curve the arm comes back along, and glued to them p need not be monotone along
+  the goal pose's curve: where the way back meets such a crease at the fold of the anchor
+  below (cos μ against it near 0), every step unwinds that anchor and pushes a new one at
+  once, and p stands still while the elbow moves (K-1207 goal 97 of
+  ``benchmarks/bench_priority.py``).  So the chain restarts on every step of the move
+  (:meth:`SelfMotionTracker.with_chain_restarted`): the active anchor is the only one, the
+  paper's rule re-anchors as it goes, and the chain grows again from where the move ends.
 * J lost rank (k > k₀).  At a singular configuration the self-motion manifolds of nearby poses
   meet; there K_C is singular for every C, (x, p) does not determine θ locally, and which k₀
   directions of the larger null space continue C is a choice between branches.
@@ -538,6 +548,17 @@ class SelfMotionTracker:
         that anchor is in the chain (:class:`AnchorChain`)."""
         chain = self.chain.doubted(detail)
         return self if chain is self.chain else replace(self, chain=chain)
+
+    def with_chain_restarted(self, detail: str) -> SelfMotionTracker:
+        """This tracker with no anchors passed: the active anchor (C, θ*, p*, so p itself)
+        stays and becomes the first of a new chain, with ``branch_kept`` false for ``detail``
+        (the first reason is kept) — for a move that follows no self-motion (module docstring,
+        *Where p cannot be kept single-valued*: the controller's recovery)."""
+        chain = self.chain
+        lost = chain.detail if not chain.branch_kept else detail
+        if not chain.passed and not chain.branch_kept and chain.detail == lost:
+            return self
+        return replace(self, chain=AnchorChain(branch_kept=False, detail=lost))
 
     @property
     def branch_kept(self) -> bool:

@@ -377,8 +377,8 @@ class Controller:
                     dt,
                 )
                 if recovery is not None and recovery.target is not None:
-                    if recovery.steps == 0:
-                        tracker = tracker.with_branch_lost(recovery.detail)
+                    # A joint-space move, not a self-motion: no crease on it (coordinates).
+                    tracker = tracker.with_chain_restarted(recovery.detail)
                     horizon = max(dt, opts.command_hold_s)
                     mode_now = "velocity"
                     theta_dot = move_rate(
