@@ -19,8 +19,8 @@ between goals, 1e-4 at the last); the failures are listed last.
 
     PYTHONPATH=src python benchmarks/bench_priority.py --goals 100 --paths 20
 
-The scenarios are those of tests/test_priority.py, which runs all the paths and the goals of
-its ``GOALS_IN_SUITE``.
+The scenarios are those of tests/test_priority.py, which runs all of them (the 100 goals per
+arm on two worker processes).
 """
 
 from __future__ import annotations

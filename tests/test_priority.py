@@ -3,10 +3,15 @@ within its box; and the reachable goals, circles and lines it must not stall on 
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Iterator
+from concurrent.futures import Executor
+
 import numpy as np
 import pytest
 
 import selfmotion as sm
+from _random_steps_harness import step_pool
 from _yield_oracle import check_yield
 from selfmotion.control.objectives import JointRangeObjective, manipulability_gradient
 from selfmotion.control.priority import pose_first_rates, pose_weight, rate_box
@@ -166,19 +171,11 @@ def test_pose_weight_measures_the_hand_point_velocity() -> None:
 
 
 # ------------------------------------------------------------------------------ goals
-#: Goals of the seeded sequence (:func:`_goals`) the suite runs per arm (benchmarks/
-#: bench_priority.py runs the issue's 100 per arm and lists those the recovery ran on).  Goals
-#: main ended "unreachable" on before the recovery stage (measured on main): K-1207 1, 3, 7
-#: (of its first ten; 6 too, the slowest, left to the benchmark), Panda 11 and 22, iiwa14 4
-#: and 11; and on the Gen3, which main reached on all 100, goal 0 (reached) and 1 (p_yielded).
-#: K-1207 21 and Panda 5 end p_yielded (joints 1 and 7 on a limit), so the yield oracle runs
-#: on every arm (iiwa14 11 and Gen3 1 are the others).
-GOALS_IN_SUITE: dict[str, tuple[int, ...]] = {
-    "rrc_k1207": (1, 3, 7, 21),
-    "panda": (5, 11, 22),
-    "iiwa14": (4, 11),
-    "gen3": (0, 1),
-}
+#: The issue's random reachable goals per arm; the suite runs them all (on two worker
+#: processes, :func:`goal_outcomes`), as benchmarks/bench_priority.py does in one process.
+GOALS = 100
+#: Goals per unit of a worker's work: small enough that both workers stay busy to the end.
+GOALS_PER_CHUNK = 5
 
 #: [steps] each goal's budget at 60 Hz (60 s).  The slowest of the issue's 100 per arm is
 #: K-1207 goal 24: its pose is reached at step ~1950 after a recovery, and p then still has
@@ -226,42 +223,80 @@ def _goal_outcome(
     }
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("arm", ARMS)
-def test_random_reachable_pose_goals_reach_the_pose(arm: str) -> None:
-    """Goals = FK of a configuration inside the limits, p^G random in [−1, 1], from mid-range,
-    on an ideal arm at 60 Hz with the model's speed and acceleration limits (the K-1207's
-    estimated 1.8 rad/s²), for up to 60 s: the pose is reached (1e-4 m, 1e-4 rad) on every goal
-    of :data:`GOALS_IN_SUITE` — among them those main stalled on, held by joint limits with the
-    goal on another IK branch, which the recovery stage (control/recovery.py) now reaches; p is
-    reached too, or the status is p_yielded with the deviation and the reason, and the yield
-    oracle (tests/_yield_oracle.py) confirms it: the self-motion arc toward p^G meets a joint
-    limit first, where the arm rests, with that deviation."""
+@functools.cache
+def _arm_controller(arm: str) -> tuple[sm.Chain, object]:
+    """The arm and its controller (:func:`_fast`), once per process."""
     robot = _robot(arm)
-    ctrl = _fast(robot)
-    goals = _goals(robot, max(GOALS_IN_SUITE[arm]) + 1)
-    counts = {"pose": 0, "reached": 0, "p_yielded": 0, "recovered": 0, "confirmed": 0}
-    for index in GOALS_IN_SUITE[arm]:
+    return robot, _fast(robot)
+
+
+def goal_outcomes(arm: str, indices: tuple[int, ...]) -> list[dict[str, object]]:
+    """:func:`_goal_outcome` of goals ``indices`` of the arm's seeded sequence, with the yield
+    oracle's verdict as ``confirmed`` and ``oracle`` (plain values: a pool worker's result)."""
+    robot, ctrl = _arm_controller(arm)
+    goals = _goals(robot, max(indices) + 1)
+    outcomes = []
+    for index in indices:
         out = _goal_outcome(ctrl, robot, *goals[index])
         check = out.pop("yield_check")
-        print(arm, index, out, check.reason if check is not None else "")
+        out["index"] = index
+        out["confirmed"] = check is not None and check.confirmed
+        out["oracle"] = check.reason if check is not None else ""
+        outcomes.append(out)
+    return outcomes
+
+
+@pytest.fixture(scope="module")
+def pool() -> Iterator[Executor | None]:
+    """Two worker processes for the goals (None on a one-core machine)."""
+    with step_pool() as executor:
+        yield executor
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ARMS)
+def test_random_reachable_pose_goals_reach_the_pose(arm: str, pool: Executor | None) -> None:
+    """The issue's 100 goals per arm (:data:`GOALS`): T^G = FK of a configuration inside the
+    limits, p^G random in [−1, 1], from mid-range, on an ideal arm at 60 Hz with the model's
+    speed and acceleration limits (the K-1207's estimated 1.8 rad/s²), for up to 60 s.  The
+    pose is reached (1e-4 m, 1e-4 rad) on every goal — among them those main once stalled
+    on, held by joint limits with the goal on another IK branch, which the recovery stage
+    (control/recovery.py) reaches; p is reached too, or the status is p_yielded with the
+    deviation and the reason, and the yield oracle (tests/_yield_oracle.py) confirms it: the
+    self-motion arc toward p^G meets a joint limit first, where the arm rests, with that
+    deviation.  (K-1207 goal 97 ended p_yielded unconfirmed before the anchor chain restarted
+    on a recovery's move: test_recovery.py.)"""
+    chunks = [
+        tuple(range(start, min(start + GOALS_PER_CHUNK, GOALS)))
+        for start in range(0, GOALS, GOALS_PER_CHUNK)
+    ]
+    if pool is None:
+        results = [goal_outcomes(arm, chunk) for chunk in chunks]
+    else:
+        results = list(pool.map(goal_outcomes, [arm] * len(chunks), chunks))
+    outcomes = [out for chunk in results for out in chunk]
+    assert [out["index"] for out in outcomes] == list(range(GOALS))
+    counts = {"pose": 0, "reached": 0, "p_yielded": 0, "recovered": 0, "confirmed": 0}
+    for out in outcomes:
+        if out["status"] != "reached":
+            print(arm, out)
         assert out["within_limits"]
-        assert out["pose"], f"goal {index}: {out}"
-        assert out["status"] in ("reached", "p_yielded")
+        assert out["pose"], f"goal {out['index']}: {out}"
+        assert out["status"] in ("reached", "p_yielded"), f"goal {out['index']}: {out}"
         if out["status"] == "p_yielded":
             assert out["p_deviation"] > 1e-4 and "p deviates" in str(out["detail"])
-            assert check is not None and check.confirmed, f"goal {index}: {check}"
+            assert out["confirmed"], f"goal {out['index']}: {out['oracle']}"
             counts["confirmed"] += 1
         for key in ("pose", "recovered"):
             counts[key] += bool(out[key])
         counts[str(out["status"])] += 1
-    count = len(GOALS_IN_SUITE[arm])
     print(
-        f"{arm}: pose reached {counts['pose']}/{count}, p too {counts['reached']}, p yielded "
+        f"{arm}: pose reached {counts['pose']}/{GOALS}, p too {counts['reached']}, p yielded "
         f"{counts['p_yielded']} (forced by the limits by the oracle: {counts['confirmed']}), "
-        f"recovered {counts['recovered']}"
+        f"recovered {counts['recovered']}, slowest {max(int(o['steps']) for o in outcomes)} "
+        f"of {GOAL_STEPS} steps"
     )
-    assert counts["pose"] == count and counts["confirmed"] == counts["p_yielded"] > 0
+    assert counts["pose"] == GOALS and counts["confirmed"] == counts["p_yielded"] > 0
 
 
 def _path(robot: sm.Chain, rng: np.random.Generator, kind: str) -> tuple[np.ndarray, list]:
@@ -312,7 +347,6 @@ def _path_outcome(ctrl, theta: np.ndarray, poses: list) -> tuple[bool, float, fl
 PATHS_IN_SUITE = 20
 
 
-@pytest.mark.slow
 def path_counts(ctrl: object, robot: sm.Chain, kind: str, count: int) -> tuple[int, float, float]:
     """(stalls, worst intermediate error [m], worst final error) over ``count`` random paths of
     ``kind`` ("circle" or "line", seed 5), as the test below and bench_priority.py count them."""
@@ -325,6 +359,7 @@ def path_counts(ctrl: object, robot: sm.Chain, kind: str, count: int) -> tuple[i
     return stalls, worst, final
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arm", ARMS)
 def test_circles_and_lines_at_constant_p_do_not_stall(arm: str) -> None:
     """20 random 8 cm circles and 20 random 20 cm lines per arm (:data:`PATHS_IN_SUITE`) from

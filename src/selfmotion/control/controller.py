@@ -137,7 +137,8 @@ two thirds of ``stall_steps``: a local minimum held by the joint limits, the goa
 IK branch), the step searches an IK solution θ* of the goal pose (p at p^G where the limits
 allow) and moves there in joint space — a straight line within the position, speed and
 acceleration limits, velocity commands, status ``moving``, ``StepInfo.recovery`` saying what
-and why, ``branch_kept`` false — then resumes the pose-first step
+and why, ``branch_kept`` false, the anchor chain restarted on every step of the move — then
+resumes the pose-first step
 (:mod:`selfmotion.control.recovery`).  At most two searches per goal; where none converges
 the stall rule decides as before (its detail names the search).  A θ change no
 command explains (more than the speed limit × max(dt, ``command_hold_s``, 1/gain)) is reported

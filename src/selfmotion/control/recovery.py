@@ -45,7 +45,9 @@ distance of an acceleration limit a, half the time-optimal √(2 a / d)), then t
 stage as for every velocity command.  Once max_i |θ*_i − θ_i| ≤ :data:`ARRIVAL` the
 pose-first step resumes with a fresh progress record.  Every step of the move reports
 ``StepInfo.recovery`` (what and why) and status ``moving``; the branch is reported lost (the
-arm changes IK branch on purpose).
+arm changes IK branch on purpose) and the tracker's anchor chain restarts on every step of the
+move (:meth:`~selfmotion.coordinates.SelfMotionTracker.with_chain_restarted`: a move that
+follows no self-motion leaves no crease behind).
 
 The fast kernel has no such stage: it hands the step to the reference where this stage could
 start (``_may_recover``: the pose not reached, no progress for the trigger count) and
