@@ -248,7 +248,14 @@ def goal_outcomes(arm: str, indices: tuple[int, ...]) -> list[dict[str, object]]
 
 @pytest.fixture(scope="module")
 def pool() -> Iterator[Executor | None]:
-    """Two worker processes for the goals (None on a one-core machine)."""
+    """Two worker processes for the goals (None on a one-core machine), started after the
+    kernels are compiled here (on a cold cache both workers would compile them at once)."""
+    try:
+        from selfmotion.fast import warm_up
+
+        warm_up()
+    except ImportError:  # pragma: no cover - numba is in CI
+        pass
     with step_pool() as executor:
         yield executor
 
