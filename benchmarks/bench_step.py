@@ -38,6 +38,7 @@ import numpy as np
 import selfmotion as sm
 from _peers import TIP, mink_panda, pinocchio_panda  # benchmarks/_peers.py
 from selfmotion import fast
+from selfmotion.control.codes import ModeCode
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _random_steps_reasons import REASONS, handover_reason
@@ -107,6 +108,46 @@ def bench_ours(
         "kernel": median_us(kernel_only, blocks),
         "object": median_us(objects, max(3, blocks // 3)),
     }
+
+
+def chord_time(
+    ctrl: fast.FastController, goal: sm.ArmGoal, thetas: list[Any], blocks: int
+) -> tuple[float, float, float]:
+    """What ``FastController._chord`` (the command stage's chord rule, run in Python after the
+    kernel) costs in the replay: (µs per position-mode step, µs per step on average, share of
+    position-mode steps), medians over ``blocks`` replays, each call timed alone."""
+    cs = ctrl.compiled
+    chord = ctrl._chord
+    mode = cs.index(cs.kernels.O_MODE)
+    spent: list[float] = []
+    calls = [0]
+
+    def timed(buffer: Any, th: Any) -> float:
+        calls[0] += cs.parts(buffer)[2][mode] == ModeCode.POSITION
+        start = time.perf_counter()
+        s = chord(buffer, th)
+        spent[-1] += time.perf_counter() - start
+        return s
+
+    totals = []
+    ctrl._chord = timed  # type: ignore[method-assign]
+    try:
+        for _ in range(blocks):
+            spent.append(0.0)
+            calls[0] = 0
+            ws = ctrl.start_arrays(THETA0)
+            ws.set_goal(goal)
+            for th in thetas:
+                ctrl.step_arrays(ws, th, DT)
+            totals.append((spent[-1], calls[0]))
+    finally:
+        del ctrl._chord
+    seconds, positions = sorted(totals)[len(totals) // 2]
+    return (
+        seconds / max(1, positions) * 1e6,
+        seconds / len(thetas) * 1e6,
+        positions / len(thetas),
+    )
 
 
 def random_states(ctrl: fast.FastController, count: int = 2000) -> dict[str, tuple[float, float]]:
@@ -460,6 +501,11 @@ def main() -> None:
     print("\nwhere the fast step's time goes (µs per step):")
     call = dispatch_ns(ctrl) / 1000
     print(f"  Python wrapper (step_arrays)          {lean - ours['kernel']:6.2f}")
+    per_position, per_step, share = chord_time(ctrl, goal, thetas, max(3, args.blocks // 3))
+    print(
+        f"    of which _chord (the chord rule)    {per_step:6.2f}  "
+        f"({per_position:.2f} per position-mode step, {100 * share:.0f} % of the steps)"
+    )
     print(f"  numba call overhead (4 arguments)     {call:6.2f}")
     body = ours["kernel"] - call
     parts = kernel_parts(ctrl, goal)
