@@ -113,19 +113,21 @@ def bench_ours(
 def chord_time(
     ctrl: fast.FastController, goal: sm.ArmGoal, thetas: list[Any], blocks: int
 ) -> tuple[float, float, float]:
-    """What ``FastController._chord`` (the command stage's chord rule, run in Python after the
-    kernel) costs in the replay: (µs per position-mode step, µs per step on average, share of
-    position-mode steps), medians over ``blocks`` replays, each call timed alone."""
+    """What ``FastController._chord`` (the Python side of the command stage's chord rule: it
+    reads the chord fraction the kernel's ``_position_target`` wrote; before the rule was
+    ported it ran ``finish.position_target`` in NumPy) costs in the replay: (µs per
+    position-mode step, µs per step on average, share of position-mode steps), the median
+    replay of ``blocks``, each call timed alone."""
     cs = ctrl.compiled
     chord = ctrl._chord
     mode = cs.index(cs.kernels.O_MODE)
     spent: list[float] = []
     calls = [0]
 
-    def timed(buffer: Any, th: Any) -> float:
+    def timed(buffer: Any) -> float:
         calls[0] += cs.parts(buffer)[2][mode] == ModeCode.POSITION
         start = time.perf_counter()
-        s = chord(buffer, th)
+        s = chord(buffer)
         spent[-1] += time.perf_counter() - start
         return s
 
@@ -556,7 +558,7 @@ def handover_shares(goals: int, steps: int) -> None:
 def goal_mode_shares() -> None:
     """Experiment 3 through FastController.step_arrays lock-step: the share of its steps the
     kernel hands to the reference (velocity laws at the predicted θ̂, prediction_s > 0), the
-    share whose position command the chord rule cuts in Python (finish.position_target), and
+    share whose position command the chord rule cuts (the kernel's _position_target), and
     the share the acceleration stage scales — and the same with prediction_s = 0."""
     import dataclasses
 

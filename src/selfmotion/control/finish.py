@@ -4,8 +4,8 @@ Status: ``reached`` (every tolerance met), ``unreachable`` (no progress for ``st
 steps), ``joint_limit`` (a position limit binds), ``singular`` (J has lost rank or is
 damped), else ``moving``.  Command: "stop" once unreachable (the arm rests where it came
 closest rather than hunt around the closest point), a joint position θ + θ̇ h near the goal,
-else the joint velocity θ̇.  The fast kernel's ``_status`` and ``_command`` (in ``_finish``)
-and its section ``# ---- idle`` compute the same.
+else the joint velocity θ̇.  The fast kernel's ``_status``, ``_command`` and
+``_position_target`` (in ``_finish``) and its section ``# ---- idle`` compute the same.
 """
 
 from __future__ import annotations
@@ -182,6 +182,7 @@ def position_target(
     the chord's middle within about τ / 4 of it.  Where that Newton step would take a joint
     beyond ``max_step`` (n,) [rad] (its speed limit × the look-ahead h), Δθ' is scaled by one
     factor, direction kept, so a position command never asks for more than the speed limits.
+    Kernel pair: ``_position_target`` (tests/test_fast_chord.py).
     """
     kind = chord.robot.task.kind
     r, T1 = second_order_error(theta, step, chord)

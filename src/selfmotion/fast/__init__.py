@@ -54,9 +54,10 @@ recovery    ``recovery.should_recover`` (the trigger)          ``_may_recover``:
                                                                a recorded recovery: Python
                                                                runs the reference
 accel.      ``limits.limit_acceleration``                      ``_acceleration``
-command     ``finish.joint_command``                           ``_command``; a position step
-            (``finish.position_target``: the chord rule)       the chord rule cuts: Python
-                                                               runs the reference's
+command     ``finish.joint_command``                           ``_command``
+command     ``finish.position_target`` (the chord rule),       ``_position_target``,
+            ``second_order_error``, ``hand_error_sizes``       ``_second_order_error``,
+                                                               ``_hand_error_sizes``
 ==========  =================================================  ==============================
 
 Steps with ``prediction_s`` > 0 and a goal (the law at the predicted θ̂) are the reference's

@@ -143,7 +143,10 @@ O_POSE_RATE = 104
 # The step's position bounds: a velocity step's drawn in for braking (out;
 # control.limits.JointBounds.braking), a position step's the limits themselves.
 O_LOWER_STEP, O_UPPER_STEP = 105, 106
-HEADER_SIZE = 107
+# The chord fraction s of a position step (control.finish.position_target; 1: the step kept)
+# and the chord rule's scratch space (out).
+O_CHORD, O_CHORD_WORK = 107, 108
+HEADER_SIZE = 109
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -211,7 +214,8 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
          (O_NEAR, 1), (O_MODE, 1), (O_STATUS, 1), (O_FRACTION, 1), (O_DAMPED, 1), (O_PATH, 1),
          (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work), (O_RATE, n), (O_ACCEL_SCALE, 1),
          (O_DT, 1), (O_NULL_FACTOR, 1), (O_NULL_TASK, 1), (O_P_YIELD, 1), (O_YIELD_JOINTS, n),
-         (O_POSE_RATE, n), (O_LOWER_STEP, n), (O_UPPER_STEP, n)],
+         (O_POSE_RATE, n), (O_LOWER_STEP, n), (O_UPPER_STEP, n), (O_CHORD, 1),
+         (O_CHORD_WORK, 3 * n + 32 + 5 * m + n * m)],
         0,
     )
     # fmt: on
@@ -974,6 +978,153 @@ def _command(
             out[o_val + i] = td
 
 
+#: Literal copy of ``control.finish.CHORD_SHARE`` (tests/test_fast_chord.py holds it there).
+_CHORD_SHARE = 0.1
+
+
+@njit(**_JIT)
+def _second_order_error(
+    model: FloatArray,
+    T_goal: FloatArray,
+    theta: FloatArray,
+    step: FloatArray,
+    out: FloatArray,
+    work: FloatArray,
+    r: FloatArray,
+) -> None:
+    """r = Q(θ + Δθ) − (Q − J Δθ) (``finish.second_order_error``); T(θ + Δθ) (Eq. 54) left in
+    work[n : n + 16] (the hand point d at its entries 3, 7, 11)."""
+    n = int(model[H_N])
+    m = int(model[H_M])
+    trial = work[0:n]
+    T1 = work[n : n + 16]
+    R9 = work[n + 16 : n + 32]
+    Q1 = work[n + 32 : n + 32 + m]
+    for i in range(n):
+        trial[i] = theta[i] + step[i]
+    _fk_jacobian(model, trial, T1, R9, False)
+    _task_error(model, T_goal, T1, R9, Q1)
+    o_q = int(model[O_Q])
+    o_j = int(model[O_J])
+    for a in range(m):
+        acc = 0.0
+        for i in range(n):
+            acc += out[o_j + a * n + i] * step[i]
+        r[a] = Q1[a] - (out[o_q + a] - acc)
+
+
+@njit(**_JIT)
+def _hand_error_sizes(
+    model: FloatArray, r: FloatArray, d0: float, d1: float, d2: float
+) -> tuple[float, float]:
+    """(translation [m], rotation [rad]) of a small task-space error r at the hand point d
+    (``finish.hand_error_sizes``): a spatial or planar r is a twist [w; v], the hand moves by
+    v + w × d; a point task's r is the hand's translation."""
+    kind = int(model[H_KIND])
+    if kind == TASK_POINT:
+        acc = 0.0
+        for a in range(int(model[H_M])):
+            acc += r[a] * r[a]
+        return math.sqrt(acc), 0.0
+    if kind == TASK_PLANAR:
+        w = r[0]
+        return math.hypot(r[1] - w * d1, r[2] + w * d0), abs(w)
+    t0 = r[3] + (r[1] * d2 - r[2] * d1)
+    t1 = r[4] + (r[2] * d0 - r[0] * d2)
+    t2 = r[5] + (r[0] * d1 - r[1] * d0)
+    return (
+        math.sqrt(t0 * t0 + t1 * t1 + t2 * t2),
+        math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]),
+    )
+
+
+@njit(**_JIT)
+def _position_target(
+    model: FloatArray, goal: FloatArray, theta: FloatArray, out: FloatArray
+) -> None:
+    """The chord rule on a position command (``finish.position_target`` and the end of
+    ``finish.joint_command``); s into O_CHORD (1: the command of :func:`_command` stands).
+
+    With r the second-order error of Δθ = θ̇ h (Sec. 3: the servo moves straight in joint
+    space), s = min √(4 τ / |r|) over the parts (translation, rotation) with |r| > 4 τ,
+    τ = tolerance + CHORD_SHARE × the part's motion |J Δθ|; where s < 1, Δθ' = s Δθ + E r_s
+    (Eqs. 17, 25, 38; E = J⁺ by a QR of Jᵀ, or damped from LAPACK's SVD as in the step's
+    damped band: ``_damped_solve``), scaled by one factor to the speed limits × h, the target
+    θ + Δθ' clipped to the position limits and θ̇ = (target − θ) / h.
+    """
+    o_ch = int(model[O_CHORD])
+    out[o_ch] = 1.0
+    if out[int(model[O_MODE])] != MODE_POSITION:
+        return
+    n = int(model[H_N])
+    m = int(model[H_M])
+    o_td = int(model[O_THETA_DOT])
+    o_j = int(model[O_J])
+    horizon = out[int(model[O_HORIZON])]
+    gt = int(model[G_T])
+    T_goal = goal[gt : gt + 16]
+    w0 = int(model[O_CHORD_WORK])
+    work = out[w0 : w0 + 2 * n + 32 + m]  # trial θ, T, R9, Q(θ + Δθ); then the step Δθ
+    step = work[n + 32 + m : 2 * n + 32 + m]
+    w = w0 + 2 * n + 32 + m
+    r = out[w : w + m]
+    moved = out[w + m : w + 2 * m]
+    A = out[w + 2 * m : w + 2 * m + n * m]
+    w += 2 * m + n * m
+    tau = out[w : w + m]
+    y = out[w + m : w + 2 * m]
+    x = out[w + 2 * m : w + 2 * m + n]
+    for i in range(n):
+        step[i] = out[o_td + i] * horizon
+    _second_order_error(model, T_goal, theta, step, out, work, r)
+    d0, d1, d2 = work[n + 3], work[n + 7], work[n + 11]
+    translation, rotation = _hand_error_sizes(model, r, d0, d1, d2)
+    for a in range(m):
+        acc = 0.0
+        for i in range(n):
+            acc += out[o_j + a * n + i] * step[i]
+        moved[a] = acc
+    moved_t, moved_r = _hand_error_sizes(model, moved, d0, d1, d2)
+    s = 1.0
+    tol = model[H_POS_TOL] + _CHORD_SHARE * moved_t
+    if translation > 4.0 * tol:
+        s = min(s, math.sqrt(4.0 * tol / translation))
+    tol = model[H_ROT_TOL] + _CHORD_SHARE * moved_r
+    if rotation > 4.0 * tol:
+        s = min(s, math.sqrt(4.0 * tol / rotation))
+    if s == 1.0:
+        return
+    for i in range(n):
+        step[i] = s * step[i]
+    _second_order_error(model, T_goal, theta, step, out, work, r)
+    Jt = out[o_j : o_j + m * n]
+    if int(out[int(model[O_PATH])]) & PATH_SVD:
+        # The damped band: E of the step's own SVD of J (the same LAPACK call on the same J).
+        U, S, Vt = np.linalg.svd(Jt.reshape((m, n)), full_matrices=False)
+        _damped_solve(model, U.ravel(), S, Vt.ravel(), m, n, r, y, x)
+    else:
+        for i in range(n):
+            for a in range(m):
+                A[i * m + a] = Jt[a * n + i]
+        _householder_qr(A, n, m, tau)
+        _min_norm_solve(A, n, m, tau, r, y, x)
+    ss = int(model[H_SPEED])
+    over = 0.0
+    for i in range(n):
+        step[i] += x[i]
+        over = max(over, abs(step[i]) / (model[ss + i] * horizon))
+    lo = int(model[H_LOWER])
+    up = int(model[H_UPPER])
+    o_val = int(model[O_VALUES])
+    for i in range(n):
+        if over > 1.0:
+            step[i] = step[i] / over
+        target = min(max(theta[i] + step[i], model[lo + i]), model[up + i])
+        out[o_val + i] = target
+        out[o_td + i] = (target - theta[i]) / horizon
+    out[o_ch] = s
+
+
 @njit(**_JIT)
 def _needs_priority(
     model: FloatArray, state: FloatArray, theta: FloatArray, out: FloatArray, fraction: float
@@ -1648,8 +1799,9 @@ def _finish(
         out[o_td + i] *= fraction
     # ---- acceleration: a velocity command changes by at most a dt per joint
     _acceleration(model, state, theta, out, status, fraction, prio)
-    # ---- command: stop, position θ + θ̇ h or velocity θ̇
+    # ---- command: stop, position θ + θ̇ h (the chord rule may cut it) or velocity θ̇
     _command(model, theta, out, status, fraction)
+    _position_target(model, goal, theta, out)
     return status
 
 
@@ -2129,6 +2281,7 @@ def _step(
     Qv = out[int(model[O_Q]) : int(model[O_Q]) + m]
     dp = out[int(model[O_DP]) : int(model[O_DP]) + k0]
     out[int(model[O_DAMPED])] = 0.0
+    out[int(model[O_CHORD])] = 1.0
     for i in range(n):
         out[o_lim + i] = 0.0
     # ---- idle: no goal (a stop; the progress record forgotten)

@@ -64,15 +64,12 @@ from ..control import (
     JointCommand,
     StepInfo,
 )
-from ..control.codes import ModeCode
-from ..control.finish import PositionChord, position_target
 from ..control.law import damped_detail
 from ..control.limits import resolve_with_limits
 from ..control.progress import joint_jump
 from ..control.state import check_state
 from ..errors import InvalidInputError
 from ..kinematics import Chain
-from ..nullspace import null_space_unchecked
 from ._numba import STEP, load_kernels
 from .arrays import StepArrays
 from .convert import (
@@ -123,6 +120,7 @@ class FastController:
         self._kernel = cs.kernels.step_kernel
         self._finish = cs.kernels.finish_kernel
         self._i_dt = cs.index(cs.kernels.O_DT)
+        self._i_chord = cs.layout.state_size + cs.layout.goal_size + cs.index(cs.kernels.O_CHORD)
         # The kernel's dt is only its velocity-mode look-ahead: pass max(dt, command_hold_s)
         # as the reference does (a non-positive or NaN dt still reaches its BAD_DT check).
         self._hold = float(self.options.command_hold_s)
@@ -200,7 +198,7 @@ class FastController:
             limited, code = self._resolve_limits(buffer, th)
             if code == k.PRIORITY:
                 return ref.step(state, goal, theta, dt)
-        chord = self._chord(buffer, th)
+        chord = self._chord(buffer)
         result = buffer_to_objects(cs, state, goal, th, buffer, limited, float(dt))
         if chord < 1.0:
             result = (result[0], result[1], replace(result[2], chord_fraction=chord))
@@ -252,7 +250,7 @@ class FastController:
             arrays.reference_detail = None
             arrays.reference_priority = None
             self._note_damping(arrays)
-            arrays.chord_fraction = self._chord(arrays.buffer, theta)
+            arrays.chord_fraction = self._chord(arrays.buffer)
             return code
         return self._complete(arrays, code, theta, dt)
 
@@ -303,7 +301,7 @@ class FastController:
             _, code = self._resolve_limits(arrays.buffer, theta)
             if code != k.PRIORITY:
                 self._note_damping(arrays)
-                arrays.chord_fraction = self._chord(arrays.buffer, theta)
+                arrays.chord_fraction = self._chord(arrays.buffer)
                 return arrays.status_code
         if code == k.PRIORITY:
             np.copyto(arrays.state, arrays.saved_state)
@@ -323,40 +321,12 @@ class FastController:
         arrays.chord_fraction = info.chord_fraction
         return STATUS_NAMES.index(info.status)
 
-    def _chord(self, buffer: FloatArray, th: FloatArray) -> float:
-        """The command stage's bounded position step (the reference's
-        :func:`~selfmotion.control.finish.position_target`) on the kernel's finished position
-        command; returns the chord fraction s (1: the kernel's command stands)."""
-        cs = self.compiled
-        k = cs.kernels
-        parts = cs.parts(buffer)
-        goal, out = parts[1], parts[2]
-        if int(out[cs.index(k.O_MODE)]) != ModeCode.POSITION:
-            return 1.0
-        sl = cs.slot
-        n, m = cs.layout.n, cs.layout.m
-        opts = self.options
-        J = out[sl(k.O_J)].reshape(m, n).copy()
-        horizon = float(out[cs.index(k.O_HORIZON)])
-        chord = PositionChord(
-            self.robot,
-            J,
-            null_space_unchecked(J, opts.tracker.rank_rtol),
-            opts.singular_threshold,
-            goal[sl(k.G_T)].reshape(4, 4).copy(),
-            out[sl(k.O_Q)].copy(),
-            opts.position_tolerance,
-            opts.orientation_tolerance,
-        )
-        bounds = self.reference.bounds
-        step, s = position_target(
-            th, out[sl(k.O_THETA_DOT)] * horizon, chord, bounds.speed * horizon
-        )
-        if s < 1.0:
-            target = np.clip(th + step, bounds.lower, bounds.upper)
-            out[sl(k.O_VALUES)] = target
-            out[sl(k.O_THETA_DOT)] = (target - th) / horizon
-        return s
+    def _chord(self, buffer: FloatArray) -> float:
+        """The chord fraction s of the kernel's finished command (1: not a position step, or
+        the step kept).  The kernel's ``_position_target`` ran the command stage's chord rule
+        (the reference's :func:`~selfmotion.control.finish.position_target`) and, where s < 1,
+        wrote the cut target and θ̇ = (target − θ) / h."""
+        return float(buffer[self._i_chord])
 
     def _resolve_limits(self, buffer: FloatArray, th: FloatArray) -> tuple[tuple[int, ...], int]:
         """The limits stage's re-solve (the reference's ``resolve_with_limits``) on the
