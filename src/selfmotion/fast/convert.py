@@ -214,6 +214,7 @@ def reference_to_out(
     out[sl(k.O_ROT_ERR)] = info.orientation_error
     out[sl(k.O_FRACTION)] = info.step_fraction
     out[sl(k.O_ACCEL_SCALE)] = info.acceleration_scale
+    out[sl(k.O_CHORD)] = info.chord_fraction
     out[sl(k.O_NULL_FACTOR)] = info.null_speed_factor
     out[sl(k.O_MODE)] = MODE_NAMES.index(info.mode)
     out[sl(k.O_STATUS)] = STATUS_NAMES.index(info.status)
