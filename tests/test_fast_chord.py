@@ -188,3 +188,31 @@ def test_cut_position_steps_run_in_the_kernel_and_equal_the_reference() -> None:
                     theta = theta + command.values / 60
     print(dict(counts))
     assert counts["cut, in the kernel"] > 0
+
+
+def test_reference_steps_leave_their_chord_fraction_in_the_slot() -> None:
+    """Where the reference runs the step (here every goal step: the law at the predicted θ̂,
+    prediction_s > 0), the workspace's chord fraction and the O_CHORD slot are its
+    chord_fraction — among them steps it cut (s < 1)."""
+    robot = sm.models.panda()
+    fast = FastController(robot, sm.ControllerOptions(prediction_s=0.02))
+    cs = fast.compiled
+    rng = np.random.default_rng(7)
+    counts: Counter[str] = Counter()
+    for _ in range(8):
+        theta = robot.random_configurations(1, rng, margin=0.3)[0]
+        ws = fast.start_arrays(theta)
+        ws.set_goal(
+            sm.ArmGoal(pose=robot.fk(theta), p=[float(rng.choice([-1, 1]) * rng.uniform(0.3, 0.6))])
+        )
+        for _ in range(12):
+            before = ws.reference_steps
+            fast.step_arrays(ws, theta, 1 / 60)
+            assert ws.reference_steps == before + 1
+            info = ws.step_info()
+            assert ws.out[cs.index(K.O_CHORD)] == ws.chord_fraction == info.chord_fraction
+            counts["steps"] += 1
+            counts["cut"] += int(info.chord_fraction < 1.0)
+            theta = ws.command.copy() if ws.mode == "position" else theta + ws.command / 60
+    print(dict(counts))
+    assert counts["cut"] > 0
