@@ -110,29 +110,30 @@ def bench_ours(
     }
 
 
-def chord_time(
-    ctrl: fast.FastController, goal: sm.ArmGoal, thetas: list[Any], blocks: int
+def wrapper_part_time(
+    ctrl: fast.FastController,
+    goal: sm.ArmGoal,
+    thetas: list[Any],
+    blocks: int,
+    name: str,
+    counts: Callable[[Any], bool] = lambda *args: True,
 ) -> tuple[float, float, float]:
-    """What ``FastController._chord`` (the Python side of the command stage's chord rule: it
-    reads the chord fraction the kernel's ``_position_target`` wrote; before the rule was
-    ported it ran ``finish.position_target`` in NumPy) costs in the replay: (µs per
-    position-mode step, µs per step on average, share of position-mode steps), the median
-    replay of ``blocks``, each call timed alone."""
-    cs = ctrl.compiled
-    chord = ctrl._chord
-    mode = cs.index(cs.kernels.O_MODE)
+    """What the wrapper's method ``name`` costs in the replay: (µs per counted call, µs per
+    step on average, counted calls per step), the median replay of ``blocks``, each call timed
+    alone; ``counts`` (given the call's arguments) picks the calls that count."""
+    method = getattr(ctrl, name)
     spent: list[float] = []
     calls = [0]
 
-    def timed(buffer: Any) -> float:
-        calls[0] += cs.parts(buffer)[2][mode] == ModeCode.POSITION
+    def timed(*args: Any) -> Any:
+        calls[0] += counts(*args)
         start = time.perf_counter()
-        s = chord(buffer)
+        result = method(*args)
         spent[-1] += time.perf_counter() - start
-        return s
+        return result
 
     totals = []
-    ctrl._chord = timed  # type: ignore[method-assign]
+    setattr(ctrl, name, timed)
     try:
         for _ in range(blocks):
             spent.append(0.0)
@@ -143,13 +144,25 @@ def chord_time(
                 ctrl.step_arrays(ws, th, DT)
             totals.append((spent[-1], calls[0]))
     finally:
-        del ctrl._chord
-    seconds, positions = sorted(totals)[len(totals) // 2]
-    return (
-        seconds / max(1, positions) * 1e6,
-        seconds / len(thetas) * 1e6,
-        positions / len(thetas),
-    )
+        delattr(ctrl, name)
+    seconds, counted = sorted(totals)[len(totals) // 2]
+    return seconds / max(1, counted) * 1e6, seconds / len(thetas) * 1e6, counted / len(thetas)
+
+
+def chord_time(
+    ctrl: fast.FastController, goal: sm.ArmGoal, thetas: list[Any], blocks: int
+) -> tuple[float, float, float]:
+    """What ``FastController._chord`` (the Python side of the command stage's chord rule: it
+    reads the chord fraction the kernel's ``_position_target`` wrote; before the rule was
+    ported it ran ``finish.position_target`` in NumPy) costs in the replay: (µs per
+    position-mode step, µs per step on average, share of position-mode steps)."""
+    cs = ctrl.compiled
+    mode = cs.index(cs.kernels.O_MODE)
+
+    def position(buffer: Any, *args: Any) -> bool:
+        return bool(cs.parts(buffer)[2][mode] == ModeCode.POSITION)
+
+    return wrapper_part_time(ctrl, goal, thetas, blocks, "_chord", position)
 
 
 def random_states(ctrl: fast.FastController, count: int = 2000) -> dict[str, tuple[float, float]]:
@@ -508,6 +521,8 @@ def main() -> None:
         f"    of which _chord (the chord rule)    {per_step:6.2f}  "
         f"({per_position:.2f} per position-mode step, {100 * share:.0f} % of the steps)"
     )
+    _, per_step, _ = wrapper_part_time(ctrl, goal, thetas, max(3, args.blocks // 3), "_jumped")
+    print(f"    of which _jumped (joint-jump check) {per_step:6.2f}  (progress.joint_jump)")
     print(f"  numba call overhead (4 arguments)     {call:6.2f}")
     body = ours["kernel"] - call
     parts = kernel_parts(ctrl, goal)
