@@ -38,6 +38,7 @@ import numpy as np
 import selfmotion as sm
 from _peers import TIP, mink_panda, pinocchio_panda  # benchmarks/_peers.py
 from selfmotion import fast
+from selfmotion.control.codes import ModeCode
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _random_steps_reasons import REASONS, handover_reason
@@ -107,6 +108,61 @@ def bench_ours(
         "kernel": median_us(kernel_only, blocks),
         "object": median_us(objects, max(3, blocks // 3)),
     }
+
+
+def wrapper_part_time(
+    ctrl: fast.FastController,
+    goal: sm.ArmGoal,
+    thetas: list[Any],
+    blocks: int,
+    name: str,
+    counts: Callable[[Any], bool] = lambda *args: True,
+) -> tuple[float, float, float]:
+    """What the wrapper's method ``name`` costs in the replay: (µs per counted call, µs per
+    step on average, counted calls per step), the median replay of ``blocks``, each call timed
+    alone; ``counts`` (given the call's arguments) picks the calls that count."""
+    method = getattr(ctrl, name)
+    spent: list[float] = []
+    calls = [0]
+
+    def timed(*args: Any) -> Any:
+        calls[0] += counts(*args)
+        start = time.perf_counter()
+        result = method(*args)
+        spent[-1] += time.perf_counter() - start
+        return result
+
+    totals = []
+    setattr(ctrl, name, timed)
+    try:
+        for _ in range(blocks):
+            spent.append(0.0)
+            calls[0] = 0
+            ws = ctrl.start_arrays(THETA0)
+            ws.set_goal(goal)
+            for th in thetas:
+                ctrl.step_arrays(ws, th, DT)
+            totals.append((spent[-1], calls[0]))
+    finally:
+        delattr(ctrl, name)
+    seconds, counted = sorted(totals)[len(totals) // 2]
+    return seconds / max(1, counted) * 1e6, seconds / len(thetas) * 1e6, counted / len(thetas)
+
+
+def chord_time(
+    ctrl: fast.FastController, goal: sm.ArmGoal, thetas: list[Any], blocks: int
+) -> tuple[float, float, float]:
+    """What ``FastController._chord`` (the Python side of the command stage's chord rule: it
+    reads the chord fraction the kernel's ``_position_target`` wrote; before the rule was
+    ported it ran ``finish.position_target`` in NumPy) costs in the replay: (µs per
+    position-mode step, µs per step on average, share of position-mode steps)."""
+    cs = ctrl.compiled
+    mode = cs.index(cs.kernels.O_MODE)
+
+    def position(buffer: Any, *args: Any) -> bool:
+        return bool(cs.parts(buffer)[2][mode] == ModeCode.POSITION)
+
+    return wrapper_part_time(ctrl, goal, thetas, blocks, "_chord", position)
 
 
 def random_states(ctrl: fast.FastController, count: int = 2000) -> dict[str, tuple[float, float]]:
@@ -460,6 +516,13 @@ def main() -> None:
     print("\nwhere the fast step's time goes (µs per step):")
     call = dispatch_ns(ctrl) / 1000
     print(f"  Python wrapper (step_arrays)          {lean - ours['kernel']:6.2f}")
+    per_position, per_step, share = chord_time(ctrl, goal, thetas, max(3, args.blocks // 3))
+    print(
+        f"    of which _chord (the chord rule)    {per_step:6.2f}  "
+        f"({per_position:.2f} per position-mode step, {100 * share:.0f} % of the steps)"
+    )
+    _, per_step, _ = wrapper_part_time(ctrl, goal, thetas, max(3, args.blocks // 3), "_jumped")
+    print(f"    of which _jumped (joint-jump check) {per_step:6.2f}  (progress.joint_jump)")
     print(f"  numba call overhead (4 arguments)     {call:6.2f}")
     body = ours["kernel"] - call
     parts = kernel_parts(ctrl, goal)
@@ -510,7 +573,7 @@ def handover_shares(goals: int, steps: int) -> None:
 def goal_mode_shares() -> None:
     """Experiment 3 through FastController.step_arrays lock-step: the share of its steps the
     kernel hands to the reference (velocity laws at the predicted θ̂, prediction_s > 0), the
-    share whose position command the chord rule cuts in Python (finish.position_target), and
+    share whose position command the chord rule cuts (the kernel's _position_target), and
     the share the acceleration stage scales — and the same with prediction_s = 0."""
     import dataclasses
 
