@@ -3,13 +3,15 @@ side without touching the kernel (for benchmarks/bench_step.py and
 benchmarks/bench_random_steps.py ``--reasons``).
 
 :func:`handover_reason` is called with the workspace as it is BEFORE the step.  It names the
-Python-side checks of ``step_arrays`` in their order (anchors passed, a recovery under way,
-a goal with feed-forward, a law at the predicted θ̂, a joint jump), else replays the kernel
-on a copy of the buffer (and the limits re-solve where it returns LIMITS_BIND) and reads the
-return code and what the kernel left in the copy:
+Python-side checks of ``step_arrays`` in their order (anchors passed for k₀ ≠ 1, a recovery
+under way, a goal with feed-forward, a law at the predicted θ̂, a joint jump), else replays the
+kernel on a copy of the buffer (and the limits re-solve where it returns LIMITS_BIND) and reads
+the return code and what the kernel left in the copy:
 
-* OUTSIDE: J near rank deficient (σ_min ≤ ratio σ_max: the switch rule), else a re-anchoring
-  due (cos μ below the threshold or B turned back);
+* OUTSIDE: J near rank deficient (σ_min ≤ ratio σ_max: the switch rule), else an unwind of
+  the anchor chain due (the kernel's ``_unwind_due`` set ``O_UNWIND``; the replay's buffer
+  gets the anchor below from ``chain_to_out`` first, as ``step_arrays`` writes it), else a
+  re-anchoring due (cos μ below the threshold or B turned back);
 * PRIORITY, in ``_finish``'s order: ``O_NULL_TASK`` set means ``_pose_first`` ran to its end,
   so the g < 1 null-share cut returned it; else ``_may_recover`` (a recovery could start),
   else ``_pose_first`` returned false, and the reason is found by redoing its steps with the
@@ -27,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from selfmotion.fast.convert import chain_to_out
+
 #: The reasons, in the order the step meets them (the bench prints them in this order).
 REASONS = (
     "python: anchors passed (anchor chain)",
@@ -35,6 +39,7 @@ REASONS = (
     "python: law at the predicted theta",
     "python: joint jump",
     "OUTSIDE: J near rank deficient",
+    "OUTSIDE: unwind due (anchor chain)",
     "OUTSIDE: re-anchoring due",
     "PRIORITY: recovery could start (_may_recover)",
     "PRIORITY: level-1 solve fails",
@@ -123,7 +128,11 @@ def _pose_first_reason(ctrl: Any, buffer: np.ndarray, theta: np.ndarray) -> str:
 def handover_reason(ctrl: Any, ws: Any, theta: np.ndarray, dt: float) -> str | None:
     """Why ``ctrl.step_arrays(ws, theta, dt)`` will run the reference (module docstring), or
     None where the kernel runs the step; ``ws`` as it is before the step (not changed)."""
-    if ws.chain.passed:
+    cs = ctrl.compiled
+    k = cs.kernels
+    buffer = ws.buffer.copy()
+    out = cs.parts(buffer)[2]
+    if not chain_to_out(cs, ws.chain, out):
         return REASONS[0]
     if ws.recovery is not None:
         return REASONS[1]
@@ -133,10 +142,6 @@ def handover_reason(ctrl: Any, ws: Any, theta: np.ndarray, dt: float) -> str | N
         return REASONS[3]
     if ctrl._jumped(ws, theta, dt):
         return REASONS[4]
-    cs = ctrl.compiled
-    k = cs.kernels
-    buffer = ws.buffer.copy()
-    out = cs.parts(buffer)[2]
     out[cs.index(k.O_DT)] = dt
     hold = ctrl._hold
     code = int(k.step_kernel(cs.model, buffer, theta, hold if 0.0 < dt < hold else dt))
@@ -149,14 +154,16 @@ def handover_reason(ctrl: Any, ws: Any, theta: np.ndarray, dt: float) -> str | N
         valid = out[cs.index(k.O_SV_VALID)] != 0.0
         if valid and not sv[m - 1] > ratio * (1.0 + 1e-6) * sv[0]:
             return REASONS[5]
-        return REASONS[6]
+        if out[cs.index(k.O_UNWIND)] != 0.0:
+            return REASONS[6]
+        return REASONS[7]
     if code != k.PRIORITY:
         return None
     if out[cs.index(k.O_NULL_TASK)] != k.NULL_NONE:
-        return REASONS[12]
+        return REASONS[13]
     state = cs.parts(buffer)[0]
     if k._may_recover(cs.model, out, float(state[cs.index(k.S_STALE)])):
-        return REASONS[7]
+        return REASONS[8]
     return _pose_first_reason(ctrl, buffer, theta)
 
 

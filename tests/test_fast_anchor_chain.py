@@ -1,11 +1,12 @@
 """The fast path through re-anchorings and unwinds of the anchor chain (issue 16).
 
-The kernel of :mod:`selfmotion.fast` keeps one anchor in its flat state buffer; a re-anchoring
-and every step while anchors lie below the active one run the reference step
-(``PATH_REFERENCE``), and the chain travels with the workspace between the buffer and the
-``ControllerState``.  Oracle: ``selfmotion.Controller.step`` at every step of issue 16's
-K-1207 loop (p 0 → 2 → 0 at a fixed pose, one re-anchoring, one unwind), to 1e-10 relative to
-max(1, |reference|).  Run time: about 35 s on the shared 2-core machine (kernels cached).
+The kernel of :mod:`selfmotion.fast` keeps one anchor in its flat state buffer (and, for k₀ = 1,
+the anchor below it in the out part, for its unwind test); a re-anchoring and an unwind run the
+reference step (``PATH_REFERENCE``), the steps between them the kernel, and the chain travels
+with the workspace between the buffer and the ``ControllerState``.  Oracle:
+``selfmotion.Controller.step`` at every step of issue 16's K-1207 loop (p 0 → 2 → 0 at a fixed
+pose, one re-anchoring, one unwind), to 1e-10 relative to max(1, |reference|).  Run time: about
+35 s on the shared 2-core machine (kernels cached).
 """
 
 from __future__ import annotations
@@ -45,8 +46,8 @@ def assert_chain_equal(chain: AnchorChain, ref: AnchorChain) -> None:
 def test_issue16_loop_on_both_fast_apis_equals_the_reference_at_every_step() -> None:
     """The object API and the workspace follow the reference step for step through the
     re-anchoring and the unwind: commands, p, q, anchors, the anchor chain and the branch flag
-    equal to 1e-10; the re-anchoring step and every step with a non-trivial chain ran the
-    reference (PATH_REFERENCE), the steps before the re-anchoring and after the unwind the
+    equal to 1e-10; the re-anchoring step and the unwind ran the reference (PATH_REFERENCE),
+    the steps before the re-anchoring, between it and the unwind and after the unwind the
     kernel; a workspace rebuilt from a state in the middle of the chain continues the same."""
     robot = sm.models.rrc_k1207()
     ref = sm.Controller(robot)
@@ -56,13 +57,19 @@ def test_issue16_loop_on_both_fast_apis_equals_the_reference_at_every_step() -> 
     theta = ISSUE16_THETA0.copy()
     state_ref = state_fast = ref.start(theta)
     ws = fst.start_arrays(theta)
-    paths: dict[str, set[int]] = {"trivial": set(), "chain": set(), "reanchor": set()}
+    paths: dict[str, set[int]] = {
+        "trivial": set(),
+        "chain": set(),
+        "reanchor": set(),
+        "unwind": set(),
+    }
     rebuilt = False
     for step in range(960):
         goal = goals[step // 480]
         if step % 480 == 0:
             ws.set_goal(goal)
         before = state_ref.tracker.anchors
+        depth_before = state_ref.tracker.chain.depth
         expected = ref.step(state_ref, goal, theta, DT)
         command, state_fast, info = fst.step(state_fast, goal, theta, DT)
         fst.step_arrays(ws, theta, DT)
@@ -86,6 +93,8 @@ def test_issue16_loop_on_both_fast_apis_equals_the_reference_at_every_step() -> 
         kind = (
             "reanchor"
             if ref_info.anchors > before
+            else "unwind"
+            if ref_info.anchor_depth < depth_before
             else ("chain" if ref_info.anchor_depth else "trivial")
         )
         paths[kind].add(ws.path)
@@ -102,7 +111,9 @@ def test_issue16_loop_on_both_fast_apis_equals_the_reference_at_every_step() -> 
     assert float(np.max(np.abs(theta - ISSUE16_THETA0))) < 1e-6
     print(f"workspace paths by kind of step: { {k: sorted(v) for k, v in paths.items()} }")
     assert paths["reanchor"] == {fast.PATH_REFERENCE}
-    assert paths["chain"] == {fast.PATH_REFERENCE}
+    assert paths["unwind"] == {fast.PATH_REFERENCE}
+    # Between them nothing happens to the chain: the kernel steps (its unwind test fails).
+    assert paths["chain"] & {fast.PATH_QR, fast.PATH_SVD}
     assert paths["trivial"] & {fast.PATH_QR, fast.PATH_SVD}
 
 

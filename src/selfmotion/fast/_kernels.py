@@ -146,7 +146,13 @@ O_LOWER_STEP, O_UPPER_STEP = 105, 106
 # The chord fraction s of a position step (control.finish.position_target; 1: the step kept)
 # and the chord rule's scratch space (out).
 O_CHORD, O_CHORD_WORK = 107, 108
-HEADER_SIZE = 109
+# The anchor just below the active one (out; written by Python from ``AnchorChain.passed[-1]``
+# whenever the chain changes, for k₀ = 1 only): its C (k₀·n), θ* (n), p* (k₀); the active
+# anchor's side vector ``toward`` (k₀); 1 where an anchor lies below (0: the chain is empty);
+# and 1 where the step returned OUTSIDE because the unwind test (``coordinates._unwound``)
+# may hold (written by the kernel).
+O_BELOW_C, O_BELOW_THETA, O_BELOW_P, O_TOWARD, O_BELOW, O_UNWIND = 109, 110, 111, 112, 113, 114
+HEADER_SIZE = 115
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -215,7 +221,8 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
          (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work), (O_RATE, n), (O_ACCEL_SCALE, 1),
          (O_DT, 1), (O_NULL_FACTOR, 1), (O_NULL_TASK, 1), (O_P_YIELD, 1), (O_YIELD_JOINTS, n),
          (O_POSE_RATE, n), (O_LOWER_STEP, n), (O_UPPER_STEP, n), (O_CHORD, 1),
-         (O_CHORD_WORK, 3 * n + 32 + 5 * m + n * m)],
+         (O_CHORD_WORK, 3 * n + 32 + 5 * m + n * m), (O_BELOW_C, k0 * n), (O_BELOW_THETA, n),
+         (O_BELOW_P, k0), (O_TOWARD, k0), (O_BELOW, 1), (O_UNWIND, 1)],
         0,
     )
     # fmt: on
@@ -794,6 +801,54 @@ def _turned_back(B_prev: FloatArray, B: FloatArray, n: int, k0: int) -> bool:
     sub = np.empty(k0)
     _symmetric_eigenvalues(S, k0, lam, sub)
     return bool(lam[k0 - 1] <= 0.0)
+
+
+#: [rad] and [-]: the kernel runs a step with an anchor below the active one only where the
+#: unwind test of ``coordinates._unwound`` fails by more than this margin (the crease value, the
+#: side of p − p* and the two cosines are the reference's to O(ε_mach κ(J)), far below it), so
+#: its decision can never differ from the reference's: near a tie the reference steps.
+_UNWIND_MARGIN = 1e-9
+
+
+@njit(**_JIT)
+def _unwind_due(
+    model: FloatArray,
+    state: FloatArray,
+    theta: FloatArray,
+    V: FloatArray,
+    cos_mu: float,
+    out: FloatArray,
+) -> bool:
+    """The first test of ``coordinates._unwound`` at θ may hold (k₀ = 1; True for k₀ ≠ 1):
+    with the step C_a (θ − θ*_a) on the active anchor and the anchor a − 1 below it (O_BELOW_*),
+
+        s_a d_a(θ) = toward · (p*_a + C_a (θ − θ*_a) − (p*_{a−1} + C_{a−1} (θ − θ*_{a−1}))) < 0
+
+    (θ behind the crease), or toward · C_a (θ − θ*_a) < 0 and |V·C_{a−1}| ≥ |V·C_a| = cos μ
+    (the crease missed: ``_missed_crease``).  Each inequality is taken with the margin
+    ``_UNWIND_MARGIN`` toward "may hold": a step the kernel runs is one the reference does not
+    unwind on; the unwind itself (and the wait where B would turn back) is the reference's."""
+    k0 = int(model[H_K0])
+    if k0 != 1:
+        return True
+    n = int(model[H_N])
+    sc = int(model[S_C])
+    sta = int(model[S_THETA_ANCHOR])
+    obc = int(model[O_BELOW_C])
+    obt = int(model[O_BELOW_THETA])
+    step = 0.0
+    below = 0.0
+    cos_below = 0.0
+    for i in range(n):
+        step += state[sc + i] * (theta[i] - state[sta + i])
+        below += out[obc + i] * (theta[i] - out[obt + i])
+        cos_below += V[i] * out[obc + i]
+    toward = out[int(model[O_TOWARD])]
+    p_below = out[int(model[O_BELOW_P])] + below
+    crease = toward * (state[int(model[S_P_ANCHOR])] + step - p_below)
+    if crease < _UNWIND_MARGIN:
+        return True
+    return toward * step < _UNWIND_MARGIN and abs(cos_below) >= cos_mu - _UNWIND_MARGIN
 
 
 @njit(**_JIT)
@@ -2137,6 +2192,7 @@ def _step(
     if not out[int(model[O_DT])] > 0.0:
         # No control period given (Python writes it): the look-ahead stands in.
         out[int(model[O_DT])] = dt
+    out[int(model[O_UNWIND])] = 0.0
     o_w = int(model[O_WORK])
     J6 = out[o_w : o_w + 6 * n]
     w = o_w + 6 * n
@@ -2220,6 +2276,11 @@ def _step(
     sc = int(model[S_C])
     C = state[sc : sc + k0 * n]
     _align(V, C, n, k0, B, eig)
+    if out[int(model[O_BELOW])] != 0.0 and _unwind_due(model, state, theta, V, eig[0], out):
+        # An anchor lies below and θ may be behind its crease: the reference unwinds
+        # (coordinates._unwound, the anchor chain); state untouched, as for a re-anchoring.
+        out[int(model[O_UNWIND])] = 1.0
+        return OUTSIDE
     st = int(model[S_THETA])
     sb = int(model[S_B0])
     reanchor = k0 > 0 and eig[0] < model[H_REANCHOR]

@@ -45,9 +45,13 @@ class StepArrays:
         self.reference_detail: str | None = None
         #: (null_task, p_yield, p_deviation) of a step the reference ran (None: from codes).
         self.reference_priority: tuple[str, str, float] | None = None
-        #: The anchors passed (beside the buffer, not in it: while the chain holds any, the
-        #: reference steps; :mod:`selfmotion.coordinates`, "The anchor chain").
+        #: The anchors passed (beside the buffer; for k₀ = 1 the kernel steps while nothing
+        #: happens to the chain, reading the anchor below from the out part, and the reference
+        #: unwinds and pushes; :mod:`selfmotion.coordinates`, "The anchor chain").
         self.chain = AnchorChain()
+        #: The chain whose anchor below the active one is in the out part (``chain_to_out``;
+        #: the wrapper rewrites it when ``chain`` is another object).
+        self.chain_written: AnchorChain | None = None
         #: The goal carries a nonzero feed-forward: the reference's tracking law steps.
         self.goal_moving = False
         #: The share of the last position step kept (the reference's ``chord_fraction``).

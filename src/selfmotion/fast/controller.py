@@ -24,11 +24,16 @@ well conditioned, and the kernel runs exactly there:
 Outside, the kernel returns before touching the state and Python runs ``Controller.step``
 (``PATH_REFERENCE``); so it does for a goal with feed-forward (``ArmGoal.moving``: the
 tracking law of :mod:`selfmotion.control.law`), where a re-anchoring is due (cos μ below
-the threshold or B turning back) and while anchors lie below the active one — the anchor chain of
-:mod:`selfmotion.coordinates` lives in the ``ControllerState`` and beside the workspace's
-buffer (``StepArrays.chain``), not in the buffer.  Where a position limit binds, the kernel
-hands θ̇ to the reference's own :func:`~selfmotion.control.limits.resolve_with_limits` and
-finishes the step after it
+the threshold or B turning back) and where an anchor below the active one may unwind.  The
+anchor chain of :mod:`selfmotion.coordinates` lives in the ``ControllerState`` and beside the
+workspace's buffer (``StepArrays.chain``), not in the state buffer; for k₀ = 1 the wrapper
+writes the anchor just below the active one and the active anchor's side into the out part
+whenever the chain changes (``convert.chain_to_out``), and the kernel evaluates the unwind
+test of ``coordinates._unwound`` at θ (``_kernels._unwind_due``, with a margin toward the
+reference): where it fails nothing happens to the chain and the step is the one-anchor step.
+For k₀ ≠ 1 every step with anchors below the active one is the reference's.  Where a position
+limit binds, the kernel hands θ̇ to the reference's own
+:func:`~selfmotion.control.limits.resolve_with_limits` and finishes the step after it
 (``PATH_LIMITS``).  The stages of the two steps and their pairs are listed in
 :mod:`selfmotion.fast`.
 
@@ -78,6 +83,7 @@ from .convert import (
     CompiledStep,
     buffer_to_objects,
     buffer_to_state,
+    chain_to_out,
     reference_to_out,
     state_to_buffer,
 )
@@ -124,6 +130,7 @@ class FastController:
         # The kernel's dt is only its velocity-mode look-ahead: pass max(dt, command_hold_s)
         # as the reference does (a non-positive or NaN dt still reaches its BAD_DT check).
         self._hold = float(self.options.command_hold_s)
+        self._k0 = cs.layout.k0
         # Goal-mode velocity laws at the predicted θ̂ are the reference's (no kernel section).
         self._predicts = self.options.prediction_s > 0.0
         self._cache: tuple[ControllerState | None, FloatArray] = (None, np.zeros(0))
@@ -149,15 +156,16 @@ class FastController:
         if type(dt) not in (float, np.float64) or not (0.0 < dt < math.inf):
             return ref.step(state, goal, theta, dt)
         check_state(state, self.robot, self.options)
+        chain = state.tracker.chain
         if (
-            state.tracker.chain.passed
+            (chain.passed and self._k0 != 1)
             or state.recovery is not None
             or (isinstance(goal, ArmGoal) and (goal.moving or self._predicts))
         ):
-            # Anchors below the active one (the reference unwinds them, coordinates.py), a
-            # recovery under way or done toward this goal (control/recovery.py), a goal with
-            # feed-forward (the reference's tracking law) or a law evaluated at the predicted
-            # θ̂ (prediction_s > 0): the reference steps.
+            # Anchors below the active one for k₀ ≠ 1 (the reference unwinds them,
+            # coordinates.py), a recovery under way or done toward this goal
+            # (control/recovery.py), a goal with feed-forward (the reference's tracking law) or
+            # a law evaluated at the predicted θ̂ (prediction_s > 0): the reference steps.
             return ref.step(state, goal, theta, dt)
         # The reference's joint check (the same errors, the same accepted values).
         th = np.ascontiguousarray(self.robot.check_joints(theta))
@@ -187,6 +195,8 @@ class FastController:
             buffer[: lay.state_size] = cached[1]
         else:
             state_to_buffer(cs, state, buffer[: lay.state_size])
+        if chain.passed:
+            chain_to_out(cs, chain, cs.parts(buffer)[2])
         buffer[at[k.O_FULL]] = 1.0
         buffer[at[k.O_DT]] = dt
         dt_k = float(dt)
@@ -228,7 +238,7 @@ class FastController:
         ``arrays.mode``.  Same results as ``Controller.step`` on ``arrays.to_state()``.
         """
         if (
-            arrays.chain.passed
+            (arrays.chain is not arrays.chain_written and not self._write_chain(arrays))
             or arrays.recovery is not None
             or arrays.goal_moving
             or (self._predicts and arrays.goal_active)
@@ -253,6 +263,15 @@ class FastController:
             arrays.chord_fraction = self._chord(arrays.buffer)
             return code
         return self._complete(arrays, code, theta, dt)
+
+    def _write_chain(self, arrays: StepArrays) -> bool:
+        """The anchor below the active one into the workspace's out part for the kernel's
+        unwind test (:func:`~selfmotion.fast.convert.chain_to_out`); False where the kernel
+        cannot take the chain (k₀ ≠ 1 with anchors below: the reference steps)."""
+        if not chain_to_out(self.compiled, arrays.chain, arrays.out):
+            return False
+        arrays.chain_written = arrays.chain
+        return True
 
     def _jumped(self, arrays: StepArrays, theta: Any, dt: Any) -> bool:
         """θ moved more since the last step than any command allows (``progress.joint_jump``):

@@ -116,8 +116,8 @@ def buffer_to_state(
     cs: CompiledStep, state_part: FloatArray, chain: AnchorChain | None = None
 ) -> ControllerState:
     """The reference state equivalent to a state buffer (T, J and the SVD recomputed at θ) and
-    the anchor chain kept beside it (not in the buffer: while it holds anchors, the reference
-    steps)."""
+    the anchor chain kept beside it (not in the state buffer; the kernel's unwind test reads the
+    anchor below the active one from the out part, :func:`chain_to_out`)."""
     k = cs.kernels
     n, k0 = cs.layout.n, cs.layout.k0
 
@@ -161,6 +161,29 @@ def buffer_to_state(
         pose_first=bool(state_part[cs.index(k.S_POSE_FIRST)] != 0.0),
         escape_steps=int(state_part[cs.index(k.S_ESCAPE)]),
     )
+
+
+def chain_to_out(cs: CompiledStep, chain: AnchorChain, out: FloatArray) -> bool:
+    """Write what the kernel's unwind test needs of the anchor chain into the out part of a
+    step buffer: the anchor just below the active one (``chain.passed[-1]``: C, θ*, p*), the
+    active anchor's ``chain.toward`` and the flag "an anchor lies below" (cleared for an empty
+    chain).  False, writing nothing, where the kernel cannot take the chain (anchors below the
+    active one for k₀ ≠ 1: the reference steps)."""
+    k = cs.kernels
+    index = cs.index
+    if not chain.passed:
+        out[index(k.O_BELOW)] = 0.0
+        return True
+    if cs.layout.k0 != 1:
+        return False
+    below = chain.passed[-1]
+    sl = cs.slot
+    out[sl(k.O_BELOW_C)] = below.C.ravel()
+    out[sl(k.O_BELOW_THETA)] = below.theta
+    out[sl(k.O_BELOW_P)] = below.p
+    out[sl(k.O_TOWARD)] = chain.toward
+    out[index(k.O_BELOW)] = 1.0
+    return True
 
 
 def priority_facts(cs: CompiledStep, out: FloatArray) -> tuple[bool, str, str]:
@@ -353,6 +376,7 @@ __all__ = [
     "CompiledStep",
     "buffer_to_objects",
     "buffer_to_state",
+    "chain_to_out",
     "priority_facts",
     "reference_to_out",
     "state_to_buffer",
