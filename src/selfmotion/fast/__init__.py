@@ -18,6 +18,9 @@ in ``tests/test_stage_pairs.py``:
 stage       reference (``selfmotion.control``)                 kernel (``fast/_kernels.py``)
 ==========  =================================================  ==============================
 tracker     ``SelfMotionTracker.update``                       section ``tracker`` of ``_step``
+unwind      ``coordinates._unwound``'s first test              ``_unwind_due`` (tracker
+            (k₀ = 1, the anchor chain;                         section); where it may hold,
+            tests/test_fast_chain_steps.py)                    and for k₀ ≠ 1: the reference
 idle        ``finish.idle_step``                               section ``idle`` of ``_step``
 law         ``law.control_law``                                section ``law`` of ``_step``
 law (E)     ``law.resolved_rate_matrix``                       ``_damped_solve`` (damped band)
