@@ -249,6 +249,8 @@ def unwind_case(
 
     C_a = near_null(rng.uniform(0.0, 0.8))[None]
     C_b = near_null(rng.uniform(0.0, 0.8))[None]
+    if rng.random() < 1 / 3:
+        C_b = -C_b  # B aligned to it turns back from B_prev (≈ +V): an unwind there waits
     p_a = rng.uniform(-2.0, 2.0, size=1)
     if tie:
         theta_b, theta = theta_a.copy(), theta_a.copy()
@@ -268,11 +270,12 @@ def unwind_case(
 
 
 def test_kernel_unwind_test_equals_coordinates_unwound() -> None:
-    """On 400 random (chain, θ) cases on the K-1207 (60 ties at crease value exactly 0): the
+    """On 400 random (chain, θ) cases on the K-1207 (58 ties at crease value exactly 0; a third
+    of them with an anchor below whose aligned B turns back, where the unwind waits): the
     kernel flags an unwind (O_UNWIND, OUTSIDE) wherever ``coordinates._unwound`` unwinds, and
-    nowhere else outside the margin band (|crease| and the cosines' difference within
-    ``_UNWIND_MARGIN``); ties are handed to the reference, and FastController's step there
-    equals ``Controller.step``."""
+    nowhere else outside the margin band (|crease|, the cosines' difference, |V·C_{a−1}| and
+    |B_prev·B| within ``_UNWIND_MARGIN``): a waiting unwind is the kernel's step; ties are
+    handed to the reference, and FastController's step there equals ``Controller.step``."""
     robot = sm.models.rrc_k1207()
     cs = CompiledStep.build(robot, sm.ControllerOptions(), K)
     ctrl = sm.Controller(robot, cs.options)
@@ -280,7 +283,7 @@ def test_kernel_unwind_test_equals_coordinates_unwound() -> None:
     rng = np.random.default_rng(11)
     margin = K._UNWIND_MARGIN
     ratio = max(cs.model[K.H_FAST_RATIO], cs.model[K.H_RANK_RTOL])
-    tally = {"unwind": 0, "keep": 0, "band": 0, "tie": 0, "outside": 0}
+    tally = {"unwind": 0, "wait": 0, "keep": 0, "band": 0, "tie": 0, "outside": 0}
     for i in range(400):
         tie = i % 7 == 0
         state, chain, theta = unwind_case(robot, cs, rng, tie)
@@ -301,28 +304,41 @@ def test_kernel_unwind_test_equals_coordinates_unwound() -> None:
             tally["outside"] += 1  # J near rank deficient: the switch rule, before the test
             continue
         ns = null_space_unchecked(robot.task_jacobian(theta), cs.options.tracker.rank_rtol)
-        # _unwound with B_prev = B aligned to the anchor below: the unwind never waits.
-        B_below = align_null_basis(ns.V, chain.passed[-1].C)[0]
-        *_, unwound = _unwound(tr.C, tr.theta_anchor, tr.p_anchor, chain, theta, ns.V, B_below)
+        B_prev = tr.B[:1]  # the previous step's B (S_B0)
+        *_, unwound = _unwound(tr.C, tr.theta_anchor, tr.p_anchor, chain, theta, ns.V, B_prev)
         due = unwound.depth < chain.depth
         step = tr.C @ (theta - tr.theta_anchor)
         crease = float(chain.toward @ (tr.p_anchor + step - chain.passed[-1].p_at(theta)))
         side = float(chain.toward @ step)
         cos_a = align_null_basis(ns.V, tr.C)[1][0]
-        cos_b = align_null_basis(ns.V, chain.passed[-1].C)[1][0]
-        band = abs(crease) < margin or (side < margin and abs(cos_b - cos_a) < margin)
+        B_b, (cos_b,) = align_null_basis(ns.V, chain.passed[-1].C)
+        test = crease < 0.0 or (side < 0.0 and cos_b >= cos_a)
+        wait = test and float(B_prev[0] @ B_b[0]) <= 0.0
+        band = (
+            abs(crease) < margin
+            or (side < margin and abs(cos_b - cos_a) < margin)
+            or (abs(cos_b) < 2 * margin or abs(float(B_prev[0] @ B_b[0])) < 2 * margin)
+        )
         if due:
             assert flagged and code == K.OUTSIDE, f"case {i}: _unwound unwinds, kernel does not"
         elif not band:
             assert not flagged, f"case {i}: kernel flags an unwind _unwound does not make"
         if tie:
-            assert crease == 0.0 and band and flagged and not due, f"case {i}: tie"
+            # Handed over, unless B aligned to the anchor below clearly turns back (then the
+            # unwind would wait whatever the test says).
+            turned = float(B_prev[0] @ B_b[0]) < -2 * margin
+            assert crease == 0.0 and band and not due, f"case {i}: tie"
+            assert flagged != turned, f"case {i}: tie"
             ws = fst.arrays_from_state(state)
             fst.step_arrays(ws, theta, DT)
             expected = ctrl.step(state, None, theta, DT)
-            assert ws.path == fast.PATH_REFERENCE
+            assert (ws.path == fast.PATH_REFERENCE) == flagged
             assert_chain_equal(ws.chain, expected[1].tracker.chain)
             np.testing.assert_allclose(ws.p, expected[1].tracker.p, rtol=0, atol=1e-12)
-        tally["tie" if tie else "band" if band else "unwind" if due else "keep"] += 1
+        if wait and not band:
+            assert not due and not flagged, f"case {i}: the unwind waits"
+        kind = "tie" if tie else "band" if band else "unwind" if due else "wait" if wait else "keep"
+        tally[kind] += 1
     print(f"unwind test vs coordinates._unwound: {tally}")
     assert tally["unwind"] >= 40 and tally["keep"] >= 40 and tally["tie"] >= 50
+    assert tally["wait"] >= 20

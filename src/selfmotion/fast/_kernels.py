@@ -819,15 +819,16 @@ def _unwind_due(
     cos_mu: float,
     out: FloatArray,
 ) -> bool:
-    """The first test of ``coordinates._unwound`` at θ may hold (k₀ = 1; True for k₀ ≠ 1):
+    """The first unwind of ``coordinates._unwound`` at θ may happen (k₀ = 1; True for k₀ ≠ 1):
     with the step C_a (θ − θ*_a) on the active anchor and the anchor a − 1 below it (O_BELOW_*),
 
         s_a d_a(θ) = toward · (p*_a + C_a (θ − θ*_a) − (p*_{a−1} + C_{a−1} (θ − θ*_{a−1}))) < 0
 
     (θ behind the crease), or toward · C_a (θ − θ*_a) < 0 and |V·C_{a−1}| ≥ |V·C_a| = cos μ
-    (the crease missed: ``_missed_crease``).  Each inequality is taken with the margin
-    ``_UNWIND_MARGIN`` toward "may hold": a step the kernel runs is one the reference does not
-    unwind on; the unwind itself (and the wait where B would turn back) is the reference's."""
+    (the crease missed: ``_missed_crease``), and the unwind does not wait (B aligned to
+    C_{a−1} would not turn back from the previous step's B).  Each inequality is taken with
+    the margin ``_UNWIND_MARGIN`` toward "may unwind": a step the kernel runs is one on which
+    the reference does not unwind; the unwind itself is the reference's."""
     k0 = int(model[H_K0])
     if k0 != 1:
         return True
@@ -846,9 +847,22 @@ def _unwind_due(
     toward = out[int(model[O_TOWARD])]
     p_below = out[int(model[O_BELOW_P])] + below
     crease = toward * (state[int(model[S_P_ANCHOR])] + step - p_below)
-    if crease < _UNWIND_MARGIN:
+    if crease >= _UNWIND_MARGIN and not (
+        toward * step < _UNWIND_MARGIN and abs(cos_below) >= cos_mu - _UNWIND_MARGIN
+    ):
+        return False
+    # The test may hold.  The unwind waits where B aligned to C_{a−1}, sign(V·C_{a−1}) V,
+    # would turn back from the previous step's B (B_prev · B ≤ 0, ``_turned_back``): then
+    # nothing happens to the chain either.  Taken only where both signs are clear of 0.
+    if abs(cos_below) <= _UNWIND_MARGIN:
         return True
-    return toward * step < _UNWIND_MARGIN and abs(cos_below) >= cos_mu - _UNWIND_MARGIN
+    sb = int(model[S_B0])
+    turn = 0.0
+    for i in range(n):
+        turn += state[sb + i] * V[i]
+    if cos_below < 0.0:
+        turn = -turn
+    return not turn < -_UNWIND_MARGIN
 
 
 @njit(**_JIT)
@@ -2277,8 +2291,9 @@ def _step(
     C = state[sc : sc + k0 * n]
     _align(V, C, n, k0, B, eig)
     if out[int(model[O_BELOW])] != 0.0 and _unwind_due(model, state, theta, V, eig[0], out):
-        # An anchor lies below and θ may be behind its crease: the reference unwinds
-        # (coordinates._unwound, the anchor chain); state untouched, as for a re-anchoring.
+        # An anchor lies below and may unwind at θ (behind its crease or past it, not
+        # waiting): the reference unwinds (coordinates._unwound, the anchor chain); state
+        # untouched, as for a re-anchoring.
         out[int(model[O_UNWIND])] = 1.0
         return OUTSIDE
     st = int(model[S_THETA])
