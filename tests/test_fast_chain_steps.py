@@ -194,7 +194,8 @@ def test_issue16_p_cycle_steps_on_the_kernel_between_the_push_and_the_unwind() -
     assert counts.kernel_workspace >= counts.chain_steps // 2
 
 
-@pytest.mark.parametrize("limits", [pytest.param("paper_law", marks=pytest.mark.slow), "real"])
+@pytest.mark.slow
+@pytest.mark.parametrize("limits", ["paper_law", "real"])
 def test_random_k1207_p_cycle_steps_on_the_kernel_between_unwinds(limits: str) -> None:
     """The one of test_closed_cycles.py's first twelve random K-1207 p-cycles (starts from
     seed 16) that re-anchors (five or six times, four unwinds), on the paper's law and with
