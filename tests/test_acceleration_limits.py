@@ -271,3 +271,43 @@ def test_braking_refuses_a_period_that_is_not_a_finite_positive_time(dt: float) 
         braking_speed(np.ones(3), np.ones(3), dt)
     with pytest.raises(SelfMotionError):
         bounds.braking(np.zeros(7), 0.072, dt)
+
+
+@pytest.mark.parametrize("model", ["rrc_k1207", "panda", "iiwa14", "gen3"])
+def test_a_rate_within_the_braking_bounds_always_leaves_one_within_a_dt_for_the_next(
+    model: str,
+) -> None:
+    """JointBounds.braking is viable: on random walks that drive every joint into its limits
+    at the largest rates allowed (each joint holds a direction for a while and takes its
+    box's end that way), the next step's rate box — the braking bounds' (θ_b − θ)/h, the
+    speed limits and θ̇_prev ± a dt — is never empty, for look-aheads h from dt to 12 dt.
+    Before the braking curve took h into account (and the uniform stop its floor θ̇_prev −
+    a dt), d/h or d/(T/2 + dt) fell faster than a dt per step near a limit and the box
+    emptied (the closed p-cycles' last acceleration violations).  The worst gap hi − lo and
+    the steps at which a drawn-in bound held a joint are printed."""
+    robot = getattr(sm.models, model)()
+    bounds = JointBounds.of(robot, 0.05)
+    rng = np.random.default_rng(61)
+    worst = np.inf
+    braked = walks = 0
+    for dt, h in ((1 / 60, 0.072), (1 / 60, 1 / 60), (1e-3, 0.012), (0.05, 0.072)):
+        for _ in range(5):
+            theta = robot.random_configurations(1, rng, margin=0.05)[0]
+            last = np.zeros(robot.n)
+            push = rng.choice([-1.0, 1.0], robot.n)
+            walks += 1
+            for _ in range(int(min(2.0, 500 * dt) / dt)):
+                step = bounds.braking(theta, h, dt, last)
+                budget = bounds.acceleration * dt
+                lo = np.maximum.reduce([(step.lower - theta) / h, last - budget, -bounds.speed])
+                hi = np.minimum.reduce([(step.upper - theta) / h, last + budget, bounds.speed])
+                worst = min(worst, float(np.min(hi - lo)))
+                assert np.all(lo <= hi), (model, dt, h, np.flatnonzero(lo > hi))
+                held = (step.upper - theta) / h < np.minimum(last + budget, bounds.speed)
+                braked += int(np.any(held))
+                flip = rng.random(robot.n) < 2.0 * dt
+                push = np.where(flip, -push, push)
+                last = np.where(push > 0, hi, lo)
+                theta = theta + last * dt
+    print(f"{model}: {walks} walks, smallest hi − lo {worst:.3g} rad/s, {braked} steps braked")
+    assert braked > 0

@@ -119,9 +119,9 @@ def test_recovery_steps_are_the_reference_s_and_equal_it() -> None:
     limit, the goal on another IK branch): the kernel hands over the step where the recovery
     could start and every step while one is recorded (control/recovery.py), runs the other
     pose-first steps itself (with pose_first_fractions' line search), and both fast APIs
-    equal Controller.step to 1e-10 on steps 640–759 (the recovery starts at 671 — at 609
-    before the braking bounds; the steps before are the reference's alone, to keep the test
-    short)."""
+    equal Controller.step to 1e-10 on steps 580–699 (the recovery starts at 605 — at 671
+    with the braking curve that ignored the look-ahead, 609 before the braking bounds; the
+    steps before are the reference's alone, to keep the test short)."""
     from test_priority import _goals, _mid_range
 
     robot = sm.models.rrc_k1207()
@@ -133,9 +133,9 @@ def test_recovery_steps_are_the_reference_s_and_equal_it() -> None:
     state = ref.start(theta)
     seen: Counter[str] = Counter()
     dt = 1 / 60
-    for step in range(760):
+    for step in range(700):
         expected = ref.step(state, goal, theta, dt)
-        if step < 640:
+        if step < 580:
             command, state, info = expected
             theta = theta + command.values * dt if command.mode == "velocity" else command.values
             continue

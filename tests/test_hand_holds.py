@@ -188,6 +188,11 @@ BRAKING_CYCLES = [
     ),
     ("rrc_k1207", 10, 1.5e-3, "2 beyond, hand 879 mm, recovery to θ 3.8 rad away"),
     ("iiwa14", 7, 1e-3, "1 beyond (5×), hand 439 mm, recovery to θ 2.4 rad away"),
+    # Still broken with the first braking bounds (their curve ignored the look-ahead h, and
+    # the uniform stop's d/(T/2 + dt) fell faster than the joint that sets T may brake):
+    ("rrc_k1207", 1, 1e-3, "braking bounds without h: 1 beyond (1.02×, joint 5 on d/h)"),
+    ("rrc_k1207", 6, 1e-3, "without h: 3 beyond (1.44×, joint 7 on d/(T/2 + dt), then d/h)"),
+    ("iiwa14", 0, 1e-3, "braking bounds without h: 1 beyond (1.77×, joint 3 on d/h)"),
 ]
 
 

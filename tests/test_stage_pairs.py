@@ -314,20 +314,27 @@ def test_step_bounds_equal_joint_bounds_braking() -> None:
             assert_close(got[finite], want[finite], "step bounds")
         drawn += int(np.sum(ref.upper < bounds.upper) + np.sum(ref.lower > bounds.lower))
     assert drawn > 0
-    # braking_speed against the braking sequence itself
+    # braking_speed against the braking sequence itself: from v_b(d), v_k = v − k a dt held
+    # for dt keeps θ + v_k h within the limit at every step (h = dt: the path within d)
+    from selfmotion.control.limits import BRAKING_SLACK
+
+    assert K._BRAKING_SLACK == BRAKING_SLACK
     worst_slack = 0.0
     for _ in range(2000):
         a = float(10.0 ** rng.uniform(-1, 2))
         dt = float(rng.choice([1e-3, 1 / 60, 0.05]))
+        h = dt * float(rng.choice([1.0, 1.5, 4.32, 30.0]))
         d = float(10.0 ** rng.uniform(-6, 0))
-        v = float(braking_speed(np.array([d]), np.array([a]), dt)[0])
+        v = float(braking_speed(np.array([d]), np.array([a]), dt, h)[0])
         steps = np.maximum(0.0, v - a * dt * np.arange(int(v / (a * dt)) + 2))
-        path = float(np.sum(steps) * dt)
-        assert path <= d * (1 + 1e-12) + 1e-15
-        worst_slack = max(worst_slack, (d - path) / d)
-    print(f"braking_speed: the path from v_b(d) stays within d (up to {worst_slack:.2f} d short)")
+        left = d - dt * np.concatenate(([0.0], np.cumsum(steps)[:-1]))
+        assert np.all(steps * h <= left * (1 + 1e-12) + 1e-15)
+        worst_slack = max(worst_slack, float(np.min(left - steps * h)) / d)
+    print(f"braking_speed: the look-ahead from v_b(d) stays within d (up to {worst_slack:.2f} d)")
     assert float(braking_speed(np.array([-1.0]), np.array([2.0]), 0.01)[0]) == 0.0
-    assert np.isinf(braking_speed(np.array([1.0, np.inf]), np.array([np.inf, 2.0]), 0.01)).all()
+    # no acceleration limit: the look-ahead alone (d/h); no position limit: inf
+    free = braking_speed(np.array([1.0, np.inf]), np.array([np.inf, 2.0]), 0.01, 0.02)
+    assert free[0] == 50.0 and np.isinf(free[1])
 
 
 def test_limits_bind_equals_resolve_with_limits() -> None:

@@ -77,35 +77,52 @@ class JointBounds:
         dt: float,
         last_rate: FloatArray | None = None,
     ) -> JointBounds:
-        """These bounds for a velocity step from θ (look-ahead ``horizon`` [s], control period
-        ``dt`` [s]) with the position limits drawn in so that every joint can still brake
-        before its limit: θ_max,i ← min(θ_max,i, θ_i + h v_b(θ_max,i − θ_i)) and
-        θ_min,i ← max(θ_min,i, θ_i − h v_b(θ_i − θ_min,i)), v_b :func:`braking_speed`.
+        """These bounds for a velocity step from θ (look-ahead ``horizon`` h [s], control
+        period ``dt`` [s]) with the position limits drawn in so that every joint can still
+        brake before its limit: θ_max,i ← min(θ_max,i, θ_i + h r_i) and θ_min,i ←
+        max(θ_min,i, θ_i − h r'_i), with the rooms r (toward θ_max) and r' (toward θ_min).
 
         The rate bounds (θ_max − θ)/h of the limits stage, the pose-first box and the
-        acceleration stage then read min((θ_max − θ)/h, v_b): a joint approaching its limit
-        slows along a braking curve its acceleration limit can follow, instead of arriving
-        at speed and being stopped within one step (which broke the acceleration limit
-        24-fold and, with the other joints unable to follow, let the hand drift off its pose
-        while only the elbow was to move).  A joint without an acceleration limit has no braking
-        curve of its own (v_b = inf) but takes part in the uniform stop below.
+        acceleration stage then read r_i: a joint approaching its limit slows along a braking
+        curve its acceleration limit can follow, instead of arriving at speed and being
+        stopped within one step (which broke the acceleration limit 24-fold and, with the
+        other joints unable to follow, let the hand drift off its pose while only the elbow
+        was to move).  Without ``last_rate`` r = v_b(d), d the distance to the limit and v_b
+        :func:`braking_speed` of this h: the curve is *viable* (a joint on or below it can
+        brake by a dt and be below it at the next step), so a joint whose last rate was
+        within its bound always finds a rate within a dt that keeps its next bound.  A joint
+        without an acceleration limit has v_b = d/h (the position limit alone).
 
         With ``last_rate`` θ̇_prev the whole arm must be able to stop together: a self-motion
         (or any coordinated motion) can only slow as a whole, in the uniform stop time
         T = max_j |θ̇_prev,j| / a_j (:func:`uniform_stop_time`), over which joint i travels
-        about |θ̇_i| (T/2 + dt); so also |θ̇_i| ≤ d_i / (T/2 + dt) toward each limit.  Without
-        it a joint braking alone on its own curve forces the others, which move faster for
-        their acceleration limits, to decelerate faster than they can while keeping the pose.
+        about |θ̇_i| (T/2 + dt); so r_i also keeps within d_i / (T/2 + dt) — but never below
+        u_i − a_i dt, u_i the last rate toward that limit (θ̇_prev,i toward θ_max, −θ̇_prev,i
+        toward θ_min):
+
+            r_i = min(v_b(d_i), max(d_i / (T/2 + dt), u_i − a_i dt))
+
+        (a_i there, as in v_b, (1 − :data:`BRAKING_SLACK`) a_i: the bound θ + h r_i read back
+        as a rate loses the last bits).
+
+        Without it a joint braking alone on its own curve forces the others, which move faster
+        for their acceleration limits, to decelerate faster than they can while keeping the
+        pose.  The floor u − a dt keeps the uniform stop viable: with T fixed by joints that
+        do not brake, d/(T/2 + dt) shrinks by |θ̇_i| dt / (T/2 + dt) per step, up to 2 a_i dt
+        for the joint that sets T (a joint on it then needed 1.44 a dt to keep it); below
+        v_b(d) a joint may always brake at its own a_i instead.
         """
         theta = np.asarray(theta, dtype=np.float64)
-        room_up = braking_speed(self.upper - theta, self.acceleration, dt)
-        room_down = braking_speed(theta - self.lower, self.acceleration, dt)
+        up = np.maximum(self.upper - theta, 0.0)
+        down = np.maximum(theta - self.lower, 0.0)
+        room_up = braking_speed(up, self.acceleration, dt, horizon)
+        room_down = braking_speed(down, self.acceleration, dt, horizon)
         if last_rate is not None:
-            stop = uniform_stop_time(last_rate, self.acceleration)
-            up = np.maximum(self.upper - theta, 0.0)
-            down = np.maximum(theta - self.lower, 0.0)
-            room_up = np.minimum(room_up, up / (0.5 * stop + dt))
-            room_down = np.minimum(room_down, down / (0.5 * stop + dt))
+            last = np.asarray(last_rate, dtype=np.float64)
+            stop = uniform_stop_time(last, self.acceleration)
+            budget = self.acceleration * (1.0 - BRAKING_SLACK) * dt
+            room_up = np.minimum(room_up, np.maximum(up / (0.5 * stop + dt), last - budget))
+            room_down = np.minimum(room_down, np.maximum(down / (0.5 * stop + dt), -last - budget))
         return JointBounds(
             lower=np.maximum(self.lower, theta - horizon * room_down),
             upper=np.minimum(self.upper, theta + horizon * room_up),
@@ -134,27 +151,55 @@ class JointBounds:
         return self
 
 
-def braking_speed(distance: FloatArray, acceleration: FloatArray, dt: float) -> FloatArray:
-    """v_b(d) = a dt (√(1 + 2d/(a dt²)) − 1) = 2d / (dt (√(1 + x) + 1)), x = 2d/(a dt²): the
-    largest rate [rad/s] toward a limit d [rad] away from which a joint braking by a dt per
-    control period (v, v − a dt, …, sampled every dt) stops before the limit.
+#: The braking curve and the uniform stop's floor are those of (1 − BRAKING_SLACK) a: a joint
+#: braking along them at its full a then keeps BRAKING_SLACK · a dt to spare against rounding
+#: (on the curve itself the next step's bound is met with equality, and θ + h r read back as
+#: (θ_b − θ)/h is off by about ulp(θ)/h).
+BRAKING_SLACK = 1e-9
 
-    v_b solves v²/(2a) + v dt = d, which bounds that sequence's path dt Σ_k max(0, v − k a dt)
-    from above (by (f² + m)/2 a dt², v = (m + f) a dt); and a joint at v_b(d) that moves
-    v_b dt may brake to v_b − a dt, which is below v_b(d − v_b dt) (viability: the acceleration
-    limit can follow the curve).  0 where d ≤ 0; inf where a or d is inf (no acceleration
-    limit, or no position limit: a continuous joint).  :class:`InvalidInputError` for a dt
-    that is not a finite period > 0."""
+
+def braking_speed(
+    distance: FloatArray, acceleration: FloatArray, dt: float, horizon: float | None = None
+) -> FloatArray:
+    """v_b(d) [rad/s]: the largest rate toward a limit d [rad] away from which a joint braking
+    by a dt per control period dt [s] (v_k = v − k a dt, held for dt each) keeps its look-ahead
+    θ + v_k h within the limit at every step, h = ``horizon`` [s] (None: dt, the braking
+    path alone).  In units of a dt and a dt² (m = v / (a dt), D = d / (a dt²), H = h / dt)
+    the distance left at step k is D_k = D − k m + k(k − 1)/2, and the conditions
+    f(k) = D_k − (m − k) H ≥ 0 are asked for every real k ≥ 0 (a parabola in k, least at
+    k* = m + 1/2 − H):
+
+        v_b = d / h                                      for d ≤ a h (h − dt/2)   (k* ≤ 0)
+        v_b = √(2 a d − a² h (h − dt)) − a dt / 2         beyond                  (k* > 0)
+
+    (continuous at the seam; √(2 a d − a² h²) for dt → 0; v_b ≤ d/h, so the look-ahead's
+    own rate bound (θ_max − θ)/h never binds below it).  The curve is *viable*: the sequence
+    from (m − 1, D − m) is that from (m, D) shifted by one step (f_{m−1,D−m}(k) =
+    f_{m,D}(k + 1)) and f falls with m, so a joint at or below v_b(d) that moves v dt may
+    brake to v − a dt and be at or below v_b(d − v dt).  It is the curve of (1 −
+    :data:`BRAKING_SLACK`) a.  The old curve v²/(2a) + v dt = d ignored h: with
+    h = 0.072 s > dt the look-ahead's d/h then fell faster than a joint may brake wherever
+    v > a h (the K-1207's and iiwa14's last acceleration violations in closed p-cycles, up to
+    1.8 a dt).
+
+    0 where d ≤ 0; d/h where a is inf (no acceleration limit); inf where d is inf (no
+    position limit: a continuous joint).  :class:`InvalidInputError` for a dt or h that is
+    not a finite period > 0."""
     if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0.0):
         raise InvalidInputError(f"dt must be a finite period > 0 [s], got {dt!r}")
+    h = dt if horizon is None else horizon
+    if not (isinstance(h, int | float) and math.isfinite(h) and h > 0.0):
+        raise InvalidInputError(f"horizon must be a finite period > 0 [s], got {horizon!r}")
     d = np.maximum(np.asarray(distance, dtype=np.float64), 0.0)
-    a = np.asarray(acceleration, dtype=np.float64)
-    finite = np.isfinite(a) & np.isfinite(d)  # both an acceleration and a position limit
-    a_safe = np.where(finite, a, 1.0)
-    d_safe = np.where(finite, d, 0.0)
-    x = 2.0 * d_safe / (a_safe * dt * dt)
-    v = 2.0 * d_safe / (dt * (np.sqrt(1.0 + x) + 1.0))
-    out: FloatArray = np.where(finite, v, np.inf)
+    a = np.asarray(acceleration, dtype=np.float64) * (1.0 - BRAKING_SLACK)
+    limited = np.isfinite(a)
+    a_safe = np.where(limited, a, 1.0)
+    finite_d = np.where(np.isfinite(d), d, 0.0)
+    curve = np.sqrt(np.maximum(2.0 * a_safe * finite_d - a_safe**2 * h * (h - dt), 0.0))
+    curve = np.maximum(curve - 0.5 * a_safe * dt, 0.0)
+    linear = finite_d / h
+    v = np.where(limited & (finite_d > a_safe * h * (h - 0.5 * dt)), curve, linear)
+    out: FloatArray = np.where(np.isfinite(d), v, np.inf)
     return out
 
 
@@ -320,6 +365,7 @@ def measured_rate(
 
 
 __all__ = [
+    "BRAKING_SLACK",
     "JointBounds",
     "braking_speed",
     "limit_acceleration",

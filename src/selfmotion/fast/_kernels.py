@@ -1777,13 +1777,16 @@ def _limits_bind(model: FloatArray, theta: FloatArray, out: FloatArray) -> bool:
     return binds
 
 
+# control.limits.BRAKING_SLACK (tests/test_stage_pairs.py holds it to the reference's).
+_BRAKING_SLACK = 1e-9
+
+
 @njit(**_JIT)
 def _step_bounds(model: FloatArray, state: FloatArray, theta: FloatArray, out: FloatArray) -> None:
     """``control.limits.JointBounds.braking`` (with the last rate S_RATE) into O_LOWER_STEP /
     O_UPPER_STEP for a velocity step (look-ahead O_HORIZON, control period O_DT); the position
-    limits for a position step.  v_b(d) = 2d / (dt (√(1 + x) + 1)), x = 2d / (a dt²)
-    (``braking_speed``), and d / (T/2 + dt), T = max_j |θ̇_prev,j| / a_j
-    (``uniform_stop_time``)."""
+    limits for a position step.  Each room is :func:`_braking_room`'s, T = max_j |θ̇_prev,j| /
+    a_j (``uniform_stop_time``)."""
     n = int(model[H_N])
     lo = int(model[H_LOWER])
     up = int(model[H_UPPER])
@@ -1806,22 +1809,31 @@ def _step_bounds(model: FloatArray, state: FloatArray, theta: FloatArray, out: F
         out[o_up + i] = upper
         if near:
             continue
-        v_up = _braking_room(max(upper - theta[i], 0.0), a, dt, stop)
-        v_down = _braking_room(max(theta[i] - lower, 0.0), a, dt, stop)
+        last = state[s_rate + i]
+        v_up = _braking_room(max(upper - theta[i], 0.0), a, dt, horizon, stop, last)
+        v_down = _braking_room(max(theta[i] - lower, 0.0), a, dt, horizon, stop, -last)
         out[o_up + i] = min(upper, theta[i] + horizon * v_up)
         out[o_lo + i] = max(lower, theta[i] - horizon * v_down)
 
 
 @njit(**_JIT)
-def _braking_room(d: float, a: float, dt: float, stop: float) -> float:
-    """The rate [rad/s] toward a limit d ≥ 0 away: min(v_b(d), d / (T/2 + dt)) of
-    ``JointBounds.braking`` (v_b = inf without an acceleration limit; inf where d is)."""
+def _braking_room(
+    d: float, a: float, dt: float, horizon: float, stop: float, toward: float
+) -> float:
+    """The rate [rad/s] toward a limit d ≥ 0 away, ``toward`` the last rate in its direction:
+    min(v_b(d), max(d / (T/2 + dt), toward − a dt)) of ``JointBounds.braking`` (a less
+    ``_BRAKING_SLACK``), v_b
+    ``control.limits.braking_speed`` with look-ahead h (d/h without an acceleration limit;
+    inf where d is)."""
     if not math.isfinite(d):
         return math.inf
-    v = math.inf
+    v = d / horizon
     if math.isfinite(a):
-        v = 2.0 * d / (dt * (math.sqrt(1.0 + 2.0 * d / (a * dt * dt)) + 1.0))
-    return min(v, d / (0.5 * stop + dt))
+        a_s = a * (1.0 - _BRAKING_SLACK)
+        if d > a_s * horizon * (horizon - 0.5 * dt):
+            r = 2.0 * a_s * d - a_s * a_s * horizon * (horizon - dt)
+            v = max(math.sqrt(max(r, 0.0)) - 0.5 * a_s * dt, 0.0)
+    return min(v, max(d / (0.5 * stop + dt), toward - a * (1.0 - _BRAKING_SLACK) * dt))
 
 
 @njit(**_JIT)
