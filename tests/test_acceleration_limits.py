@@ -311,3 +311,41 @@ def test_a_rate_within_the_braking_bounds_always_leaves_one_within_a_dt_for_the_
                 theta = theta + last * dt
     print(f"{model}: {walks} walks, smallest hi − lo {worst:.3g} rad/s, {braked} steps braked")
     assert braked > 0
+
+
+def test_a_joint_that_arrives_faster_than_it_can_brake_keeps_its_limit_and_breaks_the_least() -> (
+    None
+):
+    """K-1207 joint 5 0.01 rad from its (margin-shrunk) upper limit at 0.4 rad/s toward it
+    (a state no braking bound shaped: v_b(0.01) ≈ 0.14 rad/s): no rate within a dt keeps the
+    position bound, so the position limit wins — the velocity command is the bound's end
+    nearest the last rate, θ + θ̇ h at the step's braking bound, the least break of the
+    acceleration limit it allows (the upstream rate kept before: 20.3 a dt) — and
+    limit_acceleration names the joint."""
+    robot = sm.models.rrc_k1207()
+    ctrl = sm.Controller(robot)
+    bounds = ctrl.bounds
+    theta = THETA0.copy()
+    theta[4] = bounds.upper[4] - 0.01
+    last = np.zeros(7)
+    last[4] = 0.4
+    dt = 1 / 60
+    state = dataclasses.replace(ctrl.start(theta), last_rate=last)
+    goal = sm.ArmGoal(pose=robot.fk(theta), p=[1.0])
+    command, _, _ = ctrl.step(state, goal, theta, dt)
+    horizon = max(dt, ctrl.options.command_hold_s)
+    step = bounds.braking(theta, horizon, dt, last)
+    end = (step.upper[4] - theta[4]) / horizon
+    ratio = np.abs(command.values - last) / (bounds.acceleration * dt)
+    print(
+        f"joint 5: {last[4]} → {command.values[4]:.4f} rad/s (the bound's end {end:.4f}), "
+        f"{ratio[4]:.2f} a dt; the other joints at most {np.delete(ratio, 4).max():.3f} a dt"
+    )
+    assert command.mode == "velocity"
+    assert abs(command.values[4] - end) <= 1e-12
+    assert theta[4] + command.values[4] * horizon <= bounds.upper[4] + 1e-12
+    assert np.all(np.delete(ratio, 4) <= 1 + 1e-9)
+    rate = np.zeros(7)
+    rate[4] = -0.2  # an upstream rate that brakes harder still
+    v, _, unbraked = limit_acceleration(theta, rate, None, last, step, horizon, dt)
+    assert unbraked == (4,) and abs(v[4] - end) <= 1e-12

@@ -650,8 +650,9 @@ def test_command_equals_joint_command() -> None:
 
 def test_acceleration_equals_limit_acceleration() -> None:
     """_acceleration gives limit_acceleration's rate and factor on velocity commands — the
-    self-motion time scaling β (nearest 1, > 1 or < 0 included) and the uniform α where no β
-    fits or joints are locked — and the next last rate: θ̇, or the measured rate otherwise."""
+    self-motion time scaling β (nearest 1, > 1 or < 0 included), the uniform α where no β
+    fits or joints are locked, and a joint near its limit whose a dt misses its bound — and
+    the next last rate: θ̇, or the measured rate otherwise."""
     robot = ROBOTS["panda"]
     options = OPTIONS["default"]
     cs = compiled(robot, options)
@@ -659,8 +660,11 @@ def test_acceleration_equals_limit_acceleration() -> None:
     bounds = JointBounds.of(robot, 0.0)
     rng = np.random.default_rng(29)
     kinds: set[str] = set()
-    for _ in range(400):
+    for t in range(400):
         theta = robot.random_configurations(1, rng, margin=0.05)[0]
+        if t % 3 == 0:  # a joint 1e-3 rad from a limit (where its a dt may miss its bound)
+            j = t % robot.n
+            theta[j] = bounds.upper[j] - 1e-3 if t % 2 else bounds.lower[j] + 1e-3
         last = rng.uniform(-1.0, 1.0, robot.n) * bounds.speed
         null = rng.normal(scale=rng.choice([0.01, 0.5]), size=robot.n)
         task = rng.normal(scale=rng.choice([0.0, 0.01, 0.3]), size=robot.n)
@@ -694,14 +698,20 @@ def test_acceleration_equals_limit_acceleration() -> None:
             continue
         null_part = None if locked or prio else (fraction / scale) * null
         braked = bounds.braking(theta, horizon, dt, last)
-        v, factor, _ = limit_acceleration(theta, rate, null_part, last, braked, horizon, dt)
+        v, factor, unbraked = limit_acceleration(theta, rate, null_part, last, braked, horizon, dt)
         assert_close(out[cs.slot(k.O_THETA_DOT)], v, "θ̇")
         assert_close(out[cs.index(k.O_ACCEL_SCALE)], factor, "acceleration_scale")
         assert_close(state[cs.slot(k.S_RATE)], v, "last rate")
         if factor != 1.0:
             kinds.add("locked (uniform α)" if locked or prio else "self-motion share given")
+        if unbraked:
+            kinds.add("a dt misses the bound (the position limit wins)")
     print(f"acceleration stage kinds: {sorted(kinds)}")
-    assert kinds == {"locked (uniform α)", "self-motion share given"}
+    assert kinds == {
+        "locked (uniform α)",
+        "self-motion share given",
+        "a dt misses the bound (the position limit wins)",
+    }
 
 
 # ------------------------------------------------------------------------------ priority

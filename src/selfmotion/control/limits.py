@@ -25,11 +25,13 @@ task correction's gain, so the hand holds its pose while the elbow speeds up or 
 Only where no β does (or joints were locked at a position limit) is the whole change scaled
 by α; a joint that α would carry past a position bound within the look-ahead takes the
 nearest rate within both its bound and its a dt, and only where none is (it cannot brake in
-time) keeps its rate (the position limit wins; the hardware cannot brake faster either;
-``acceleration_scale`` < 1 reports the step).  A velocity step's position bounds are drawn
-in to where each joint can still brake (:meth:`JointBounds.braking`), so a joint that
-approaches its limit slows in time and that last case needs a state that was already
-moving too fast.  The fast kernel's
+time) the rate within its bound nearest the last one: the position limit wins, and the
+acceleration limit is broken by as little as it allows (:func:`limit_acceleration` returns
+those joints).  A velocity step's position bounds are drawn in to where each joint can still
+brake (:meth:`JointBounds.braking`, a viable braking curve), so a joint whose last rate kept
+its last bounds always finds a rate within a dt that keeps the next ones, and that last case
+needs a state that was already moving too fast (after a position command or a stop, whose
+measured rate no braking bound shaped, or a given state).  The fast kernel's
 ``_acceleration`` computes the same.
 """
 
@@ -276,12 +278,13 @@ def limit_acceleration(
     F q̇ and a moving setpoint's feed-forward — (None where the limits stage re-solved for
     locked joints).  Returns the rate, the factor reported as ``acceleration_scale`` (β on
     the self-motion, or α on the whole change; 1: no limit binds) and the joints (0-based)
-    that kept their rate because the scaled one would cross a position bound within
-    ``horizon`` [s] and no rate within a dt of the last one keeps it.  A joint the scaled
-    rate would carry past its bound but whose acceleration budget [θ̇_prev − a dt,
-    θ̇_prev + a dt] meets its position bounds [(θ_min − θ)/h, (θ_max − θ)/h] takes the rate
-    of that intersection nearest the scaled one (a descent-shortened rate, say, that braked
-    harder than a dt allows).
+    whose rate breaks the acceleration limit because the scaled one would cross a position
+    bound within ``horizon`` [s] and no rate within a dt of the last one keeps it.  A joint
+    the scaled rate would carry past its bound takes the rate nearest the scaled one within
+    its position bounds [(θ_min − θ)/h, (θ_max − θ)/h] and, where they meet, its
+    acceleration budget [θ̇_prev − a dt, θ̇_prev + a dt] (a descent-shortened rate, say, that
+    braked harder than a dt allows); where they do not, the bound's end nearest θ̇_prev
+    (the least break of the acceleration limit the position limit allows).
     """
     budget = bounds.acceleration * dt
     change = theta_dot - last_rate
@@ -299,10 +302,13 @@ def limit_acceleration(
     over = (reach > bounds.upper) | (reach < bounds.lower)
     if not over.any():
         return v, alpha, ()
-    lo = np.maximum((bounds.lower - theta) / horizon, last_rate - budget)
-    hi = np.minimum((bounds.upper - theta) / horizon, last_rate + budget)
+    pos_lo = (bounds.lower - theta) / horizon
+    pos_hi = (bounds.upper - theta) / horizon
+    lo = np.maximum(pos_lo, last_rate - budget)
+    hi = np.minimum(pos_hi, last_rate + budget)
     fits = lo <= hi
-    v = np.where(over, np.where(fits, np.minimum(np.maximum(v, lo), hi), theta_dot), v)
+    lo, hi = np.where(fits, lo, pos_lo), np.where(fits, hi, pos_hi)
+    v = np.where(over, np.minimum(np.maximum(v, lo), hi), v)
     return v, alpha, tuple(int(i) for i in np.flatnonzero(over & ~fits))
 
 

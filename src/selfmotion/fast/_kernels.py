@@ -1741,12 +1741,16 @@ def _acceleration(
                 if not (reach > out[up + i] or reach < out[lo + i]):
                     out[o_td + i] = v
                     continue
-                # Past its bound: the rate of [bound] ∩ [last ± a dt] nearest v, if any.
+                # Past its bound: the rate of [bound] ∩ [last ± a dt] nearest v, or where they
+                # miss each other, of [bound] (the position limit wins).
                 budget = model[acc + i] * dt
-                low = max((out[lo + i] - theta[i]) / horizon, state[s_rate + i] - budget)
-                high = min((out[up + i] - theta[i]) / horizon, state[s_rate + i] + budget)
-                if low <= high:
-                    out[o_td + i] = min(max(v, low), high)
+                pos_low = (out[lo + i] - theta[i]) / horizon
+                pos_high = (out[up + i] - theta[i]) / horizon
+                low = max(pos_low, state[s_rate + i] - budget)
+                high = min(pos_high, state[s_rate + i] + budget)
+                if not low <= high:
+                    low, high = pos_low, pos_high
+                out[o_td + i] = min(max(v, low), high)
             out[int(model[O_ACCEL_SCALE])] = alpha
     for i in range(n):
         state[s_rate + i] = out[o_td + i]
