@@ -8,7 +8,9 @@ Each cycle is tests/test_closed_cycles.py's: p 0 → 2 → 0 at the pose of a ra
 limits, the arm executing each command exactly (θ + θ̇ dt, or the position command).  Prints,
 per arm, the velocity commands whose change from the last rate exceeds a dt on some joint
 (and the worst ratio |Δθ̇_i| / (a_i dt)), the worst hand excursion (FK of the joints against
-the start pose), the steps the recovery stage ran, and the largest |θ_end − θ₀|; then each
+the start pose), the steps the recovery stage ran, the largest |θ_end − θ₀|, the velocity
+steps right after a position step and those from a state no rate within a dt can brake
+(the step's braking bounds, control/limits.py, miss θ̇_prev ± a dt on a joint); then each
 violation with its joint, step and stage facts, and the cycles that are not clean (a
 violation, the hand more than 1 mm off, or a recovery).  Exits 1 on any violation.
 """
@@ -45,6 +47,8 @@ class Cycle:
     hand_m: float = 0.0
     recovery_steps: int = 0
     return_error: float = 0.0
+    after_position: int = 0
+    unbrakable: int = 0
 
 
 def run_cycle(
@@ -52,10 +56,14 @@ def run_cycle(
 ) -> Cycle:
     """The p-cycle from θ₀ on ``ctrl``, each velocity command checked against a dt."""
     accel = robot.acceleration_limits
+    reference = ctrl if isinstance(ctrl, sm.Controller) else ctrl.reference
+    bounds = reference.bounds
+    horizon = max(DT, reference.options.command_hold_s)
     pose = robot.fk(theta0)
     state = ctrl.start(theta0)
     theta = theta0.copy()
     out = Cycle(start)
+    mode = "velocity"
     for p_goal in LEGS:
         goal = sm.ArmGoal(pose=pose, p=[p_goal])
         for k in range(LEG_STEPS):
@@ -63,6 +71,12 @@ def run_cycle(
             command, state, info = ctrl.step(state, goal, theta, DT)
             out.recovery_steps += bool(info.recovery)
             if command.mode == "velocity":
+                out.after_position += mode == "position"
+                # No rate within a dt keeps the step's braking bounds: unavoidable.
+                step = bounds.braking(theta, horizon, DT, last)
+                lo = np.maximum((step.lower - theta) / horizon, last - accel * DT)
+                hi = np.minimum((step.upper - theta) / horizon, last + accel * DT)
+                out.unbrakable += bool(np.any(lo > hi))
                 ratio = np.abs(command.values - last) / (accel * DT)
                 worst = float(np.max(ratio))
                 out.worst_ratio = max(out.worst_ratio, worst)
@@ -79,6 +93,7 @@ def run_cycle(
                 theta = theta + command.values * DT
             elif command.mode == "position":
                 theta = command.values.copy()
+            mode = command.mode
             hand = float(np.linalg.norm(robot.fk(theta)[:3, 3] - pose[:3, 3]))
             out.hand_m = max(out.hand_m, hand)
     out.return_error = float(np.max(np.abs(theta - theta0)))
@@ -109,7 +124,9 @@ def main() -> None:
             f"beyond an acceleration limit (worst |Δθ̇|/(a dt) {worst.worst_ratio:.3f}, start "
             f"{worst.start}); worst hand {hand.hand_m * 1e3:.3f} mm (start {hand.start}); "
             f"recovery steps {sum(c.recovery_steps for c in cycles)}; largest |θ_end − θ₀| "
-            f"{max(c.return_error for c in cycles):.1e} rad",
+            f"{max(c.return_error for c in cycles):.1e} rad; velocity steps after a position "
+            f"step {sum(c.after_position for c in cycles)}, from a state no rate within a dt "
+            f"can brake {sum(c.unbrakable for c in cycles)}",
             flush=True,
         )
         for v in violations:
