@@ -349,3 +349,35 @@ def test_a_joint_that_arrives_faster_than_it_can_brake_keeps_its_limit_and_break
     rate[4] = -0.2  # an upstream rate that brakes harder still
     v, _, unbraked = limit_acceleration(theta, rate, None, last, step, horizon, dt)
     assert unbraked == (4,) and abs(v[4] - end) <= 1e-12
+
+
+def test_a_step_that_cannot_brake_says_so_on_both_paths() -> None:
+    """The state of the test above (K-1207 joint 5 at 0.4 rad/s, 0.01 rad from its limit):
+    ``StepInfo.unbraked_joints`` names joint 5 (index 4) and ``detail`` says the position
+    limit wins, on ``Controller.step``, ``FastController.step`` and ``step_arrays`` alike
+    (the kernel's O_UNBRAKED); the next step, from a rate that can brake, names none."""
+    pytest.importorskip("numba")
+    from selfmotion.fast import FastController
+
+    robot = sm.models.rrc_k1207()
+    ctrl = sm.Controller(robot)
+    fast = FastController(robot)
+    theta = THETA0.copy()
+    theta[4] = ctrl.bounds.upper[4] - 0.01
+    last = np.zeros(7)
+    last[4] = 0.4
+    dt = 1 / 60
+    state = dataclasses.replace(ctrl.start(theta), last_rate=last)
+    goal = sm.ArmGoal(pose=robot.fk(theta), p=[1.0])
+    command, after, info = ctrl.step(state, goal, theta, dt)
+    _, _, fast_info = fast.step(state, goal, theta, dt)
+    ws = fast.arrays_from_state(state)
+    ws.set_goal(goal)
+    fast.step_arrays(ws, theta, dt)
+    print(f"unbraked {info.unbraked_joints}; detail: {info.detail}")
+    assert info.unbraked_joints == fast_info.unbraked_joints == ws.unbraked_joints == (4,)
+    assert info.detail.startswith("joints [5] cannot brake")
+    assert fast_info.detail == ws.step_info().detail == info.detail
+    theta = theta + command.values * dt
+    _, _, calm = ctrl.step(after, goal, theta, dt)
+    assert calm.unbraked_joints == () and "cannot brake" not in calm.detail

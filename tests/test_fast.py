@@ -92,7 +92,7 @@ INFO_SCALARS = (
 )  # fmt: skip
 INFO_EXACT = (
     "rank", "k", "anchors", "mode", "status", "detail", "limited_joints", "null_task", "p_yield",
-    "recovery",
+    "recovery", "unbraked_joints",
 )  # fmt: skip
 
 

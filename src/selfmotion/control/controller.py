@@ -161,7 +161,13 @@ from .codes import StatusName
 from .descent import box_floor, descent_fraction, pose_first_fractions
 from .finish import PositionChord, idle_step, joint_command, step_status
 from .law import Law, control_law, damped_detail
-from .limits import JointBounds, limit_acceleration, measured_rate, resolve_with_limits
+from .limits import (
+    JointBounds,
+    limit_acceleration,
+    measured_rate,
+    resolve_with_limits,
+    unbraked_detail,
+)
 from .null_bound import bounded_null_law, null_speed_factor
 from .options import ControllerOptions
 from .priority import (
@@ -417,6 +423,7 @@ class Controller:
             detail = f"{detail}; {recovery.detail}"
         # ---- acceleration: a velocity command changes by at most a dt per joint
         accel = 1.0
+        unbraked: tuple[int, ...] = ()
         if mode_now == "velocity" and status != "unreachable":
             null_part = None
             if not limited and prio is None and mode_now == law.mode:
@@ -430,9 +437,10 @@ class Controller:
             braked = (
                 step_bounds if mode_now == law.mode else bounds.braking(th, horizon, dt, state.rate)
             )
-            theta_dot, accel, _ = limit_acceleration(
+            theta_dot, accel, unbraked = limit_acceleration(
                 th, theta_dot, null_part, state.rate, braked, horizon, dt
             )
+            detail = unbraked_detail(detail, unbraked)
         # ---- command: stop, position θ + θ̇ h or velocity θ̇
         chord = PositionChord.of(at_base, T_goal, Q_base, opts)
         command, mode, theta_dot, fraction, chord_fraction = joint_command(
@@ -471,6 +479,7 @@ class Controller:
             step_fraction=fraction,
             chord_fraction=chord_fraction,
             acceleration_scale=accel,
+            unbraked_joints=unbraked,
             null_task=prio.null_task if prio is not None else "",
             p_yield=prio.p_yield if prio is not None else "",
             p_deviation=p_deviation(status, dp, prio),

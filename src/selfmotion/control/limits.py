@@ -312,6 +312,19 @@ def limit_acceleration(
     return v, alpha, tuple(int(i) for i in np.flatnonzero(over & ~fits))
 
 
+def unbraked_detail(detail: str, joints: tuple[int, ...]) -> str:
+    """``detail`` with the note of a step whose velocity command breaks the acceleration limit
+    of ``joints`` (0-based; :func:`limit_acceleration`'s third result): the arm arrived faster
+    than they can brake, and the position limit wins."""
+    if not joints:
+        return detail
+    note = (
+        f"joints {[i + 1 for i in joints]} cannot brake within their acceleration limits "
+        "before their position limits (the position limit wins)"
+    )
+    return f"{detail}; {note}" if detail else note
+
+
 def self_motion_scale(
     theta: FloatArray,
     task_part: FloatArray,
@@ -378,5 +391,6 @@ __all__ = [
     "measured_rate",
     "resolve_with_limits",
     "self_motion_scale",
+    "unbraked_detail",
     "uniform_stop_time",
 ]

@@ -84,6 +84,10 @@ class StepInfo:
     stays within the tolerances (:func:`~selfmotion.control.finish.position_target`),
     ``acceleration_scale`` the factor α on the change of a velocity command that the
     acceleration limits allowed (:func:`~selfmotion.control.limits.limit_acceleration`),
+    ``unbraked_joints`` the joints (0-based) whose velocity command breaks its acceleration
+    limit because no rate within a_i dt of the last keeps the step's position bound — the arm
+    arrived faster than they can brake (after a position command or a stop, or from a given
+    state): the position limit wins, and ``detail`` says so too; () on every other step,
     ``anchor_depth`` how many anchors lie below the active one (0: p is the start's
     C₀(θ − θ₀)), ``branch_kept`` false once p could not be kept a single-valued coordinate
     (then ``branch_detail`` says why; :mod:`selfmotion.coordinates`, "The anchor chain").
@@ -121,6 +125,7 @@ class StepInfo:
     step_fraction: float = 1.0
     chord_fraction: float = 1.0
     acceleration_scale: float = 1.0
+    unbraked_joints: tuple[int, ...] = ()
     anchor_depth: int = 0
     branch_kept: bool = True
     branch_detail: str = ""

@@ -146,7 +146,10 @@ O_LOWER_STEP, O_UPPER_STEP = 105, 106
 # The chord fraction s of a position step (control.finish.position_target; 1: the step kept)
 # and the chord rule's scratch space (out).
 O_CHORD, O_CHORD_WORK = 107, 108
-HEADER_SIZE = 109
+# 1 per joint whose velocity command breaks its acceleration limit because no rate within
+# a dt of the last keeps the step's position bound (limits.limit_acceleration's third result).
+O_UNBRAKED = 109
+HEADER_SIZE = 110
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -215,7 +218,7 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
          (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work), (O_RATE, n), (O_ACCEL_SCALE, 1),
          (O_DT, 1), (O_NULL_FACTOR, 1), (O_NULL_TASK, 1), (O_P_YIELD, 1), (O_YIELD_JOINTS, n),
          (O_POSE_RATE, n), (O_LOWER_STEP, n), (O_UPPER_STEP, n), (O_CHORD, 1),
-         (O_CHORD_WORK, 3 * n + 32 + 5 * m + n * m)],
+         (O_CHORD_WORK, 3 * n + 32 + 5 * m + n * m), (O_UNBRAKED, n)],
         0,
     )
     # fmt: on
@@ -1828,9 +1831,11 @@ def _acceleration(
     prio: bool,
 ) -> None:
     """The acceleration stage (``control.limits.limit_acceleration``) on a velocity command's
-    θ̇ in O_THETA_DOT; its factor into O_ACCEL_SCALE and the next step's last rate (θ̇, or the
-    measured rate) into S_RATE.  After the priority stage (``prio``) the whole rate scales
-    (no self-motion share: its box already keeps the acceleration bound)."""
+    θ̇ in O_THETA_DOT; its factor into O_ACCEL_SCALE, the joints whose rate breaks the
+    acceleration limit because no rate within a dt keeps the position bound into O_UNBRAKED,
+    and the next step's last rate (θ̇, or the measured rate) into S_RATE.  After the priority
+    stage (``prio``) the whole rate scales (no self-motion share: its box already keeps the
+    acceleration bound)."""
     n = int(model[H_N])
     o_td = int(model[O_THETA_DOT])
     o_rate = int(model[O_RATE])
@@ -1844,6 +1849,9 @@ def _acceleration(
     horizon = out[int(model[O_HORIZON])]
     velocity = out[int(model[O_NEAR])] == 0.0 and status != STATUS_UNREACHABLE
     out[int(model[O_ACCEL_SCALE])] = 1.0
+    o_unbraked = int(model[O_UNBRAKED])
+    for i in range(n):
+        out[o_unbraked + i] = 0.0
     if not velocity:
         for i in range(n):
             state[s_rate + i] = out[o_rate + i]
@@ -1902,6 +1910,7 @@ def _acceleration(
                 high = min(pos_high, state[s_rate + i] + budget)
                 if not low <= high:
                     low, high = pos_low, pos_high
+                    out[o_unbraked + i] = 1.0
                 out[o_td + i] = min(max(v, low), high)
             out[int(model[O_ACCEL_SCALE])] = alpha
     for i in range(n):
@@ -2330,6 +2339,7 @@ def _step(
         out[int(model[O_NULL_FACTOR])] = 1.0
         for i in range(n):
             state[int(model[S_RATE]) + i] = out[o_rate + i]
+            out[int(model[O_UNBRAKED]) + i] = 0.0
         return STATUS_IDLE
 
     # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)

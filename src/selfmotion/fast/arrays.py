@@ -10,6 +10,7 @@ from .._validate import FloatArray
 from ..control import ArmGoal, ControllerState, StepInfo
 from ..control.codes import ModeName, StatusName
 from ..control.finish import step_status
+from ..control.limits import unbraked_detail
 from ..control.progress import p_deviation, yield_status
 from ..control.recovery import Recovery
 from ..coordinates import AnchorChain
@@ -76,6 +77,7 @@ class StepArrays:
         self.p = st[sl(k.S_P)]
         self.q = st[sl(k.S_Q)]
         self._limited = out[sl(k.O_LIMITED)]
+        self._unbraked = out[sl(k.O_UNBRAKED)]
         idx = compiled.index
         self._i_mode = idx(k.O_MODE)
         self._i_status = idx(k.O_STATUS)
@@ -241,6 +243,12 @@ class StepArrays:
         return tuple(int(i) for i in np.flatnonzero(self._limited))
 
     @property
+    def unbraked_joints(self) -> tuple[int, ...]:
+        """The joints (0-based) whose velocity command broke its acceleration limit because no
+        rate within a dt kept the position bound (the reference's ``unbraked_joints``)."""
+        return tuple(int(i) for i in np.flatnonzero(self._unbraked))
+
+    @property
     def pose_first(self) -> bool:
         """The pose-first step runs toward this goal (``ControllerState.pose_first``)."""
         return bool(self.state[self._i_pose_first] != 0.0)
@@ -280,6 +288,7 @@ class StepArrays:
             )
             if status == "p_yielded":
                 _, detail = yield_status("unreachable", detail, 0.0, self.p_error, p_yield)
+            detail = unbraked_detail(detail, self.unbraked_joints)
         dev = p_deviation(status, self.p_error, None)
         if p_yield and self.p_error.size:
             dev = float(np.max(np.abs(self.p_error)))
@@ -311,6 +320,7 @@ class StepArrays:
             step_fraction=self.step_fraction,
             chord_fraction=self.chord_fraction,
             acceleration_scale=self.acceleration_scale,
+            unbraked_joints=self.unbraked_joints,
             null_speed_factor=self.null_speed_factor,
             anchor_depth=self.chain.depth,
             branch_kept=self.chain.kept,

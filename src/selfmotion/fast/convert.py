@@ -20,6 +20,7 @@ from ..control import ArmGoal, ControllerOptions, ControllerState, JointCommand,
 from ..control.codes import ModeCode, StatusCode
 from ..control.finish import idle_step, step_status
 from ..control.law import damped_detail
+from ..control.limits import unbraked_detail
 from ..control.progress import p_deviation, pose_error, yield_status
 from ..coordinates import AnchorChain, SelfMotionTracker, align_null_basis
 from ..kinematics import Chain
@@ -215,6 +216,9 @@ def reference_to_out(
     out[sl(k.O_FRACTION)] = info.step_fraction
     out[sl(k.O_ACCEL_SCALE)] = info.acceleration_scale
     out[sl(k.O_CHORD)] = info.chord_fraction
+    unbraked = np.zeros(cs.layout.n)
+    unbraked[list(info.unbraked_joints)] = 1.0
+    out[sl(k.O_UNBRAKED)] = unbraked
     out[sl(k.O_NULL_FACTOR)] = info.null_speed_factor
     out[sl(k.O_MODE)] = MODE_NAMES.index(info.mode)
     out[sl(k.O_STATUS)] = STATUS_NAMES.index(info.status)
@@ -293,6 +297,8 @@ def buffer_to_objects(
     status, detail = step_status(err, stale, limited, damped, tracker, cs.options)
     pose_err = pose_error(scalar(k.O_TRANS_ERR), scalar(k.O_ROT_ERR), cs.options)
     status, detail = yield_status(status, detail, pose_err, b[at[k.O_DP]], p_yield)
+    unbraked = tuple(int(i) for i in np.flatnonzero(b[at[k.O_UNBRAKED]]))
+    detail = unbraked_detail(detail, unbraked)
     dev = p_deviation(status, b[at[k.O_DP]], None)
     if p_yield and b[at[k.O_DP]].size:
         dev = float(np.max(np.abs(b[at[k.O_DP]])))
@@ -333,6 +339,7 @@ def buffer_to_objects(
         limited_joints=limited,
         step_fraction=scalar(k.O_FRACTION),
         acceleration_scale=scalar(k.O_ACCEL_SCALE),
+        unbraked_joints=unbraked,
         null_speed_factor=scalar(k.O_NULL_FACTOR),
         anchor_depth=tracker.chain.depth,
         branch_kept=tracker.chain.kept,
