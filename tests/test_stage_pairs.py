@@ -314,20 +314,27 @@ def test_step_bounds_equal_joint_bounds_braking() -> None:
             assert_close(got[finite], want[finite], "step bounds")
         drawn += int(np.sum(ref.upper < bounds.upper) + np.sum(ref.lower > bounds.lower))
     assert drawn > 0
-    # braking_speed against the braking sequence itself
+    # braking_speed against the braking sequence itself: from v_b(d), v_k = v − k a dt held
+    # for dt keeps θ + v_k h within the limit at every step (h = dt: the path within d)
+    from selfmotion.control.limits import BRAKING_SLACK
+
+    assert K._BRAKING_SLACK == BRAKING_SLACK
     worst_slack = 0.0
     for _ in range(2000):
         a = float(10.0 ** rng.uniform(-1, 2))
         dt = float(rng.choice([1e-3, 1 / 60, 0.05]))
+        h = dt * float(rng.choice([1.0, 1.5, 4.32, 30.0]))
         d = float(10.0 ** rng.uniform(-6, 0))
-        v = float(braking_speed(np.array([d]), np.array([a]), dt)[0])
+        v = float(braking_speed(np.array([d]), np.array([a]), dt, h)[0])
         steps = np.maximum(0.0, v - a * dt * np.arange(int(v / (a * dt)) + 2))
-        path = float(np.sum(steps) * dt)
-        assert path <= d * (1 + 1e-12) + 1e-15
-        worst_slack = max(worst_slack, (d - path) / d)
-    print(f"braking_speed: the path from v_b(d) stays within d (up to {worst_slack:.2f} d short)")
+        left = d - dt * np.concatenate(([0.0], np.cumsum(steps)[:-1]))
+        assert np.all(steps * h <= left * (1 + 1e-12) + 1e-15)
+        worst_slack = max(worst_slack, float(np.min(left - steps * h)) / d)
+    print(f"braking_speed: the look-ahead from v_b(d) stays within d (up to {worst_slack:.2f} d)")
     assert float(braking_speed(np.array([-1.0]), np.array([2.0]), 0.01)[0]) == 0.0
-    assert np.isinf(braking_speed(np.array([1.0, np.inf]), np.array([np.inf, 2.0]), 0.01)).all()
+    # no acceleration limit: the look-ahead alone (d/h); no position limit: inf
+    free = braking_speed(np.array([1.0, np.inf]), np.array([np.inf, 2.0]), 0.01, 0.02)
+    assert free[0] == 50.0 and np.isinf(free[1])
 
 
 def test_limits_bind_equals_resolve_with_limits() -> None:
@@ -643,8 +650,9 @@ def test_command_equals_joint_command() -> None:
 
 def test_acceleration_equals_limit_acceleration() -> None:
     """_acceleration gives limit_acceleration's rate and factor on velocity commands — the
-    self-motion time scaling β (nearest 1, > 1 or < 0 included) and the uniform α where no β
-    fits or joints are locked — and the next last rate: θ̇, or the measured rate otherwise."""
+    self-motion time scaling β (nearest 1, > 1 or < 0 included), the uniform α where no β
+    fits or joints are locked, and a joint near its limit whose a dt misses its bound — and
+    the next last rate: θ̇, or the measured rate otherwise."""
     robot = ROBOTS["panda"]
     options = OPTIONS["default"]
     cs = compiled(robot, options)
@@ -652,8 +660,11 @@ def test_acceleration_equals_limit_acceleration() -> None:
     bounds = JointBounds.of(robot, 0.0)
     rng = np.random.default_rng(29)
     kinds: set[str] = set()
-    for _ in range(400):
+    for t in range(400):
         theta = robot.random_configurations(1, rng, margin=0.05)[0]
+        if t % 3 == 0:  # a joint 1e-3 rad from a limit (where its a dt may miss its bound)
+            j = t % robot.n
+            theta[j] = bounds.upper[j] - 1e-3 if t % 2 else bounds.lower[j] + 1e-3
         last = rng.uniform(-1.0, 1.0, robot.n) * bounds.speed
         null = rng.normal(scale=rng.choice([0.01, 0.5]), size=robot.n)
         task = rng.normal(scale=rng.choice([0.0, 0.01, 0.3]), size=robot.n)
@@ -687,14 +698,20 @@ def test_acceleration_equals_limit_acceleration() -> None:
             continue
         null_part = None if locked or prio else (fraction / scale) * null
         braked = bounds.braking(theta, horizon, dt, last)
-        v, factor, _ = limit_acceleration(theta, rate, null_part, last, braked, horizon, dt)
+        v, factor, unbraked = limit_acceleration(theta, rate, null_part, last, braked, horizon, dt)
         assert_close(out[cs.slot(k.O_THETA_DOT)], v, "θ̇")
         assert_close(out[cs.index(k.O_ACCEL_SCALE)], factor, "acceleration_scale")
         assert_close(state[cs.slot(k.S_RATE)], v, "last rate")
         if factor != 1.0:
             kinds.add("locked (uniform α)" if locked or prio else "self-motion share given")
+        if unbraked:
+            kinds.add("a dt misses the bound (the position limit wins)")
     print(f"acceleration stage kinds: {sorted(kinds)}")
-    assert kinds == {"locked (uniform α)", "self-motion share given"}
+    assert kinds == {
+        "locked (uniform α)",
+        "self-motion share given",
+        "a dt misses the bound (the position limit wins)",
+    }
 
 
 # ------------------------------------------------------------------------------ priority

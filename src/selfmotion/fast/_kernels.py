@@ -146,13 +146,16 @@ O_LOWER_STEP, O_UPPER_STEP = 105, 106
 # The chord fraction s of a position step (control.finish.position_target; 1: the step kept)
 # and the chord rule's scratch space (out).
 O_CHORD, O_CHORD_WORK = 107, 108
+# 1 per joint whose velocity command breaks its acceleration limit because no rate within
+# a dt of the last keeps the step's position bound (limits.limit_acceleration's third result).
+O_UNBRAKED = 109
 # The anchor just below the active one (out; written by Python from ``AnchorChain.passed[-1]``
 # whenever the chain changes, for k₀ = 1 only): its C (k₀·n), θ* (n), p* (k₀); the active
 # anchor's side vector ``toward`` (k₀); 1 where an anchor lies below (0: the chain is empty);
-# and 1 where the step returned OUTSIDE because the unwind test (``coordinates._unwound``)
-# may hold (written by the kernel).
-O_BELOW_C, O_BELOW_THETA, O_BELOW_P, O_TOWARD, O_BELOW, O_UNWIND = 109, 110, 111, 112, 113, 114
-HEADER_SIZE = 115
+# and 1 where the step returned OUTSIDE because the anchor below may unwind
+# (``coordinates._unwound``; written by the kernel).
+O_BELOW_C, O_BELOW_THETA, O_BELOW_P, O_TOWARD, O_BELOW, O_UNWIND = 110, 111, 112, 113, 114, 115
+HEADER_SIZE = 116
 # fmt: on
 
 # ---------------------------------------------------------------------------- how a step ran
@@ -221,8 +224,8 @@ def build_layout(n: int, m: int, k0: int) -> Layout:
          (O_LEFT, m * m), (O_SV_VALID, 1), (O_WORK, work), (O_RATE, n), (O_ACCEL_SCALE, 1),
          (O_DT, 1), (O_NULL_FACTOR, 1), (O_NULL_TASK, 1), (O_P_YIELD, 1), (O_YIELD_JOINTS, n),
          (O_POSE_RATE, n), (O_LOWER_STEP, n), (O_UPPER_STEP, n), (O_CHORD, 1),
-         (O_CHORD_WORK, 3 * n + 32 + 5 * m + n * m), (O_BELOW_C, k0 * n), (O_BELOW_THETA, n),
-         (O_BELOW_P, k0), (O_TOWARD, k0), (O_BELOW, 1), (O_UNWIND, 1)],
+         (O_CHORD_WORK, 3 * n + 32 + 5 * m + n * m), (O_UNBRAKED, n), (O_BELOW_C, k0 * n),
+         (O_BELOW_THETA, n), (O_BELOW_P, k0), (O_TOWARD, k0), (O_BELOW, 1), (O_UNWIND, 1)],
         0,
     )
     # fmt: on
@@ -1897,9 +1900,11 @@ def _acceleration(
     prio: bool,
 ) -> None:
     """The acceleration stage (``control.limits.limit_acceleration``) on a velocity command's
-    θ̇ in O_THETA_DOT; its factor into O_ACCEL_SCALE and the next step's last rate (θ̇, or the
-    measured rate) into S_RATE.  After the priority stage (``prio``) the whole rate scales
-    (no self-motion share: its box already keeps the acceleration bound)."""
+    θ̇ in O_THETA_DOT; its factor into O_ACCEL_SCALE, the joints whose rate breaks the
+    acceleration limit because no rate within a dt keeps the position bound into O_UNBRAKED,
+    and the next step's last rate (θ̇, or the measured rate) into S_RATE.  After the priority
+    stage (``prio``) the whole rate scales (no self-motion share: its box already keeps the
+    acceleration bound)."""
     n = int(model[H_N])
     o_td = int(model[O_THETA_DOT])
     o_rate = int(model[O_RATE])
@@ -1913,6 +1918,9 @@ def _acceleration(
     horizon = out[int(model[O_HORIZON])]
     velocity = out[int(model[O_NEAR])] == 0.0 and status != STATUS_UNREACHABLE
     out[int(model[O_ACCEL_SCALE])] = 1.0
+    o_unbraked = int(model[O_UNBRAKED])
+    for i in range(n):
+        out[o_unbraked + i] = 0.0
     if not velocity:
         for i in range(n):
             state[s_rate + i] = out[o_rate + i]
@@ -1962,12 +1970,17 @@ def _acceleration(
                 if not (reach > out[up + i] or reach < out[lo + i]):
                     out[o_td + i] = v
                     continue
-                # Past its bound: the rate of [bound] ∩ [last ± a dt] nearest v, if any.
+                # Past its bound: the rate of [bound] ∩ [last ± a dt] nearest v, or where they
+                # miss each other, of [bound] (the position limit wins).
                 budget = model[acc + i] * dt
-                low = max((out[lo + i] - theta[i]) / horizon, state[s_rate + i] - budget)
-                high = min((out[up + i] - theta[i]) / horizon, state[s_rate + i] + budget)
-                if low <= high:
-                    out[o_td + i] = min(max(v, low), high)
+                pos_low = (out[lo + i] - theta[i]) / horizon
+                pos_high = (out[up + i] - theta[i]) / horizon
+                low = max(pos_low, state[s_rate + i] - budget)
+                high = min(pos_high, state[s_rate + i] + budget)
+                if not low <= high:
+                    low, high = pos_low, pos_high
+                    out[o_unbraked + i] = 1.0
+                out[o_td + i] = min(max(v, low), high)
             out[int(model[O_ACCEL_SCALE])] = alpha
     for i in range(n):
         state[s_rate + i] = out[o_td + i]
@@ -1998,13 +2011,16 @@ def _limits_bind(model: FloatArray, theta: FloatArray, out: FloatArray) -> bool:
     return binds
 
 
+# control.limits.BRAKING_SLACK (tests/test_stage_pairs.py holds it to the reference's).
+_BRAKING_SLACK = 1e-9
+
+
 @njit(**_JIT)
 def _step_bounds(model: FloatArray, state: FloatArray, theta: FloatArray, out: FloatArray) -> None:
     """``control.limits.JointBounds.braking`` (with the last rate S_RATE) into O_LOWER_STEP /
     O_UPPER_STEP for a velocity step (look-ahead O_HORIZON, control period O_DT); the position
-    limits for a position step.  v_b(d) = 2d / (dt (√(1 + x) + 1)), x = 2d / (a dt²)
-    (``braking_speed``), and d / (T/2 + dt), T = max_j |θ̇_prev,j| / a_j
-    (``uniform_stop_time``)."""
+    limits for a position step.  Each room is :func:`_braking_room`'s, T = max_j |θ̇_prev,j| /
+    a_j (``uniform_stop_time``)."""
     n = int(model[H_N])
     lo = int(model[H_LOWER])
     up = int(model[H_UPPER])
@@ -2027,22 +2043,31 @@ def _step_bounds(model: FloatArray, state: FloatArray, theta: FloatArray, out: F
         out[o_up + i] = upper
         if near:
             continue
-        v_up = _braking_room(max(upper - theta[i], 0.0), a, dt, stop)
-        v_down = _braking_room(max(theta[i] - lower, 0.0), a, dt, stop)
+        last = state[s_rate + i]
+        v_up = _braking_room(max(upper - theta[i], 0.0), a, dt, horizon, stop, last)
+        v_down = _braking_room(max(theta[i] - lower, 0.0), a, dt, horizon, stop, -last)
         out[o_up + i] = min(upper, theta[i] + horizon * v_up)
         out[o_lo + i] = max(lower, theta[i] - horizon * v_down)
 
 
 @njit(**_JIT)
-def _braking_room(d: float, a: float, dt: float, stop: float) -> float:
-    """The rate [rad/s] toward a limit d ≥ 0 away: min(v_b(d), d / (T/2 + dt)) of
-    ``JointBounds.braking`` (v_b = inf without an acceleration limit; inf where d is)."""
+def _braking_room(
+    d: float, a: float, dt: float, horizon: float, stop: float, toward: float
+) -> float:
+    """The rate [rad/s] toward a limit d ≥ 0 away, ``toward`` the last rate in its direction:
+    min(v_b(d), max(d / (T/2 + dt), toward − a dt)) of ``JointBounds.braking`` (a less
+    ``_BRAKING_SLACK``), v_b
+    ``control.limits.braking_speed`` with look-ahead h (d/h without an acceleration limit;
+    inf where d is)."""
     if not math.isfinite(d):
         return math.inf
-    v = math.inf
+    v = d / horizon
     if math.isfinite(a):
-        v = 2.0 * d / (dt * (math.sqrt(1.0 + 2.0 * d / (a * dt * dt)) + 1.0))
-    return min(v, d / (0.5 * stop + dt))
+        a_s = a * (1.0 - _BRAKING_SLACK)
+        if d > a_s * horizon * (horizon - 0.5 * dt):
+            r = 2.0 * a_s * d - a_s * a_s * horizon * (horizon - dt)
+            v = max(math.sqrt(max(r, 0.0)) - 0.5 * a_s * dt, 0.0)
+    return min(v, max(d / (0.5 * stop + dt), toward - a * (1.0 - _BRAKING_SLACK) * dt))
 
 
 @njit(**_JIT)
@@ -2390,6 +2415,7 @@ def _step(
         out[int(model[O_NULL_FACTOR])] = 1.0
         for i in range(n):
             state[int(model[S_RATE]) + i] = out[o_rate + i]
+            out[int(model[O_UNBRAKED]) + i] = 0.0
         return STATUS_IDLE
 
     # ---- law: Q, q̇ = p^G − p, Δθ = E Q + F q̇, goal time, scale, mode (Eqs. 25, 59–65)
