@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 import selfmotion as sm
@@ -339,6 +339,7 @@ def test_psi_is_zero_at_the_papers_initial_configuration() -> None:
 @pytest.mark.parametrize("robot", SEVEN_JOINT, ids=lambda r: r.name)
 @fast
 @given(seed=seeds)
+@example(seed=623729)
 def test_psi_gradient_matches_finite_differences(robot: sm.Chain, seed: int) -> None:
     """The analytic ∇ψ (Seraji's J_c, Eq. 11) equals central differences of ψ away from where ψ
     is undefined or wraps at ±π."""
@@ -350,9 +351,18 @@ def test_psi_gradient_matches_finite_differences(robot: sm.Chain, seed: int) -> 
     except bl.SingularConfigurationError:
         assume(False)
     assume(abs(abs(psi) - np.pi) > 1e-3 and np.linalg.norm(g) < 1e3)
+
     # h = 1e-5: ψ carries ~1e-12 of rounding (atan2 of cross products of S, E, W), which a
     # 1e-6 step turns into ~5e-7 of difference noise (hypothesis found seed 403 on the Panda).
-    fd = central_difference(lambda t: np.array(bl.elbow_angle(robot, t, ref)), theta, h=1e-5)
+    # Richardson's (4 D(h/2) − D(h)) / 3 cancels the h² term of the truncation error: where ψ
+    # curves hard (|∇ψ| = 22, K-1207 seed 623729) D(1e-5) alone is off by 9.4e-6, the
+    # extrapolation by 4e-10.
+    def psi_of(t: np.ndarray) -> np.ndarray:
+        return np.array(bl.elbow_angle(robot, t, ref))
+
+    coarse = central_difference(psi_of, theta, h=2e-5)
+    fine = central_difference(psi_of, theta, h=1e-5)
+    fd = (4.0 * fine - coarse) / 3.0
     np.testing.assert_allclose(g, fd, atol=1e-7 * max(1.0, float(np.linalg.norm(g))))
 
 
