@@ -200,11 +200,12 @@ def pose_first_share(
     """Random reachable goals (FK of a configuration in the limits, p^G in [−1, 1]) from
     mid-range on an ideal arm (θ += θ̇ dt): the share of the steps the reference ran, the
     share in the pose-first mode, the shares of those the reference ran (any reason: outside
-    the kernel's domain, anchors passed) and the kernel handed over for a pose-first rule it
-    does not port (the manipulability objective), and median µs of a kernel step, a kernel
-    pose-first step and a reference step.  ``reasons``, where given, counts each step the
-    reference ran by why (tests/_random_steps_reasons.py; "unexplained" where the workspace
-    counted a reference step the classifier did not, or the other way round)."""
+    the kernel's domain, an anchor below that may unwind) and the kernel handed over for a
+    pose-first rule it does not port (the manipulability objective), and median µs of a
+    kernel step, a kernel pose-first step and a reference step.  ``reasons``, where given,
+    counts each step the reference ran by why (tests/_random_steps_reasons.py; "unexplained"
+    where the workspace counted a reference step the classifier did not, or the other way
+    round)."""
     robot = ctrl.robot
     rng = np.random.default_rng(3)
     lim = robot.position_limits
