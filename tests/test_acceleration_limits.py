@@ -313,6 +313,19 @@ def test_a_rate_within_the_braking_bounds_always_leaves_one_within_a_dt_for_the_
     assert braked > 0
 
 
+def arriving_too_fast(
+    ctrl: sm.Controller,
+) -> tuple[np.ndarray, np.ndarray, sm.ControllerState, sm.ArmGoal, float]:
+    """(θ, θ̇_prev, state, goal, dt): the K-1207 with joint 5 0.01 rad from its (margin-shrunk)
+    upper limit at 0.4 rad/s toward it, holding its pose with p^G = 1, at 60 Hz."""
+    theta = THETA0.copy()
+    theta[4] = ctrl.bounds.upper[4] - 0.01
+    last = np.zeros(7)
+    last[4] = 0.4
+    state = dataclasses.replace(ctrl.start(theta), last_rate=last)
+    return theta, last, state, sm.ArmGoal(pose=ctrl.robot.fk(theta), p=[1.0]), 1 / 60
+
+
 def test_a_joint_that_arrives_faster_than_it_can_brake_keeps_its_limit_and_breaks_the_least() -> (
     None
 ):
@@ -325,13 +338,7 @@ def test_a_joint_that_arrives_faster_than_it_can_brake_keeps_its_limit_and_break
     robot = sm.models.rrc_k1207()
     ctrl = sm.Controller(robot)
     bounds = ctrl.bounds
-    theta = THETA0.copy()
-    theta[4] = bounds.upper[4] - 0.01
-    last = np.zeros(7)
-    last[4] = 0.4
-    dt = 1 / 60
-    state = dataclasses.replace(ctrl.start(theta), last_rate=last)
-    goal = sm.ArmGoal(pose=robot.fk(theta), p=[1.0])
+    theta, last, state, goal, dt = arriving_too_fast(ctrl)
     command, _, _ = ctrl.step(state, goal, theta, dt)
     horizon = max(dt, ctrl.options.command_hold_s)
     step = bounds.braking(theta, horizon, dt, last)
@@ -362,13 +369,7 @@ def test_a_step_that_cannot_brake_says_so_on_both_paths() -> None:
     robot = sm.models.rrc_k1207()
     ctrl = sm.Controller(robot)
     fast = FastController(robot)
-    theta = THETA0.copy()
-    theta[4] = ctrl.bounds.upper[4] - 0.01
-    last = np.zeros(7)
-    last[4] = 0.4
-    dt = 1 / 60
-    state = dataclasses.replace(ctrl.start(theta), last_rate=last)
-    goal = sm.ArmGoal(pose=robot.fk(theta), p=[1.0])
+    theta, _, state, goal, dt = arriving_too_fast(ctrl)
     command, after, info = ctrl.step(state, goal, theta, dt)
     _, _, fast_info = fast.step(state, goal, theta, dt)
     ws = fast.arrays_from_state(state)
