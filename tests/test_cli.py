@@ -48,6 +48,7 @@ def test_experiment_command_writes_a_run_folder(
     assert "experiment1" in out and "from the start" in out
 
 
+@pytest.mark.slow
 def test_experiment_all_writes_five_folders(tmp_path: Path) -> None:
     """`selfmotion experiment all` runs the five experiments into DIR/experiment1 … 5."""
     assert cli.main(["experiment", "all", "--out", str(tmp_path), "--no-figures"]) == 0

@@ -117,6 +117,7 @@ def test_closed_cycle_in_x_and_p_returns_the_joints(name: str) -> None:
     assert abs(result.info.p[0]) < 1e-4
 
 
+@pytest.mark.slow
 def test_closed_cycles_drift_with_plain_pseudo_inverse() -> None:
     """With self_motion_gain = 0 (Whitney's J⁺) the same x cycles are completed (every pose
     reached) but the joints do not all come back: the largest drift over the cycles is at
