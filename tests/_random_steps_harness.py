@@ -433,12 +433,20 @@ def pool_workers() -> int:
 def step_pool(workers: int | None = None) -> Iterator[Executor | None]:
     """A pool of ``workers`` (default :func:`pool_workers`) fresh interpreters (the spawn
     start method: no forked numba or thread state) that run chunks; None where there is one
-    core (the chunks then run in this process).  Each worker loads the kernels from numba's
-    on-disk cache once (≈ 1 s) and keeps its controllers."""
+    core (the chunks then run in this process).  The kernels are compiled here first
+    (``selfmotion.fast.warm_up``: on a cold cache every worker would compile them at once);
+    each worker then loads them from numba's on-disk cache once (≈ 1 s) and keeps its
+    controllers."""
     count = pool_workers() if workers is None else workers
     if count < 1:
         yield None
         return
+    try:
+        from selfmotion.fast import warm_up
+
+        warm_up()
+    except ImportError:  # pragma: no cover - numba is in CI
+        pass
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=count, mp_context=context) as pool:
         yield pool

@@ -248,14 +248,7 @@ def goal_outcomes(arm: str, indices: tuple[int, ...]) -> list[dict[str, object]]
 
 @pytest.fixture(scope="module")
 def pool() -> Iterator[Executor | None]:
-    """Two worker processes for the goals (None on a one-core machine), started after the
-    kernels are compiled here (on a cold cache both workers would compile them at once)."""
-    try:
-        from selfmotion.fast import warm_up
-
-        warm_up()
-    except ImportError:  # pragma: no cover - numba is in CI
-        pass
+    """Two worker processes for the goals (None on a one-core machine; :func:`step_pool`)."""
     with step_pool() as executor:
         yield executor
 

@@ -206,6 +206,14 @@ def priority_facts(cs: CompiledStep, out: FloatArray) -> tuple[bool, str, str]:
     return code != k.NULL_NONE, null_task, p_yield
 
 
+def _joint_mask(n: int, joints: tuple[int, ...]) -> FloatArray:
+    """1.0 at the (0-based) ``joints``, 0.0 elsewhere: a joint set as the kernel's out slots
+    hold it (O_LIMITED, O_UNBRAKED)."""
+    mask = np.zeros(n)
+    mask[list(joints)] = 1.0
+    return mask
+
+
 def reference_to_out(
     cs: CompiledStep,
     command: JointCommand,
@@ -239,15 +247,11 @@ def reference_to_out(
     out[sl(k.O_FRACTION)] = info.step_fraction
     out[sl(k.O_ACCEL_SCALE)] = info.acceleration_scale
     out[sl(k.O_CHORD)] = info.chord_fraction
-    unbraked = np.zeros(cs.layout.n)
-    unbraked[list(info.unbraked_joints)] = 1.0
-    out[sl(k.O_UNBRAKED)] = unbraked
+    out[sl(k.O_UNBRAKED)] = _joint_mask(cs.layout.n, info.unbraked_joints)
     out[sl(k.O_NULL_FACTOR)] = info.null_speed_factor
     out[sl(k.O_MODE)] = MODE_NAMES.index(info.mode)
     out[sl(k.O_STATUS)] = STATUS_NAMES.index(info.status)
-    mask = np.zeros(cs.layout.n)
-    mask[list(info.limited_joints)] = 1.0
-    out[sl(k.O_LIMITED)] = mask
+    out[sl(k.O_LIMITED)] = _joint_mask(cs.layout.n, info.limited_joints)
     out[sl(k.O_DAMPED)] = 0.0
     # The reference's own texts stand (StepArrays.reference_info): no codes.
     out[sl(k.O_NULL_TASK)] = k.NULL_NONE
